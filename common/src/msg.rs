@@ -1,0 +1,572 @@
+//! The public JSON shapes of DESIGN §11, once, for every process.
+//!
+//! Field names and units are the project's public interface (lengths in mm,
+//! angles in degrees, times in ms unless a name says `_pct` or `_ns`). Each type
+//! has a round-trip test against literal JSON text below, so renaming a field
+//! fails a test. Extra fields may be added; none may change meaning.
+
+use serde::{Deserialize, Serialize};
+
+/// A point or vector in the rig frame, mm.
+pub type Vec3 = [f64; 3];
+/// A unit quaternion `[w, x, y, z]`.
+pub type QuatWxyz = [f64; 4];
+/// Intrinsic Z-Y-X Euler angles `[yaw z, pitch y, roll x]`, degrees.
+pub type EulerZyxDeg = [f64; 3];
+
+/// The three beacon sphere centres, mm. The tip position is the green one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Spheres {
+    pub green: Vec3,
+    pub red: Vec3,
+    pub blue: Vec3,
+}
+
+/// A pose: tip position and orientation in both conventions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub position_mm: Vec3,
+    pub quaternion_wxyz: QuatWxyz,
+    pub euler_zyx_deg: EulerZyxDeg,
+}
+
+/// `<ns>/beacon/pose`: the triangulated beacon.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BeaconPose {
+    pub stamp_ns: u64,
+    pub seq: u64,
+    pub valid: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    pub position_mm: Vec3,
+    pub quaternion_wxyz: QuatWxyz,
+    pub euler_zyx_deg: EulerZyxDeg,
+    pub spheres_mm: Spheres,
+    pub reprojection_px: f64,
+}
+
+/// One detected sphere in one camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Blob {
+    /// `green`, `red` or `blue`.
+    pub color: String,
+    pub u: f64,
+    pub v: f64,
+    pub radius_px: f64,
+    pub score: f64,
+}
+
+/// `<ns>/camera/<cam>/blobs`: the detections of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraBlobs {
+    pub cam: String,
+    pub seq: u64,
+    pub stamp_ns: u64,
+    pub blobs: Vec<Blob>,
+}
+
+/// Where a dataset's poses came from. A generated dataset (straight from the
+/// simulated physics, no cameras) must never pass for a measured one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleSource {
+    /// Measured by the cameras and the triangulator (real or simulated rig).
+    #[default]
+    Camera,
+    /// Computed directly from the simulator's physics.
+    Generated,
+}
+
+/// Conditions a dataset sample was taken under.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleMeta {
+    pub pressure_bar: f64,
+    pub temperature_c: f64,
+    pub payload_g: f64,
+}
+
+/// `<ns>/dataset/sample` and the MCAP dataset channel: one inflation-time
+/// vector and the pose it produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSample {
+    pub rig: String,
+    pub dataset: String,
+    pub index: u64,
+    pub stamp_ns: u64,
+    pub t_max_ms: f64,
+    /// Inflation times, percent of `t_max_ms`, one per channel.
+    pub times_pct: Vec<f64>,
+    pub position_mm: Vec3,
+    pub quaternion_wxyz: QuatWxyz,
+    pub euler_zyx_deg: EulerZyxDeg,
+    pub spheres_mm: Spheres,
+    pub reprojection_px: f64,
+    pub settle_ms: f64,
+    pub meta: SampleMeta,
+    /// Camera-measured or generated; absent means camera-measured.
+    #[serde(default)]
+    pub source: SampleSource,
+}
+
+/// Which model a kinematics query should use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// The paper's: inverse-distance weighted mean of the 3 nearest samples.
+    Paper,
+    /// The project's best model.
+    Default,
+}
+
+/// `<ns>/solver/fk` request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FkRequest {
+    pub times_ms: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+}
+
+/// `<ns>/solver/fk` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FkReply {
+    pub position_mm: Vec3,
+    pub quaternion_wxyz: QuatWxyz,
+    pub euler_zyx_deg: EulerZyxDeg,
+    pub method: Method,
+    /// Dataset indices of the samples the answer was built from.
+    pub neighbours: Vec<u64>,
+}
+
+/// `<ns>/solver/ik` request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkRequest {
+    pub position_mm: Vec3,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quaternion_wxyz: Option<QuatWxyz>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub euler_zyx_deg: Option<EulerZyxDeg>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub current_times_ms: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+}
+
+/// `<ns>/solver/ik` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IkReply {
+    pub times_ms: Vec<f64>,
+    pub predicted: Pose,
+    pub predicted_error_mm: f64,
+    pub reachable: bool,
+    pub method: Method,
+}
+
+/// `<ns>/solver/info` reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverInfo {
+    pub samples: u64,
+    pub datasets: Vec<String>,
+    pub t_max_ms: f64,
+    pub methods: Vec<Method>,
+}
+
+/// `<ns>/valves/command`: one actuation request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "op", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ValveCommand {
+    /// Inflate one channel for `ms` milliseconds.
+    Inflate { channel: usize, ms: f64 },
+    /// Exhaust one channel for `ms` milliseconds (before the deflation factor).
+    Exhaust { channel: usize, ms: f64 },
+    /// Go from the current state to these inflation times under the rig policy.
+    Set { times_ms: Vec<f64> },
+    /// Vent every channel at once.
+    VentAll,
+    /// Clear a latched fault.
+    Rearm,
+    /// Beacon LED brightness, 0–255 each.
+    Led { rgb: [u8; 3] },
+}
+
+/// `<ns>/valves/command` success reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValveReply {
+    pub ok: bool,
+    pub state: ValveState,
+}
+
+/// What one valve channel is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChannelMode {
+    Inflate,
+    Hold,
+    Exhaust,
+}
+
+/// One channel in the valve state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChannelState {
+    pub mode: ChannelMode,
+    /// Estimated fill, ms-equivalents of inflation.
+    pub fill_ms: f64,
+    /// How much more may be inflated before the budget, ms-equivalents.
+    pub budget_left_ms: f64,
+}
+
+/// `<ns>/valves/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValveState {
+    pub stamp_ns: u64,
+    pub connected: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latched_fault: Option<String>,
+    pub channels: Vec<ChannelState>,
+}
+
+/// `<ns>/sim/truth`: ground truth of the simulated rig.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimTruth {
+    pub stamp_ns: u64,
+    pub sim_time_s: f64,
+    pub fills_ms: Vec<f64>,
+    pub position_mm: Vec3,
+    pub quaternion_wxyz: QuatWxyz,
+    pub spheres_mm: Spheres,
+    pub payload_g: f64,
+    pub punctured: Vec<usize>,
+}
+
+/// The body of every `reply_err`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ErrorReply {
+    /// A short machine-readable kind, e.g. `bad_request`, `refused`, `busy`.
+    pub error: String,
+    /// A human sentence naming the field and the fix.
+    pub detail: String,
+}
+
+impl ErrorReply {
+    pub fn new(error: impl Into<String>, detail: impl Into<String>) -> Self {
+        Self {
+            error: error.into(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// `<ns>/<service>/info`: what a running service is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ServiceInfo {
+    pub service: String,
+    pub instance: String,
+    pub version: String,
+    pub namespace: String,
+    pub rig: String,
+    /// A short summary of the config sections this service uses.
+    pub config: serde_json::Value,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::de::DeserializeOwned;
+
+    /// Parses `text`, checks it equals `expected`, and that serialising gives
+    /// back the same JSON value as the text.
+    fn round_trip<T: Serialize + DeserializeOwned + PartialEq + std::fmt::Debug>(
+        text: &str,
+        expected: T,
+    ) {
+        let parsed: T = serde_json::from_str(text).expect("literal parses");
+        assert_eq!(parsed, expected);
+        let back = serde_json::to_value(&parsed).unwrap();
+        let literal: serde_json::Value = serde_json::from_str(text).unwrap();
+        assert_eq!(back, literal, "serialised form differs from the literal");
+    }
+
+    const SPHERES: Spheres = Spheres {
+        green: [1.0, 2.0, -390.0],
+        red: [11.0, 2.0, -390.0],
+        blue: [1.0, 12.0, -390.0],
+    };
+    const SPHERES_JSON: &str =
+        r#"{"green":[1.0,2.0,-390.0],"red":[11.0,2.0,-390.0],"blue":[1.0,12.0,-390.0]}"#;
+
+    #[test]
+    fn beacon_pose() {
+        let text = format!(
+            r#"{{"stamp_ns":1700000000000000000,"seq":7,"valid":false,"reason":"blue lost",
+            "position_mm":[1.0,2.0,-390.0],"quaternion_wxyz":[1.0,0.0,0.0,0.0],
+            "euler_zyx_deg":[0.0,0.0,0.0],"spheres_mm":{SPHERES_JSON},"reprojection_px":0.4}}"#
+        );
+        round_trip(
+            &text,
+            BeaconPose {
+                stamp_ns: 1_700_000_000_000_000_000,
+                seq: 7,
+                valid: false,
+                reason: Some("blue lost".into()),
+                position_mm: [1.0, 2.0, -390.0],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                euler_zyx_deg: [0.0, 0.0, 0.0],
+                spheres_mm: SPHERES,
+                reprojection_px: 0.4,
+            },
+        );
+    }
+
+    #[test]
+    fn camera_blobs() {
+        round_trip(
+            r#"{"cam":"cam0","seq":3,"stamp_ns":5,"blobs":[{"color":"red","u":100.5,"v":200.25,"radius_px":6.0,"score":0.9}]}"#,
+            CameraBlobs {
+                cam: "cam0".into(),
+                seq: 3,
+                stamp_ns: 5,
+                blobs: vec![Blob {
+                    color: "red".into(),
+                    u: 100.5,
+                    v: 200.25,
+                    radius_px: 6.0,
+                    score: 0.9,
+                }],
+            },
+        );
+    }
+
+    #[test]
+    fn dataset_sample() {
+        let text = format!(
+            r#"{{"rig":"sim","dataset":"d1","index":4,"stamp_ns":9,"t_max_ms":1000.0,
+            "times_pct":[10.0,0.0,20.0,0.0,0.0,0.0,0.0,0.0,55.5],
+            "position_mm":[1.0,2.0,-390.0],"quaternion_wxyz":[1.0,0.0,0.0,0.0],
+            "euler_zyx_deg":[0.0,0.0,0.0],"spheres_mm":{SPHERES_JSON},"reprojection_px":0.3,
+            "settle_ms":850.0,"meta":{{"pressure_bar":1.2,"temperature_c":21.0,"payload_g":0.0}},
+            "source":"generated"}}"#
+        );
+        round_trip(
+            &text,
+            DatasetSample {
+                rig: "sim".into(),
+                dataset: "d1".into(),
+                index: 4,
+                stamp_ns: 9,
+                t_max_ms: 1000.0,
+                times_pct: vec![10.0, 0.0, 20.0, 0.0, 0.0, 0.0, 0.0, 0.0, 55.5],
+                position_mm: [1.0, 2.0, -390.0],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                euler_zyx_deg: [0.0, 0.0, 0.0],
+                spheres_mm: SPHERES,
+                reprojection_px: 0.3,
+                settle_ms: 850.0,
+                meta: SampleMeta {
+                    pressure_bar: 1.2,
+                    temperature_c: 21.0,
+                    payload_g: 0.0,
+                },
+                source: SampleSource::Generated,
+            },
+        );
+    }
+
+    #[test]
+    fn dataset_sample_without_source_is_camera_measured() {
+        let text = format!(
+            r#"{{"rig":"r","dataset":"d","index":0,"stamp_ns":0,"t_max_ms":1000.0,"times_pct":[],
+            "position_mm":[0,0,0],"quaternion_wxyz":[1,0,0,0],"euler_zyx_deg":[0,0,0],
+            "spheres_mm":{SPHERES_JSON},"reprojection_px":0,"settle_ms":0,
+            "meta":{{"pressure_bar":1.2,"temperature_c":20,"payload_g":0}}}}"#
+        );
+        let s: DatasetSample = serde_json::from_str(&text).unwrap();
+        assert_eq!(s.source, SampleSource::Camera);
+    }
+
+    #[test]
+    fn fk_request_and_reply() {
+        round_trip(
+            r#"{"times_ms":[0.0,100.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],"method":"paper"}"#,
+            FkRequest {
+                times_ms: vec![0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                method: Some(Method::Paper),
+            },
+        );
+        round_trip(
+            r#"{"position_mm":[1.0,2.0,3.0],"quaternion_wxyz":[1.0,0.0,0.0,0.0],"euler_zyx_deg":[0.0,0.0,0.0],"method":"default","neighbours":[3,9,12]}"#,
+            FkReply {
+                position_mm: [1.0, 2.0, 3.0],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                euler_zyx_deg: [0.0, 0.0, 0.0],
+                method: Method::Default,
+                neighbours: vec![3, 9, 12],
+            },
+        );
+    }
+
+    #[test]
+    fn fk_request_rejects_unknown_field() {
+        let err = serde_json::from_str::<FkRequest>(r#"{"times_ms":[],"tims":1}"#).unwrap_err();
+        assert!(err.to_string().contains("tims"), "{err}");
+    }
+
+    #[test]
+    fn ik_request_and_reply() {
+        round_trip(
+            r#"{"position_mm":[10.0,-5.0,-380.0],"euler_zyx_deg":[0.0,5.0,0.0],"current_times_ms":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0]}"#,
+            IkRequest {
+                position_mm: [10.0, -5.0, -380.0],
+                quaternion_wxyz: None,
+                euler_zyx_deg: Some([0.0, 5.0, 0.0]),
+                current_times_ms: Some(vec![0.0; 9]),
+                method: None,
+            },
+        );
+        round_trip(
+            r#"{"times_ms":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],
+            "predicted":{"position_mm":[0.0,0.0,-390.0],"quaternion_wxyz":[1.0,0.0,0.0,0.0],"euler_zyx_deg":[0.0,0.0,0.0]},
+            "predicted_error_mm":1.5,"reachable":true,"method":"paper"}"#,
+            IkReply {
+                times_ms: vec![0.0; 9],
+                predicted: Pose {
+                    position_mm: [0.0, 0.0, -390.0],
+                    quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                    euler_zyx_deg: [0.0, 0.0, 0.0],
+                },
+                predicted_error_mm: 1.5,
+                reachable: true,
+                method: Method::Paper,
+            },
+        );
+    }
+
+    #[test]
+    fn solver_info() {
+        round_trip(
+            r#"{"samples":1200,"datasets":["sim-1200"],"t_max_ms":1000.0,"methods":["paper","default"]}"#,
+            SolverInfo {
+                samples: 1200,
+                datasets: vec!["sim-1200".into()],
+                t_max_ms: 1000.0,
+                methods: vec![Method::Paper, Method::Default],
+            },
+        );
+    }
+
+    #[test]
+    fn valve_commands() {
+        round_trip(
+            r#"{"op":"inflate","channel":4,"ms":250.0}"#,
+            ValveCommand::Inflate {
+                channel: 4,
+                ms: 250.0,
+            },
+        );
+        round_trip(
+            r#"{"op":"exhaust","channel":0,"ms":100.0}"#,
+            ValveCommand::Exhaust {
+                channel: 0,
+                ms: 100.0,
+            },
+        );
+        round_trip(
+            r#"{"op":"set","times_ms":[100.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0]}"#,
+            ValveCommand::Set {
+                times_ms: vec![100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            },
+        );
+        round_trip(r#"{"op":"vent_all"}"#, ValveCommand::VentAll);
+        round_trip(r#"{"op":"rearm"}"#, ValveCommand::Rearm);
+        round_trip(
+            r#"{"op":"led","rgb":[255,0,128]}"#,
+            ValveCommand::Led { rgb: [255, 0, 128] },
+        );
+    }
+
+    #[test]
+    fn valve_command_unknown_op_is_an_error() {
+        let err = serde_json::from_str::<ValveCommand>(r#"{"op":"explode"}"#).unwrap_err();
+        assert!(err.to_string().contains("explode"), "{err}");
+    }
+
+    #[test]
+    fn valve_state_and_reply() {
+        round_trip(
+            r#"{"ok":true,"state":{"stamp_ns":12,"connected":true,"latched_fault":"heartbeat lost",
+            "channels":[{"mode":"inflate","fill_ms":120.0,"budget_left_ms":880.0},
+                        {"mode":"hold","fill_ms":0.0,"budget_left_ms":1000.0},
+                        {"mode":"exhaust","fill_ms":50.0,"budget_left_ms":950.0}]}}"#,
+            ValveReply {
+                ok: true,
+                state: ValveState {
+                    stamp_ns: 12,
+                    connected: true,
+                    latched_fault: Some("heartbeat lost".into()),
+                    channels: vec![
+                        ChannelState {
+                            mode: ChannelMode::Inflate,
+                            fill_ms: 120.0,
+                            budget_left_ms: 880.0,
+                        },
+                        ChannelState {
+                            mode: ChannelMode::Hold,
+                            fill_ms: 0.0,
+                            budget_left_ms: 1000.0,
+                        },
+                        ChannelState {
+                            mode: ChannelMode::Exhaust,
+                            fill_ms: 50.0,
+                            budget_left_ms: 950.0,
+                        },
+                    ],
+                },
+            },
+        );
+    }
+
+    #[test]
+    fn sim_truth() {
+        let text = format!(
+            r#"{{"stamp_ns":1,"sim_time_s":0.5,"fills_ms":[0.0,10.0],"position_mm":[1.0,2.0,-390.0],
+            "quaternion_wxyz":[1.0,0.0,0.0,0.0],"spheres_mm":{SPHERES_JSON},"payload_g":130.0,"punctured":[4]}}"#
+        );
+        round_trip(
+            &text,
+            SimTruth {
+                stamp_ns: 1,
+                sim_time_s: 0.5,
+                fills_ms: vec![0.0, 10.0],
+                position_mm: [1.0, 2.0, -390.0],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                spheres_mm: SPHERES,
+                payload_g: 130.0,
+                punctured: vec![4],
+            },
+        );
+    }
+
+    #[test]
+    fn error_reply() {
+        round_trip(
+            r#"{"error":"bad_request","detail":"field `channel`: 12 is out of range 0..9"}"#,
+            ErrorReply::new("bad_request", "field `channel`: 12 is out of range 0..9"),
+        );
+    }
+
+    #[test]
+    fn service_info() {
+        round_trip(
+            r#"{"service":"sim","instance":"lab1","version":"0.1.0","namespace":"paul","rig":"sim-paul","config":{"time_scale":1.0}}"#,
+            ServiceInfo {
+                service: "sim".into(),
+                instance: "lab1".into(),
+                version: "0.1.0".into(),
+                namespace: "paul".into(),
+                rig: "sim-paul".into(),
+                config: serde_json::json!({"time_scale": 1.0}),
+            },
+        );
+    }
+}

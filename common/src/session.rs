@@ -1,0 +1,1 @@
+//! zenoh session set-up (being written).

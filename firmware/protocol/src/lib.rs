@@ -1,0 +1,1 @@
+//! Wire protocol between host and valve bench (placeholder, being written).
