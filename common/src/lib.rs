@@ -13,8 +13,8 @@ pub mod config;
 pub mod geometry;
 pub mod keys;
 pub mod msg;
-pub mod session;
 pub mod runner;
+pub mod session;
 
 pub use config::{LoadedConfig, RigConfig};
 pub use keys::Keys;

@@ -1,1 +1,334 @@
-//! Service runner (being written).
+//! The small service runner every binary uses.
+//!
+//! It does what each process of the rig needs before and around its own job:
+//! tracing logs (human on a terminal, plain lines under systemd or a
+//! launcher), the rig config, the zenoh session, the liveliness token
+//! `<ns>/@alive/<service>/<instance>`, the `<ns>/<service>/info` queryable,
+//! systemd readiness and watchdog notifications (Type=notify), and a graceful
+//! shutdown on SIGINT/SIGTERM handed to the service as a future. Start-up
+//! errors (bad config, port in use) print one line and exit with status 2.
+
+use std::future::Future;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use tokio::sync::watch;
+use zenoh::Wait;
+
+use crate::config::{LoadedConfig, RigConfig};
+use crate::keys::Keys;
+use crate::msg::ServiceInfo;
+use crate::session::{self, ZenohArgs};
+
+/// Exit status for a start-up error (bad config, port in use).
+pub const EXIT_USAGE: u8 = 2;
+/// Exit status for a failure while running.
+pub const EXIT_FAILURE: u8 = 1;
+
+/// Arguments every service binary takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// Rig config file (TOML, see deploy/sim.toml).
+    #[arg(
+        short = 'c',
+        long,
+        env = "PAUL_CONFIG",
+        default_value = "deploy/sim.toml"
+    )]
+    pub config: PathBuf,
+    /// Instance name in the liveliness token (default: the host name).
+    #[arg(long, env = "PAUL_INSTANCE")]
+    pub instance: Option<String>,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// A shutdown signal that can be awaited from many places.
+#[derive(Debug, Clone)]
+pub struct Shutdown(watch::Receiver<bool>);
+
+impl Shutdown {
+    /// A shutdown that fires when `trigger` is used (for tests and launchers).
+    pub fn new() -> (ShutdownTrigger, Shutdown) {
+        let (tx, rx) = watch::channel(false);
+        (ShutdownTrigger(tx), Shutdown(rx))
+    }
+
+    /// Resolves once shutdown is requested.
+    pub async fn wait(mut self) {
+        let _ = self.0.wait_for(|v| *v).await;
+    }
+
+    /// Whether shutdown has been requested.
+    pub fn is_requested(&self) -> bool {
+        *self.0.borrow()
+    }
+}
+
+/// Fires a [`Shutdown`].
+#[derive(Debug, Clone)]
+pub struct ShutdownTrigger(watch::Sender<bool>);
+
+impl ShutdownTrigger {
+    pub fn fire(&self) {
+        let _ = self.0.send(true);
+    }
+}
+
+/// What a service's body gets from the runner.
+pub struct Context {
+    pub service: &'static str,
+    pub instance: String,
+    pub config: LoadedConfig,
+    pub keys: Keys,
+    pub session: zenoh::Session,
+    pub shutdown: Shutdown,
+}
+
+impl Context {
+    pub fn rig(&self) -> &RigConfig {
+        &self.config.rig
+    }
+}
+
+/// The error type a service body returns.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// Sets up logging: human format on a terminal, plain lines otherwise (journald
+/// and `paulctl up` add their own time and name). `PAUL_LOG` or `RUST_LOG` set
+/// the filter (default `info`).
+pub fn init_logging() {
+    use tracing_subscriber::EnvFilter;
+    let filter = std::env::var("PAUL_LOG")
+        .ok()
+        .or_else(|| std::env::var("RUST_LOG").ok())
+        .unwrap_or_else(|| "info,zenoh=warn,zenoh_transport=warn".into());
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(EnvFilter::new(filter))
+        .with_writer(std::io::stderr);
+    if std::io::stderr().is_terminal() {
+        let _ = builder.try_init();
+    } else {
+        let _ = builder
+            .with_ansi(false)
+            .without_time()
+            .with_target(false)
+            .try_init();
+    }
+}
+
+/// Prints a start-up error as one line and returns exit status 2.
+pub fn usage_error(service: &str, err: impl std::fmt::Display) -> ExitCode {
+    eprintln!("paul-{service}: error: {err}");
+    ExitCode::from(EXIT_USAGE)
+}
+
+/// Loads the rig config or explains why not.
+pub fn load_config(path: &std::path::Path) -> Result<LoadedConfig, crate::config::ConfigError> {
+    RigConfig::load(path)
+}
+
+/// Default instance name: the host name.
+pub fn default_instance() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most buf.len() bytes into buf.
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    let name = if rc == 0 {
+        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+        String::from_utf8_lossy(&buf[..end]).into_owned()
+    } else {
+        String::new()
+    };
+    let clean: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if clean.is_empty() {
+        "local".into()
+    } else {
+        clean
+    }
+}
+
+/// Runs a service binary: config, zenoh, liveliness, info, signals, then `body`.
+///
+/// `summary` picks what `<ns>/<service>/info` reports of the config. The body
+/// gets a [`Context`] and must return when `ctx.shutdown` resolves.
+pub fn run_service<S, F, Fut>(
+    service: &'static str,
+    args: ServiceArgs,
+    summary: S,
+    body: F,
+) -> ExitCode
+where
+    S: FnOnce(&LoadedConfig) -> serde_json::Value,
+    F: FnOnce(Context) -> Fut,
+    Fut: Future<Output = Result<(), BoxError>>,
+{
+    init_logging();
+    let config = match load_config(&args.config) {
+        Ok(c) => c,
+        Err(e) => return usage_error(service, e),
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => return usage_error(service, format!("cannot start the async runtime: {e}")),
+    };
+    rt.block_on(async move {
+        let session = match session::open(&config, service, &args.zenoh).await {
+            Ok(s) => s,
+            Err(e) => return usage_error(service, e),
+        };
+        let keys = Keys::new(config.rig.rig.namespace.clone());
+        let instance = args.instance.clone().unwrap_or_else(default_instance);
+        let token = match session
+            .liveliness()
+            .declare_token(keys.alive(service, &instance))
+            .await
+        {
+            Ok(t) => t,
+            Err(e) => return usage_error(service, format!("cannot declare liveliness: {e}")),
+        };
+        let info = ServiceInfo {
+            service: service.to_string(),
+            instance: instance.clone(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            namespace: keys.namespace().to_string(),
+            rig: config.rig.rig.id.clone(),
+            config: summary(&config),
+        };
+        let info_queryable = match serve_info(&session, &keys, info).await {
+            Ok(q) => q,
+            Err(e) => return usage_error(service, format!("cannot declare info queryable: {e}")),
+        };
+
+        let (trigger, shutdown) = Shutdown::new();
+        tokio::spawn(forward_signals(trigger));
+        let watchdog = spawn_watchdog();
+        let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
+        tracing::info!(
+            service,
+            instance = %instance,
+            config = %config.path.display(),
+            "paul-{service} running"
+        );
+
+        let ctx = Context {
+            service,
+            instance,
+            config,
+            keys,
+            session: session.clone(),
+            shutdown,
+        };
+        let result = body(ctx).await;
+        let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
+        if let Some(w) = watchdog {
+            w.abort();
+        }
+        drop(info_queryable);
+        let _ = token.undeclare().await;
+        let _ = tokio::time::timeout(Duration::from_secs(2), session.close()).await;
+        match result {
+            Ok(()) => {
+                tracing::info!(service, "paul-{service} stopped");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                tracing::error!(service, "paul-{service} failed: {e}");
+                eprintln!("paul-{service}: error: {e}");
+                ExitCode::from(EXIT_FAILURE)
+            }
+        }
+    })
+}
+
+/// Declares `<ns>/<service>/info`, answering with `info` as JSON.
+pub async fn serve_info(
+    session: &zenoh::Session,
+    keys: &Keys,
+    info: ServiceInfo,
+) -> zenoh::Result<zenoh::query::Queryable<()>> {
+    let key = keys.service_info(&info.service);
+    let body = serde_json::to_vec(&info).expect("info serialises");
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let _ = query
+                .reply(key.clone(), body.clone())
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .wait();
+        })
+        .await
+}
+
+/// Fires `trigger` on the first SIGINT or SIGTERM.
+async fn forward_signals(trigger: ShutdownTrigger) {
+    use tokio::signal::unix::{signal, SignalKind};
+    let (Ok(mut term), Ok(mut int)) = (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+    ) else {
+        tracing::warn!("cannot install signal handlers; stop with SIGKILL");
+        return;
+    };
+    tokio::select! {
+        _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+        _ = int.recv() => tracing::info!("SIGINT: shutting down"),
+    }
+    trigger.fire();
+}
+
+/// Pings the systemd watchdog at half its interval, when one is set.
+fn spawn_watchdog() -> Option<tokio::task::JoinHandle<()>> {
+    let mut usec = 0u64;
+    if !sd_notify::watchdog_enabled(false, &mut usec) || usec == 0 {
+        return None;
+    }
+    let period = Duration::from_micros(usec / 2);
+    Some(tokio::spawn(async move {
+        let mut tick = tokio::time::interval(period);
+        loop {
+            tick.tick().await;
+            let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+        }
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn shutdown_fires_for_every_clone() {
+        let (trigger, shutdown) = Shutdown::new();
+        let a = shutdown.clone();
+        assert!(!a.is_requested());
+        trigger.fire();
+        tokio::time::timeout(Duration::from_secs(1), a.wait())
+            .await
+            .unwrap();
+        assert!(shutdown.is_requested());
+    }
+
+    #[test]
+    fn default_instance_is_a_plain_name() {
+        let n = default_instance();
+        assert!(!n.is_empty());
+        assert!(n
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'));
+    }
+}

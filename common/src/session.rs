@@ -1,1 +1,260 @@
-//! zenoh session set-up (being written).
+//! zenoh session set-up from the rig config and the command line.
+//!
+//! Default deployment (DESIGN §3): peer mode on loopback, multicast scouting
+//! off, explicit endpoints. Each service listens on its own endpoint from
+//! `[zenoh.listen]` and connects to every other service's, so the rig forms a
+//! mesh with no router. A real rig may name a `zenohd` router in
+//! `[zenoh] connect` and run services in client mode. zenoh's own command-line
+//! conventions (`-m`, `-e`, `-l`, `--no-multicast-scouting`, `--zenoh-config`)
+//! override the file, as in zenoh's example tools.
+
+use std::net::{SocketAddr, TcpListener};
+use std::path::PathBuf;
+
+use crate::config::LoadedConfig;
+
+/// zenoh's command-line conventions, flattened into every binary.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// zenoh mode: peer, client or router (overrides `[zenoh] mode`).
+    #[arg(short = 'm', long = "mode", value_parser = ["peer", "client", "router"])]
+    pub mode: Option<String>,
+    /// Endpoint to connect to, e.g. tcp/192.0.2.10:7447 (repeatable; replaces the rig file's).
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7450 (repeatable; replaces the rig file's).
+    #[arg(short = 'l', long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Disable multicast scouting even if the rig file enables it.
+    #[arg(long = "no-multicast-scouting")]
+    pub no_multicast_scouting: bool,
+    /// A full zenoh config file (JSON5) to start from.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+/// Why a zenoh session could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("zenoh config {file}: {message}")]
+    ConfigFile { file: PathBuf, message: String },
+    #[error("zenoh setting {key}: {message}")]
+    Setting { key: String, message: String },
+    #[error("zenoh listen endpoint {endpoint} ({field}) is already in use: stop the other process or choose another port")]
+    PortInUse { endpoint: String, field: String },
+    #[error("cannot open zenoh session: {0}")]
+    Open(String),
+}
+
+/// The endpoints a service ends up with.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoints {
+    pub mode: String,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    pub multicast_scouting: bool,
+    /// Where the listen endpoints came from, for error messages.
+    pub listen_field: String,
+}
+
+/// Works out mode and endpoints for `service` (plain, no zenoh involved).
+pub fn endpoints(cfg: &LoadedConfig, service: &str, args: &ZenohArgs) -> Endpoints {
+    let z = &cfg.rig.zenoh;
+    let mode = args.mode.clone().unwrap_or_else(|| z.mode.clone());
+    let (listen, listen_field) = if !args.listen.is_empty() {
+        (args.listen.clone(), "--listen".to_string())
+    } else {
+        (
+            z.listen.get(service).cloned().into_iter().collect(),
+            format!("zenoh.listen.{service}"),
+        )
+    };
+    let connect = if !args.connect.is_empty() {
+        args.connect.clone()
+    } else {
+        let mut c: Vec<String> = z
+            .listen
+            .iter()
+            .filter(|(name, ep)| name.as_str() != service && !listen.contains(ep))
+            .map(|(_, ep)| ep.clone())
+            .collect();
+        c.extend(z.connect.iter().cloned());
+        c
+    };
+    Endpoints {
+        mode,
+        listen,
+        connect,
+        multicast_scouting: z.multicast_scouting && !args.no_multicast_scouting,
+        listen_field,
+    }
+}
+
+/// Builds the zenoh config for `service`.
+pub fn zenoh_config(
+    cfg: &LoadedConfig,
+    service: &str,
+    args: &ZenohArgs,
+) -> Result<(zenoh::Config, Endpoints), SessionError> {
+    let file = args
+        .zenoh_config
+        .clone()
+        .or_else(|| cfg.rig.zenoh.config_file.as_ref().map(|p| cfg.resolve(p)));
+    let mut zc = match &file {
+        Some(f) => zenoh::Config::from_file(f).map_err(|e| SessionError::ConfigFile {
+            file: f.clone(),
+            message: e.to_string(),
+        })?,
+        None => zenoh::Config::default(),
+    };
+    let ep = endpoints(cfg, service, args);
+    let set = |zc: &mut zenoh::Config, key: &str, value: String| {
+        zc.insert_json5(key, &value)
+            .map_err(|e| SessionError::Setting {
+                key: key.to_string(),
+                message: e.to_string(),
+            })
+    };
+    set(&mut zc, "mode", json(&ep.mode))?;
+    // A zenoh config file given on its own keeps its endpoints unless the rig
+    // file or the command line name some.
+    if file.is_none() || !ep.listen.is_empty() {
+        set(&mut zc, "listen/endpoints", json(&ep.listen))?;
+    }
+    if file.is_none() || !ep.connect.is_empty() {
+        set(&mut zc, "connect/endpoints", json(&ep.connect))?;
+    }
+    set(
+        &mut zc,
+        "scouting/multicast/enabled",
+        json(&ep.multicast_scouting),
+    )?;
+    Ok((zc, ep))
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).expect("plain values serialise")
+}
+
+/// Refuses a TCP listen endpoint whose port another process already holds,
+/// with a message that names it (zenoh's own error is long and generic).
+pub fn check_listen_ports(ep: &Endpoints) -> Result<(), SessionError> {
+    for endpoint in &ep.listen {
+        let Some(addr) = endpoint.strip_prefix("tcp/") else {
+            continue;
+        };
+        let addr = addr.split('#').next().unwrap_or(addr);
+        let Ok(sock) = addr.parse::<SocketAddr>() else {
+            continue;
+        };
+        if sock.port() == 0 {
+            continue;
+        }
+        if let Err(e) = TcpListener::bind(sock) {
+            if e.kind() == std::io::ErrorKind::AddrInUse {
+                return Err(SessionError::PortInUse {
+                    endpoint: endpoint.clone(),
+                    field: ep.listen_field.clone(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Opens the zenoh session for `service`.
+pub async fn open(
+    cfg: &LoadedConfig,
+    service: &str,
+    args: &ZenohArgs,
+) -> Result<zenoh::Session, SessionError> {
+    let (zc, ep) = zenoh_config(cfg, service, args)?;
+    check_listen_ports(&ep)?;
+    zenoh::open(zc)
+        .await
+        .map_err(|e| SessionError::Open(one_line(&e.to_string())))
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::RigConfig;
+
+    fn loaded(text: &str) -> LoadedConfig {
+        LoadedConfig {
+            path: PathBuf::from("/etc/paul/rig.toml"),
+            rig: RigConfig::from_toml(text).unwrap(),
+        }
+    }
+
+    const MESH: &str = r#"
+[rig]
+id = "t"
+[zenoh]
+mode = "peer"
+listen = { sim = "tcp/127.0.0.1:7450", valves = "tcp/127.0.0.1:7451" }
+connect = ["tcp/127.0.0.1:7447"]
+multicast_scouting = false
+"#;
+
+    #[test]
+    fn a_service_listens_on_its_own_endpoint_and_connects_to_the_others() {
+        let ep = endpoints(&loaded(MESH), "sim", &ZenohArgs::default());
+        assert_eq!(ep.mode, "peer");
+        assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
+        assert_eq!(ep.connect, vec!["tcp/127.0.0.1:7451", "tcp/127.0.0.1:7447"]);
+        assert!(!ep.multicast_scouting);
+    }
+
+    #[test]
+    fn a_service_without_a_listen_endpoint_only_connects() {
+        let ep = endpoints(&loaded(MESH), "ctl", &ZenohArgs::default());
+        assert!(ep.listen.is_empty());
+        assert_eq!(ep.connect.len(), 3);
+    }
+
+    #[test]
+    fn command_line_overrides_the_rig_file() {
+        let args = ZenohArgs {
+            mode: Some("client".into()),
+            connect: vec!["tcp/192.0.2.1:7447".into()],
+            listen: vec![],
+            no_multicast_scouting: true,
+            zenoh_config: None,
+        };
+        let ep = endpoints(&loaded(MESH), "sim", &args);
+        assert_eq!(ep.mode, "client");
+        assert_eq!(ep.connect, vec!["tcp/192.0.2.1:7447"]);
+        assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
+    }
+
+    #[test]
+    fn zenoh_accepts_the_built_config() {
+        let (zc, _) = zenoh_config(&loaded(MESH), "valves", &ZenohArgs::default()).unwrap();
+        let listen = zc.get_json("listen/endpoints").unwrap();
+        assert!(listen.contains("7451"), "{listen}");
+        assert_eq!(zc.get_json("scouting/multicast/enabled").unwrap(), "false");
+    }
+
+    #[test]
+    fn a_port_in_use_is_named() {
+        let held = TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = held.local_addr().unwrap().port();
+        let ep = Endpoints {
+            mode: "peer".into(),
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            connect: vec![],
+            multicast_scouting: false,
+            listen_field: "zenoh.listen.sim".into(),
+        };
+        let err = check_listen_ports(&ep).unwrap_err().to_string();
+        assert!(
+            err.contains(&port.to_string()) && err.contains("zenoh.listen.sim"),
+            "{err}"
+        );
+    }
+}

@@ -368,8 +368,7 @@ impl RigConfig {
             return Err(FieldError::new("rig.id", "expected a non-empty rig id"));
         }
         if r.namespace.is_empty()
-            || r
-                .namespace
+            || r.namespace
                 .chars()
                 .any(|c| matches!(c, '*' | '$' | '?' | '#' | '@' | ' '))
             || r.namespace.starts_with('/')
@@ -411,8 +410,7 @@ impl RigConfig {
 
         let s = &self.safety;
         check_range("safety.budget_ms", s.budget_ms, 1.0, 1500.0)?;
-        if s.max_inflated_per_segment == 0 || s.max_inflated_per_segment > a.bladders_per_segment
-        {
+        if s.max_inflated_per_segment == 0 || s.max_inflated_per_segment > a.bladders_per_segment {
             return Err(FieldError::new(
                 "safety.max_inflated_per_segment",
                 format!(
@@ -434,7 +432,10 @@ impl RigConfig {
         if !matches!(z.mode.as_str(), "peer" | "client" | "router") {
             return Err(FieldError::new(
                 "zenoh.mode",
-                format!("expected \"peer\", \"client\" or \"router\", got {:?}", z.mode),
+                format!(
+                    "expected \"peer\", \"client\" or \"router\", got {:?}",
+                    z.mode
+                ),
             ));
         }
         for (name, ep) in &z.listen {
@@ -451,7 +452,10 @@ impl RigConfig {
                 "1200 baud is refused: opening a Due at 1200 baud erases its flash; use 115200",
             ));
         }
-        if !matches!(v.baud, 9600 | 19200 | 38400 | 57600 | 115_200 | 230_400 | 460_800) {
+        if !matches!(
+            v.baud,
+            9600 | 19200 | 38400 | 57600 | 115_200 | 230_400 | 460_800
+        ) {
             return Err(FieldError::new(
                 "valves.baud",
                 format!("expected a standard rate such as 115200, got {}", v.baud),
@@ -467,19 +471,32 @@ impl RigConfig {
                 ),
             ));
         }
-        check_range("valves.state_period_ms", v.state_period_ms as f64, 5.0, 10_000.0)?;
+        check_range(
+            "valves.state_period_ms",
+            v.state_period_ms as f64,
+            5.0,
+            10_000.0,
+        )?;
 
         let mut names = std::collections::BTreeSet::new();
         for (i, c) in self.cameras.iter().enumerate() {
             let f = |k: &str| format!("cameras[{i}].{k}");
-            if c.name.is_empty() || !c.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-') {
+            if c.name.is_empty()
+                || !c
+                    .name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-')
+            {
                 return Err(FieldError::new(
                     f("name"),
                     format!("expected letters, digits, '-' or '_', got {:?}", c.name),
                 ));
             }
             if !names.insert(c.name.clone()) {
-                return Err(FieldError::new(f("name"), format!("camera {:?} is listed twice", c.name)));
+                return Err(FieldError::new(
+                    f("name"),
+                    format!("camera {:?} is listed twice", c.name),
+                ));
             }
             if !matches!(c.source.as_str(), "v4l2" | "file" | "sim") {
                 return Err(FieldError::new(
@@ -517,8 +534,10 @@ fn check_endpoint(field: &str, ep: &str) -> Result<(), FieldError> {
     let ok = ep
         .split_once('/')
         .map(|(proto, addr)| {
-            matches!(proto, "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream")
-                && !addr.is_empty()
+            matches!(
+                proto,
+                "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream"
+            ) && !addr.is_empty()
         })
         .unwrap_or(false);
     if ok {
