@@ -1,1 +1,74 @@
-//! Wire protocol between host and valve bench (placeholder, being written).
+//! Wire protocol between the host (valve gateway) and the valve bench
+//! (Arduino Due firmware, or its emulator). `no_std`, no allocation.
+//!
+//! # Frames
+//!
+//! A frame is `seq: u16 LE`, `kind: u8`, a fixed-size little-endian payload
+//! for that kind, and a CRC-32C (`u32 LE`) over all of it; the whole is COBS
+//! encoded and ended by one 0x00 byte. Host kinds are `0x01..`, bench kinds
+//! `0x81..`, so a frame is never mistaken for one of the other direction.
+//! Each side numbers its own frames; `Ack`, `Nak` and `Completion` name the
+//! host frame they answer.
+//!
+//! # Use
+//!
+//! ```
+//! use paul_protocol::{encode, BenchMsg, ChannelMode, Decoder, HostMsg, MAX_ENCODED_LEN};
+//!
+//! // host side: encode a command
+//! let mut buf = [0u8; MAX_ENCODED_LEN];
+//! let cmd = HostMsg::TimedCommand { channel: 4, mode: ChannelMode::Inflate, duration_ms: 250 };
+//! let n = encode(&cmd, 17, &mut buf).unwrap();
+//!
+//! // bench side: decode the byte stream
+//! let mut dec = Decoder::<HostMsg>::new();
+//! let frames: Vec<_> = dec.feed(&buf[..n]).collect();
+//! assert_eq!(frames[0].unwrap().msg, cmd);
+//! # let _ = BenchMsg::Ack { seq: 17 };
+//! ```
+#![cfg_attr(not(test), no_std)]
+
+mod bench;
+mod cobs;
+mod frame;
+mod host;
+mod types;
+mod wire;
+
+pub use bench::{BenchMsg, Completion, State};
+pub use frame::{
+    decode_frame, encode, DecodeError, Decoder, DecoderStats, EncodeError, Feed, Frame,
+};
+pub use host::HostMsg;
+pub use types::{
+    ChannelMode, ChannelState, Counters, FaultCode, Fill, Limits, LimitsError, NakReason, Outcome,
+    Version, DEFAULT_BUDGET_MS, DEFAULT_DEFLATION_MILLI, DEFAULT_HEARTBEAT_TIMEOUT_MS,
+    HARD_BUDGET_CAP_MS, MAX_DEFLATION_MILLI, MAX_HEARTBEAT_TIMEOUT_MS, MIN_DEFLATION_MILLI,
+    MIN_HEARTBEAT_TIMEOUT_MS,
+};
+pub use wire::{Reader, Writer};
+
+/// Version of this protocol; `Hello` and `HelloReply` carry it.
+pub const PROTOCOL_VERSION: u16 = 1;
+/// Most channels a bench can drive (PAUL uses 9).
+pub const MAX_CHANNELS: usize = 12;
+/// Largest payload of any message kind, bytes.
+pub const MAX_PAYLOAD_LEN: usize = 64;
+/// Largest frame before COBS: header (3) + payload + CRC (4).
+pub const MAX_RAW_LEN: usize = 3 + MAX_PAYLOAD_LEN + 4;
+/// Largest frame on the wire, COBS overhead and delimiter included: a buffer
+/// of this size always holds one encoded frame.
+pub const MAX_ENCODED_LEN: usize = MAX_RAW_LEN + MAX_RAW_LEN / 254 + 2;
+
+/// CRC-32C (Castagnoli): Hamming distance 6 at these frame lengths.
+pub(crate) const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+
+/// A message type that can be framed: [`HostMsg`] or [`BenchMsg`].
+pub trait Message: Sized {
+    /// The kind byte of this message.
+    fn kind(&self) -> u8;
+    /// Writes the payload (fixed size per kind, at most [`MAX_PAYLOAD_LEN`]).
+    fn write_payload(&self, w: &mut Writer<'_>);
+    /// Reads a payload of kind `kind`; the caller checks nothing is left over.
+    fn read_payload(kind: u8, r: &mut Reader<'_>) -> Result<Self, DecodeError>;
+}
