@@ -35,6 +35,9 @@ mod host;
 mod types;
 mod wire;
 
+#[cfg(test)]
+mod tests;
+
 pub use bench::{BenchMsg, Completion, State};
 pub use frame::{
     decode_frame, encode, DecodeError, Decoder, DecoderStats, EncodeError, Feed, Frame,
