@@ -104,7 +104,7 @@ pub fn init_logging() {
     let filter = std::env::var("PAUL_LOG")
         .ok()
         .or_else(|| std::env::var("RUST_LOG").ok())
-        .unwrap_or_else(|| "info,zenoh=warn,zenoh_transport=warn".into());
+        .unwrap_or_else(|| "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error".into());
     let builder = tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::new(filter))
         .with_writer(std::io::stderr);
@@ -214,8 +214,7 @@ where
             Err(e) => return usage_error(service, format!("cannot declare info queryable: {e}")),
         };
 
-        let (trigger, shutdown) = Shutdown::new();
-        tokio::spawn(forward_signals(trigger));
+        let shutdown = signal_shutdown();
         let watchdog = spawn_watchdog();
         let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
         tracing::info!(
@@ -272,6 +271,14 @@ pub async fn serve_info(
                 .wait();
         })
         .await
+}
+
+/// A [`Shutdown`] that fires on the first SIGINT or SIGTERM (call inside a
+/// tokio runtime).
+pub fn signal_shutdown() -> Shutdown {
+    let (trigger, shutdown) = Shutdown::new();
+    tokio::spawn(forward_signals(trigger));
+    shutdown
 }
 
 /// Fires `trigger` on the first SIGINT or SIGTERM.

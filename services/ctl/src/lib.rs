@@ -1,1 +1,9 @@
-//! paul-ctl.
+//! `paulctl`, the command line of the PAUL rig, as a library.
+//!
+//! - [`launcher`]: starts the rig's services as child processes, prefixes their
+//!   logs, stops them together (`paulctl up`);
+//! - [`status`]: which services are alive, per instance, from liveliness
+//!   (`paulctl status`).
+
+pub mod launcher;
+pub mod status;

@@ -1,1 +1,19 @@
-//! paul-recorder.
+//! Dataset recorder: runs sampling campaigns and records dataset samples, poses, images and valve states to MCAP.
+//!
+//! Status: this crate only joins the rig so far. Through the shared runner it
+//! reads its config sections, joins zenoh, declares its liveliness token and
+//! answers `<ns>/recorder/info`; its own job comes with its issue.
+
+use paul_common::runner::{BoxError, Context};
+use paul_common::LoadedConfig;
+
+/// What `<ns>/recorder/info` reports of the config.
+pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
+    serde_json::json!({ "dir": cfg.resolve(&cfg.rig.recorder.dir), "t_max_ms": cfg.rig.rig.t_max_ms })
+}
+
+/// Runs the service until `ctx.shutdown` resolves.
+pub async fn run(ctx: Context) -> Result<(), BoxError> {
+    ctx.shutdown.wait().await;
+    Ok(())
+}

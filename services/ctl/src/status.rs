@@ -1,0 +1,123 @@
+//! `paulctl status`: which services of the rig are alive, per instance, read
+//! from the liveliness tokens `<ns>/@alive/<service>/<instance>`.
+
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use paul_common::Keys;
+use serde::Serialize;
+
+/// One live (or expected but missing) service instance.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub struct Entry {
+    pub service: String,
+    /// `None` for an expected service with no live instance.
+    pub instance: Option<String>,
+    pub alive: bool,
+}
+
+/// The rig's status: live instances, then expected services that are missing.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Status {
+    pub namespace: String,
+    pub services: Vec<Entry>,
+}
+
+impl Status {
+    /// Builds the status from live `(service, instance)` pairs and the
+    /// services the rig is expected to run.
+    pub fn new(namespace: &str, live: &BTreeSet<(String, String)>, expected: &[String]) -> Self {
+        let mut services: Vec<Entry> = live
+            .iter()
+            .map(|(s, i)| Entry {
+                service: s.clone(),
+                instance: Some(i.clone()),
+                alive: true,
+            })
+            .collect();
+        for s in expected {
+            if !live.iter().any(|(l, _)| l == s) {
+                services.push(Entry {
+                    service: s.clone(),
+                    instance: None,
+                    alive: false,
+                });
+            }
+        }
+        services.sort();
+        Self {
+            namespace: namespace.to_string(),
+            services,
+        }
+    }
+
+    /// Expected services without a live instance.
+    pub fn missing(&self) -> Vec<&str> {
+        self.services
+            .iter()
+            .filter(|e| !e.alive)
+            .map(|e| e.service.as_str())
+            .collect()
+    }
+
+    /// A table for a person.
+    pub fn table(&self) -> String {
+        let mut out = format!("{:<14} {:<24} {}\n", "SERVICE", "INSTANCE", "STATE");
+        for e in &self.services {
+            out.push_str(&format!(
+                "{:<14} {:<24} {}\n",
+                e.service,
+                e.instance.as_deref().unwrap_or("-"),
+                if e.alive { "alive" } else { "MISSING" }
+            ));
+        }
+        let alive = self.services.iter().filter(|e| e.alive).count();
+        out.push_str(&format!(
+            "{alive} alive, {} missing (namespace {})\n",
+            self.missing().len(),
+            self.namespace
+        ));
+        out
+    }
+}
+
+/// Reads the live `(service, instance)` pairs of the rig.
+pub async fn live_services(
+    session: &zenoh::Session,
+    keys: &Keys,
+    timeout: Duration,
+) -> zenoh::Result<BTreeSet<(String, String)>> {
+    let replies = session
+        .liveliness()
+        .get(keys.alive_all())
+        .timeout(timeout)
+        .await?;
+    let mut live = BTreeSet::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some(pair) = keys.parse_alive(sample.key_expr().as_str()) {
+                live.insert(pair);
+            }
+        }
+    }
+    Ok(live)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_services_are_listed_after_live_ones() {
+        let live: BTreeSet<_> = [("sim".to_string(), "a".to_string()), ("sim".into(), "b".into())]
+            .into_iter()
+            .collect();
+        let s = Status::new("paul", &live, &["sim".into(), "valves".into()]);
+        assert_eq!(s.missing(), vec!["valves"]);
+        assert_eq!(s.services.len(), 3);
+        let json = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["services"][0]["instance"], "a");
+        assert_eq!(json["services"][2]["alive"], false);
+        assert!(s.table().contains("MISSING"));
+    }
+}
