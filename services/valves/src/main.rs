@@ -1,0 +1,2 @@
+//! `paul-valves`: placeholder until the gateway service lands.
+fn main() {}
