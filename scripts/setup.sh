@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Installs what building and testing the PAUL rig software needs, when it is
+# missing, on a Debian machine (as root, or with sudo): the C libraries behind
+# the Rust crates, the thumbv7m target for the bench firmware, and the Python
+# MCAP reader the tests use as an independent check. Safe to run again.
+set -euo pipefail
+
+APT_PACKAGES=(
+  build-essential pkg-config   # C toolchain for -sys crates
+  libudev-dev                  # serial port enumeration (serialport)
+  clang libclang-dev           # bindings generation (opencv crate)
+  libopencv-dev                # OpenCV, for the camera and triangulator services
+  socat                        # named pseudo-terminals for manual bench tests
+)
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else
+    echo "setup: need root to run: $*" >&2; exit 1; fi
+}
+
+missing=()
+for p in "${APT_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  as_root apt-get update -qq
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null; then
+  echo "setup: cargo not found: install Rust with rustup first" >&2; exit 1
+fi
+if command -v rustup >/dev/null && ! rustup target list --installed | grep -qx thumbv7m-none-eabi; then
+  echo "setup: adding the thumbv7m-none-eabi target (bench firmware)"
+  rustup target add thumbv7m-none-eabi
+fi
+for comp in rustfmt clippy; do
+  if command -v rustup >/dev/null && ! rustup component list --installed | grep -q "^$comp"; then
+    rustup component add "$comp"
+  fi
+done
+
+if ! python3 -c 'import mcap' 2>/dev/null; then
+  echo "setup: installing the Python mcap reader"
+  python3 -m pip install -q mcap 2>/dev/null || python3 -m pip install -q --break-system-packages mcap
+fi
+echo "setup: ok"

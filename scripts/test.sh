@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# The whole test suite of the PAUL rig software: set-up, format and lint
+# checks, every unit, property and multi-process test, and the bench firmware
+# build for the Arduino Due. Run from anywhere; exits non-zero on any failure.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+
+start=$(date +%s)
+echo "== cargo fmt --check"
+cargo fmt --all --check
+echo "== build (binaries are needed by the multi-process tests)"
+cargo build --workspace --bins --locked
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== cargo test"
+cargo test --workspace --locked
+if [ -f firmware/due/Cargo.toml ]; then
+  echo "== firmware: Arduino Due (thumbv7m-none-eabi)"
+  (cd firmware/due && cargo build --release --locked)
+fi
+echo "== test suite finished in $(( $(date +%s) - start )) s"

@@ -1,0 +1,49 @@
+//! The shipped systemd units pass `systemd-analyze verify` (with ExecStart
+//! pointed at the built binaries), and the gateway's unit keeps its device.
+
+use std::process::Command;
+use std::time::Duration;
+
+use paul_integration::*;
+
+#[test]
+fn systemd_units_verify() {
+    let Ok(which) = Command::new("sh").args(["-c", "command -v systemd-analyze"]).output() else {
+        panic!("cannot run sh");
+    };
+    if !which.status.success() {
+        eprintln!("NOTICE: systemd-analyze is not installed; unit verification skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let units = root().join("deploy/systemd");
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(&units).unwrap() {
+        let p = entry.unwrap().path();
+        let text = std::fs::read_to_string(&p).unwrap().replace(
+            "/usr/local/bin/",
+            &format!("{}/", bin_dir().display()),
+        );
+        let dest = dir.path().join(p.file_name().unwrap());
+        std::fs::write(&dest, text).unwrap();
+        files.push(dest);
+    }
+    assert!(files.len() >= 7, "a unit per service plus paul.target");
+    let out = run_with_timeout(
+        Command::new("systemd-analyze").arg("verify").args(&files),
+        Duration::from_secs(60),
+    );
+    assert!(
+        out.status.success(),
+        "systemd-analyze verify:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let valves = std::fs::read_to_string(units.join("paul-valves.service")).unwrap();
+    assert!(!valves.contains("PrivateDevices=yes"), "the gateway needs its serial device");
+    assert!(valves.contains("DeviceAllow=char-ttyACM rw"));
+    for s in ["sim", "valves", "camera", "triangulator", "recorder", "solver"] {
+        bin(&format!("paul-{s}"));
+        assert!(units.join(format!("paul-{s}.service")).exists(), "unit for {s}");
+    }
+}

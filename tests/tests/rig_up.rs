@@ -1,0 +1,126 @@
+//! `paulctl up` with the simulated rig's config: every service comes alive,
+//! `paulctl status --json` lists them, and SIGTERM stops them all cleanly.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use paul_integration::*;
+
+#[test]
+fn paulctl_up_brings_the_rig_up_and_down() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    let expected = paul_common::RigConfig::load(&cfg).unwrap().rig.launch.services;
+    assert_eq!(expected.len(), 6, "the sim rig launches every service");
+
+    let log = std::fs::File::create(dir.path().join("up.log")).unwrap();
+    let up = Command::new(bin("paulctl"))
+        .arg("up")
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::from(log.try_clone().unwrap()))
+        .stderr(Stdio::from(log))
+        .spawn()
+        .unwrap();
+    let mut up = Guard(up);
+    let pid = up.0.id();
+
+    // Every service alive within 20 s, seen by a separate `paulctl status`.
+    let started = Instant::now();
+    let status = loop {
+        let out = run_with_timeout(
+            Command::new(bin("paulctl"))
+                .args(["status", "--json", "--wait-ms", "700", "--config"])
+                .arg(&cfg),
+            Duration::from_secs(15),
+        );
+        assert!(out.status.success(), "status failed: {out:?}");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let alive: Vec<String> = v["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|e| e["alive"] == true)
+            .map(|e| e["service"].as_str().unwrap().to_string())
+            .collect();
+        if expected.iter().all(|s| alive.contains(s)) {
+            break v;
+        }
+        if let Ok(Some(s)) = up.0.try_wait() {
+            panic!(
+                "paulctl up exited early ({s}):\n{}",
+                std::fs::read_to_string(dir.path().join("up.log")).unwrap()
+            );
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "not every service alive within 20 s: {v}\n{}",
+            std::fs::read_to_string(dir.path().join("up.log")).unwrap()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    println!(
+        "all {} services alive after {:.1} s",
+        expected.len(),
+        started.elapsed().as_secs_f64()
+    );
+    for e in status["services"].as_array().unwrap() {
+        assert!(e["instance"].is_string(), "instance listed: {e}");
+    }
+
+    let children = children_of(pid);
+    assert!(
+        children.len() >= expected.len(),
+        "paulctl has {} children",
+        children.len()
+    );
+
+    // SIGTERM → every child gone within 5 s, exit status 0, no orphan.
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    let exit = wait_timeout(&mut up.0, Duration::from_secs(8)).expect("paulctl exits after SIGTERM");
+    let took = t0.elapsed();
+    let log = std::fs::read_to_string(dir.path().join("up.log")).unwrap();
+    assert!(exit.success(), "paulctl exit status {exit}:\n{log}");
+    assert!(took < Duration::from_secs(5), "took {took:?} to stop:\n{log}");
+    let left: Vec<u32> = children.into_iter().filter(|p| is_running(*p)).collect();
+    assert!(left.is_empty(), "orphans left: {left:?}");
+    println!("stopped in {:.2} s", took.as_secs_f64());
+    for s in &expected {
+        assert!(log.contains(&format!("{s} |")), "log lines of {s} are prefixed:\n{log}");
+    }
+}
+
+#[test]
+fn paulctl_up_names_a_service_that_dies() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    // A bin dir where paul-solver exits at once with an error.
+    let bins = dir.path().join("bin");
+    std::fs::create_dir(&bins).unwrap();
+    for s in ["camera", "triangulator", "recorder"] {
+        std::os::unix::fs::symlink(bin(&format!("paul-{s}")), bins.join(format!("paul-{s}"))).unwrap();
+    }
+    let solver = bins.join("paul-solver");
+    std::fs::write(&solver, "#!/bin/sh\necho 'solver: cannot load datasets' >&2\nexit 1\n").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&solver, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "services = [\"sim\", \"valves\", \"camera\", \"triangulator\", \"recorder\", \"solver\"]",
+        "services = [\"camera\", \"triangulator\", \"recorder\", \"solver\"]",
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let out = run_with_timeout(
+        Command::new(bin("paulctl"))
+            .arg("up")
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--bin-dir")
+            .arg(&bins),
+        Duration::from_secs(30),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("service solver died"), "{stderr}");
+}
