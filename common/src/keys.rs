@@ -66,9 +66,9 @@ impl Keys {
     pub fn sim_truth(&self) -> String {
         self.key("sim/truth")
     }
-    /// `<ns>/sim/<name>`: the simulator's run-time controls (fault injection…).
-    pub fn sim_control(&self, name: &str) -> String {
-        self.key(&format!("sim/{name}"))
+    /// `<ns>/sim/control`: the simulator's run-time controls (fault injection, payload).
+    pub fn sim_control(&self) -> String {
+        self.key("sim/control")
     }
     /// `<ns>/<service>/info`: every service answers what it is here.
     pub fn service_info(&self, service: &str) -> String {
@@ -115,6 +115,7 @@ mod tests {
         assert_eq!(k.solver_ik(), "paul/solver/ik");
         assert_eq!(k.solver_info(), "paul/solver/info");
         assert_eq!(k.sim_truth(), "paul/sim/truth");
+        assert_eq!(k.sim_control(), "paul/sim/control");
         assert_eq!(k.alive("valves", "lab"), "paul/@alive/valves/lab");
     }
 

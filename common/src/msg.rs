@@ -238,6 +238,66 @@ pub struct SimTruth {
     pub spheres_mm: Spheres,
     pub payload_g: f64,
     pub punctured: Vec<usize>,
+    /// Each segment's bend, base first (absent in older recordings).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<SegmentTruth>,
+}
+
+/// One simulated segment's bend, in [`SimTruth`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SegmentTruth {
+    /// Curvature of the backbone, 1/mm.
+    pub curvature_per_mm: f64,
+    /// Azimuth of the bending direction, degrees counter-clockwise from +x seen
+    /// from above, in the segment's base frame (the rig's when the arm above
+    /// it is straight).
+    pub bend_azimuth_deg: f64,
+    /// Angle between the segment's base axis and its end axis, degrees.
+    pub bend_deg: f64,
+    /// Backbone length, mm.
+    pub length_mm: f64,
+}
+
+/// `<ns>/sim/control` request: change the simulated rig at run time (fault
+/// injection and payload), as a test or a person at `paulctl sim` would.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "op", rename_all = "snake_case", deny_unknown_fields)]
+pub enum SimControl {
+    /// Hole a bladder: it leaks from now on.
+    Puncture { channel: usize },
+    /// A slow leak of `per_s` of the bladder's air per second (0 stops it;
+    /// absent: the configured `slow_leak_per_s`).
+    Leak {
+        channel: usize,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        per_s: Option<f64>,
+    },
+    /// Hide one sphere (`green`, `red`, `blue`) from one camera.
+    Occlude { camera: String, sphere: String },
+    /// Show it again.
+    Reveal { camera: String, sphere: String },
+    /// Hang this payload at the tip, grams (0 removes it).
+    Payload { grams: f64 },
+    /// Report the current faults without changing anything.
+    Faults,
+}
+
+/// A sphere hidden from one camera.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Occlusion {
+    pub camera: String,
+    pub sphere: String,
+}
+
+/// `<ns>/sim/control` reply: the faults now in force.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimFaults {
+    pub ok: bool,
+    pub punctured: Vec<usize>,
+    /// Channels with a slow leak, and its rate (fraction of the air per second).
+    pub leaking: Vec<(usize, f64)>,
+    pub occluded: Vec<Occlusion>,
+    pub payload_g: f64,
 }
 
 /// The body of every `reply_err`.
@@ -543,6 +603,46 @@ mod tests {
                 spheres_mm: SPHERES,
                 payload_g: 130.0,
                 punctured: vec![4],
+                segments: vec![],
+            },
+        );
+    }
+
+    #[test]
+    fn sim_control() {
+        round_trip(
+            r#"{"op":"puncture","channel":4}"#,
+            SimControl::Puncture { channel: 4 },
+        );
+        round_trip(
+            r#"{"op":"leak","channel":2,"per_s":0.01}"#,
+            SimControl::Leak {
+                channel: 2,
+                per_s: Some(0.01),
+            },
+        );
+        round_trip(
+            r#"{"op":"occlude","camera":"cam0","sphere":"red"}"#,
+            SimControl::Occlude {
+                camera: "cam0".into(),
+                sphere: "red".into(),
+            },
+        );
+        round_trip(
+            r#"{"op":"payload","grams":155.0}"#,
+            SimControl::Payload { grams: 155.0 },
+        );
+        round_trip(
+            r#"{"ok":true,"punctured":[3],"leaking":[[2,0.01]],"occluded":[{"camera":"cam1","sphere":"blue"}],"payload_g":0.0}"#,
+            SimFaults {
+                ok: true,
+                punctured: vec![3],
+                leaking: vec![(2, 0.01)],
+                occluded: vec![Occlusion {
+                    camera: "cam1".into(),
+                    sphere: "blue".into(),
+                }],
+                payload_g: 0.0,
             },
         );
     }
