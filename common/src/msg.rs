@@ -238,9 +238,19 @@ pub struct SimTruth {
     pub spheres_mm: Spheres,
     pub payload_g: f64,
     pub punctured: Vec<usize>,
+    /// Beacon LED brightness the bench drives, `[r, g, b]` 0–255.
+    #[serde(default = "leds_on")]
+    pub led_rgb: [u8; 3],
+    /// Spheres hidden from a camera by fault injection.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub occluded: Vec<Occlusion>,
     /// Each segment's bend, base first (absent in older recordings).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub segments: Vec<SegmentTruth>,
+}
+
+fn leds_on() -> [u8; 3] {
+    [255, 255, 255]
 }
 
 /// One simulated segment's bend, in [`SimTruth`].
@@ -590,7 +600,7 @@ mod tests {
     fn sim_truth() {
         let text = format!(
             r#"{{"stamp_ns":1,"sim_time_s":0.5,"fills_ms":[0.0,10.0],"position_mm":[1.0,2.0,-390.0],
-            "quaternion_wxyz":[1.0,0.0,0.0,0.0],"spheres_mm":{SPHERES_JSON},"payload_g":130.0,"punctured":[4]}}"#
+            "quaternion_wxyz":[1.0,0.0,0.0,0.0],"spheres_mm":{SPHERES_JSON},"payload_g":130.0,"punctured":[4],"led_rgb":[255,255,255]}}"#
         );
         round_trip(
             &text,
@@ -603,6 +613,8 @@ mod tests {
                 spheres_mm: SPHERES,
                 payload_g: 130.0,
                 punctured: vec![4],
+                led_rgb: [255, 255, 255],
+                occluded: vec![],
                 segments: vec![],
             },
         );

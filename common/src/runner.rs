@@ -96,6 +96,12 @@ impl Context {
 /// The error type a service body returns.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
+/// A start-up error found by a service body (a bad option or parameter): the
+/// runner prints it as one line and exits with status 2, like a config error.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
 /// Sets up logging: human format on a terminal, plain lines otherwise (journald
 /// and `paulctl up` add their own time and name). `PAUL_LOG` or `RUST_LOG` set
 /// the filter (default `info`).
@@ -104,7 +110,9 @@ pub fn init_logging() {
     let filter = std::env::var("PAUL_LOG")
         .ok()
         .or_else(|| std::env::var("RUST_LOG").ok())
-        .unwrap_or_else(|| "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error".into());
+        .unwrap_or_else(|| {
+            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error".into()
+        });
     let builder = tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::new(filter))
         .with_writer(std::io::stderr);
@@ -245,6 +253,7 @@ where
                 tracing::info!(service, "paul-{service} stopped");
                 ExitCode::SUCCESS
             }
+            Err(e) if e.downcast_ref::<UsageError>().is_some() => usage_error(service, e),
             Err(e) => {
                 tracing::error!(service, "paul-{service} failed: {e}");
                 eprintln!("paul-{service}: error: {e}");

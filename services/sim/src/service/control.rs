@@ -1,0 +1,172 @@
+//! Applying a `<ns>/sim/control` request to the running simulation: plain
+//! code, no zenoh, so every fault injection is unit-tested.
+
+use paul_common::msg::{ErrorReply, Occlusion, SimControl, SimFaults};
+
+use super::plant::{ArmPlant, Faults};
+use crate::physics::Fault;
+
+/// The spheres a camera can lose.
+pub const SPHERES: [&str; 3] = ["green", "red", "blue"];
+
+/// A JSON error as a sentence for the reply.
+pub fn parse_error(e: &serde_json::Error) -> String {
+    format!(
+        "{e}; expected e.g. {{\"op\":\"puncture\",\"channel\":3}}, {{\"op\":\"leak\",\"channel\":3,\"per_s\":0.01}}, \
+         {{\"op\":\"occlude\",\"camera\":\"cam0\",\"sphere\":\"red\"}}, {{\"op\":\"payload\",\"grams\":130}} or {{\"op\":\"faults\"}}"
+    )
+}
+
+fn bad(detail: String) -> ErrorReply {
+    ErrorReply::new("bad_request", detail)
+}
+
+/// Applies `req`; returns the faults now in force, or an error naming the field.
+pub fn apply(req: &SimControl, plant: &mut ArmPlant, faults: &mut Faults) -> Result<SimFaults, ErrorReply> {
+    let channels = plant.arm.channels();
+    let check_channel = |c: usize| {
+        if c < channels {
+            Ok(())
+        } else {
+            Err(bad(format!(
+                "field `channel`: channel {c} does not exist; the arm has channels 0 to {}",
+                channels - 1
+            )))
+        }
+    };
+    let check_sphere = |s: &str| {
+        if SPHERES.contains(&s) {
+            Ok(())
+        } else {
+            Err(bad(format!(
+                "field `sphere`: expected \"green\", \"red\" or \"blue\", got {s:?}"
+            )))
+        }
+    };
+    match req {
+        SimControl::Puncture { channel } => {
+            check_channel(*channel)?;
+            plant
+                .arm
+                .inject(Fault::Puncture { channel: *channel })
+                .map_err(|e| bad(e.to_string()))?;
+        }
+        SimControl::Leak { channel, per_s } => {
+            check_channel(*channel)?;
+            if let Some(r) = per_s {
+                if !(r.is_finite() && (0.0..=1.0).contains(r)) {
+                    return Err(bad(format!(
+                        "field `per_s`: expected a fraction of the air per second from 0 to 1, got {r}"
+                    )));
+                }
+            }
+            plant
+                .arm
+                .inject(Fault::SlowLeak {
+                    channel: *channel,
+                    per_s: *per_s,
+                })
+                .map_err(|e| bad(e.to_string()))?;
+            let rate = per_s.unwrap_or(plant.arm.params().slow_leak_per_s);
+            faults.leaking.retain(|(c, _)| c != channel);
+            if rate > 0.0 {
+                faults.leaking.push((*channel, rate));
+                faults.leaking.sort_by_key(|(c, _)| *c);
+            }
+        }
+        SimControl::Occlude { camera, sphere } | SimControl::Reveal { camera, sphere } => {
+            check_sphere(sphere)?;
+            if camera.is_empty() {
+                return Err(bad("field `camera`: expected a camera name such as \"cam0\"".into()));
+            }
+            let o = Occlusion {
+                camera: camera.clone(),
+                sphere: sphere.clone(),
+            };
+            if matches!(req, SimControl::Occlude { .. }) {
+                faults.occluded.insert(o);
+            } else {
+                faults.occluded.remove(&o);
+            }
+        }
+        SimControl::Payload { grams } => {
+            if !(grams.is_finite() && (0.0..=500.0).contains(grams)) {
+                return Err(bad(format!(
+                    "field `grams`: expected a payload from 0 to 500 g, got {grams}"
+                )));
+            }
+            plant.arm.set_payload_g(*grams);
+        }
+        SimControl::Faults => {}
+    }
+    Ok(SimFaults {
+        ok: true,
+        punctured: plant.arm.punctured(),
+        leaking: faults.leaking.clone(),
+        occluded: faults.occluded.iter().cloned().collect(),
+        payload_g: plant.arm.params().payload_g,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use paul_common::config::SimParams;
+
+    fn plant() -> ArmPlant {
+        ArmPlant::new(crate::physics::Arm::new(&SimParams::default(), 3).unwrap())
+    }
+
+    #[test]
+    fn puncture_shows_in_faults_and_truth() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let r = apply(&SimControl::Puncture { channel: 4 }, &mut p, &mut f).unwrap();
+        assert_eq!(r.punctured, vec![4]);
+        assert_eq!(p.truth(0, &f).punctured, vec![4]);
+    }
+
+    #[test]
+    fn a_channel_that_does_not_exist_is_refused() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let e = apply(&SimControl::Puncture { channel: 9 }, &mut p, &mut f).unwrap_err();
+        assert!(e.detail.contains("`channel`") && e.detail.contains("0 to 8"), "{e:?}");
+        let e = apply(&SimControl::Leak { channel: 12, per_s: None }, &mut p, &mut f).unwrap_err();
+        assert!(e.detail.contains("`channel`"), "{e:?}");
+        assert!(p.arm.punctured().is_empty());
+    }
+
+    #[test]
+    fn occlusion_comes_and_goes_and_names_bad_spheres() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let occ = SimControl::Occlude {
+            camera: "cam0".into(),
+            sphere: "red".into(),
+        };
+        apply(&occ, &mut p, &mut f).unwrap();
+        assert_eq!(p.truth(0, &f).occluded.len(), 1);
+        let rev = SimControl::Reveal {
+            camera: "cam0".into(),
+            sphere: "red".into(),
+        };
+        apply(&rev, &mut p, &mut f).unwrap();
+        assert!(p.truth(0, &f).occluded.is_empty());
+        let bad = SimControl::Occlude {
+            camera: "cam0".into(),
+            sphere: "purple".into(),
+        };
+        let e = apply(&bad, &mut p, &mut f).unwrap_err();
+        assert!(e.detail.contains("`sphere`"), "{e:?}");
+    }
+
+    #[test]
+    fn payload_and_leak_are_reported() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let r = apply(&SimControl::Payload { grams: 155.0 }, &mut p, &mut f).unwrap();
+        assert_eq!(r.payload_g, 155.0);
+        assert!(apply(&SimControl::Payload { grams: -1.0 }, &mut p, &mut f).is_err());
+        let r = apply(&SimControl::Leak { channel: 2, per_s: Some(0.02) }, &mut p, &mut f).unwrap();
+        assert_eq!(r.leaking, vec![(2, 0.02)]);
+        let r = apply(&SimControl::Leak { channel: 2, per_s: Some(0.0) }, &mut p, &mut f).unwrap();
+        assert!(r.leaking.is_empty());
+    }
+}

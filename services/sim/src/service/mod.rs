@@ -1,0 +1,207 @@
+//! The `paul-sim` service: the simulated rig as one process.
+//!
+//! It runs the emulated bench (the same `paul-logic` controller as the board,
+//! behind a pseudo-terminal whose stable symlink is `valves.port` of the rig
+//! file, so `paul-valves` cannot tell it from a board), feeds the bench's
+//! valve outputs into the arm physics every simulated millisecond, publishes
+//! the ground truth on `<ns>/sim/truth` at 100 Hz, and answers fault injection
+//! and payload changes on `<ns>/sim/control`.
+//!
+//! - [`plant`]: the arm as the bench's plant, plus the run-time faults;
+//! - [`control`]: applying a `<ns>/sim/control` request (plain, no zenoh).
+
+pub mod control;
+pub mod plant;
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use paul_common::config::SimParams;
+use paul_common::msg::{ErrorReply, SimControl};
+use paul_common::runner::{BoxError, Context};
+use paul_common::{now_ns, LoadedConfig, RigConfig};
+use paul_emulator::{BenchOptions, ControllerConfig, EmulatedBench};
+use paul_protocol::Limits;
+use zenoh::bytes::Encoding;
+use zenoh::Wait;
+
+use crate::physics::Arm;
+use plant::{ArmPlant, Faults};
+
+/// Period of `<ns>/sim/truth` (wall clock).
+pub const TRUTH_PERIOD: Duration = Duration::from_millis(10);
+
+/// Command-line overrides of the `[sim]` section.
+#[derive(Debug, Clone, Default)]
+pub struct SimOverrides {
+    pub payload_g: Option<f64>,
+    pub time_scale: Option<f64>,
+    pub seed: Option<u64>,
+}
+
+/// Why the simulated rig could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("rig config {file}: field `{field}`: {expected}")]
+    Param {
+        file: String,
+        field: String,
+        expected: String,
+    },
+    #[error("the simulated arm: {0}")]
+    Arm(#[from] crate::physics::ArmError),
+    #[error("the emulated bench: {0}")]
+    Bench(#[from] paul_emulator::EmulatorError),
+    #[error("cannot create the folder of the bench link {path}: {source}")]
+    Link {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// What `<ns>/sim/info` reports of the config.
+pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
+    serde_json::json!({
+        "bench_link": cfg.rig.valves.port,
+        "channels": cfg.rig.arm.channels(),
+        "sim": cfg.rig.sim,
+    })
+}
+
+/// The `[sim]` parameters with the command-line overrides, validated.
+pub fn params(cfg: &LoadedConfig, o: &SimOverrides) -> Result<SimParams, SimError> {
+    let mut p = cfg.rig.sim.clone().unwrap_or_default();
+    if let Some(g) = o.payload_g {
+        p.payload_g = g;
+    }
+    if let Some(s) = o.time_scale {
+        p.time_scale = s;
+    }
+    if let Some(s) = o.seed {
+        p.seed = s;
+    }
+    p.validate(&cfg.rig).map_err(|e| SimError::Param {
+        file: cfg.path.display().to_string(),
+        field: e.field,
+        expected: e.expected,
+    })?;
+    Ok(p)
+}
+
+/// The bench controller's configuration from the rig's safety limits.
+pub fn controller_config(rig: &RigConfig) -> ControllerConfig {
+    let s = &rig.safety;
+    let mut limits = Limits::uniform(s.budget_ms.round() as u16);
+    limits.heartbeat_timeout_ms = s.heartbeat_timeout_ms.min(u16::MAX as u32) as u16;
+    limits.deflation_milli = (s.deflation_factor * 1000.0).round() as u16;
+    let defaults = BenchOptions::default().controller;
+    ControllerConfig {
+        channels: rig.arm.channels() as u8,
+        limits,
+        ..defaults
+    }
+}
+
+/// Runs the simulated rig until `ctx.shutdown` resolves.
+pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> {
+    let p = params(&ctx.config, &overrides)
+        .map_err(|e| paul_common::runner::UsageError(e.to_string()))?;
+    let rig = ctx.rig().clone();
+    let arm = Arm::new(&p, rig.arm.segments).map_err(SimError::from)?;
+    let faults = Arc::new(Mutex::new(Faults::default()));
+    let link = ctx.config.resolve(&rig.valves.port);
+    if let Some(dir) = link.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| SimError::Link {
+            path: link.display().to_string(),
+            source,
+        })?;
+    }
+    let bench = EmulatedBench::start(
+        BenchOptions {
+            link: Some(link.clone()),
+            time_scale: p.time_scale,
+            controller: controller_config(&rig),
+            corrupt_rate: 0.0,
+            seed: p.seed,
+        },
+        ArmPlant::new(arm),
+    )
+    .map_err(SimError::from)?;
+    let pty = bench
+        .pty_path()
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
+    println!("paul-sim: bench on {pty}, linked at {}", link.display());
+    tracing::info!(
+        pty = %pty,
+        link = %link.display(),
+        time_scale = p.time_scale,
+        payload_g = p.payload_g,
+        "emulated bench running"
+    );
+    let bench = Arc::new(bench);
+
+    let control_key = ctx.keys.sim_control();
+    let bench_c = bench.clone();
+    let faults_c = faults.clone();
+    let control = ctx
+        .session
+        .declare_queryable(control_key.clone())
+        .callback(move |query| {
+            let body = query
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let result = serde_json::from_slice::<SimControl>(&body)
+                .map_err(|e| ErrorReply::new("bad_request", control::parse_error(&e)))
+                .and_then(|req| {
+                    let mut plant = bench_c.plant();
+                    let mut f = faults_c.lock().expect("faults lock");
+                    control::apply(&req, &mut plant, &mut f)
+                });
+            let _ = match result {
+                Ok(reply) => query
+                    .reply(control_key.clone(), serde_json::to_vec(&reply).unwrap_or_default())
+                    .encoding(Encoding::APPLICATION_JSON)
+                    .wait(),
+                Err(err) => query
+                    .reply_err(serde_json::to_vec(&err).unwrap_or_default())
+                    .encoding(Encoding::APPLICATION_JSON)
+                    .wait(),
+            };
+        })
+        .await?;
+
+    let publisher = ctx
+        .session
+        .declare_publisher(ctx.keys.sim_truth())
+        .encoding(Encoding::APPLICATION_JSON)
+        .await?;
+    let mut tick = tokio::time::interval(TRUTH_PERIOD);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let shutdown = ctx.shutdown.clone().wait();
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            _ = tick.tick() => {
+                let truth = {
+                    let plant = bench.plant();
+                    let f = faults.lock().expect("faults lock");
+                    plant.truth(now_ns(), &f)
+                };
+                if let Ok(body) = serde_json::to_vec(&truth) {
+                    if let Err(e) = publisher.put(body).await {
+                        tracing::warn!("cannot publish truth: {e}");
+                    }
+                }
+            }
+        }
+    }
+    drop(control);
+    drop(publisher);
+    if let Ok(bench) = Arc::try_unwrap(bench) {
+        bench.stop();
+    }
+    Ok(())
+}
