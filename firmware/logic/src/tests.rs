@@ -1,0 +1,6 @@
+//! Controller tests: a small harness, one unit test module per rule, and
+//! the random-stream safety property.
+
+mod bench;
+mod rules;
+mod sequence;

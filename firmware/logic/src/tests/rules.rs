@@ -1,0 +1,492 @@
+//! One test per safety or timing rule of the controller.
+
+use super::bench::Bench;
+use crate::{Config, ConfigError, Controller, COMMAND_QUEUE_LEN};
+use paul_protocol::{
+    BenchMsg, ChannelMode::*, Completion, FaultCode, Fill, HostMsg, Limits, NakReason, Outcome,
+    PROTOCOL_VERSION,
+};
+
+fn completions(out: &[BenchMsg]) -> Vec<Completion> {
+    out.iter()
+        .filter_map(|m| match m {
+            BenchMsg::Completion(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn config_is_validated() {
+    let bad = Config {
+        channels: 13,
+        ..Config::default()
+    };
+    assert_eq!(Controller::new(bad).err(), Some(ConfigError::Channels(13)));
+    let bad = Config {
+        limits: Limits::uniform(1501),
+        ..Config::default()
+    };
+    assert!(matches!(Controller::new(bad), Err(ConfigError::Limits(_))));
+}
+
+#[test]
+fn boot_vents_and_assumes_full() {
+    let mut b = Bench::with(Config {
+        state_period_ms: 0,
+        ..Config::default()
+    });
+    assert!(b.c.outputs()[..9].iter().all(|&m| m == Exhaust));
+    assert_eq!(b.c.outputs()[9], Hold);
+    assert_eq!(b.fill(0), 10_000);
+    let s = b.timed(0, Inflate, 1);
+    assert!(b.drain().contains(&BenchMsg::Nak {
+        seq: s,
+        reason: NakReason::BudgetExceeded
+    }));
+    b.tick(1450);
+    assert_eq!(b.fill(0), 0);
+    let s = b.timed(0, Inflate, 1);
+    assert!(b.drain().contains(&BenchMsg::Ack { seq: s }));
+}
+
+#[test]
+fn hello_gets_ack_and_reply() {
+    let mut b = Bench::new();
+    let s = b.send(HostMsg::Hello {
+        host: Default::default(),
+        protocol: PROTOCOL_VERSION,
+    });
+    let out = b.drain();
+    assert_eq!(out[0], BenchMsg::Ack { seq: s });
+    assert!(
+        matches!(out[1], BenchMsg::HelloReply { protocol: PROTOCOL_VERSION, channels: 9, limits, .. } if limits == Limits::default())
+    );
+    let s = b.send(HostMsg::Hello {
+        host: Default::default(),
+        protocol: PROTOCOL_VERSION + 1,
+    });
+    let out = b.drain();
+    assert_eq!(
+        out[0],
+        BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::ProtocolMismatch
+        }
+    );
+    assert!(matches!(out[1], BenchMsg::HelloReply { .. }));
+}
+
+#[test]
+fn timed_command_runs_exactly_its_duration() {
+    for mode in [Inflate, Exhaust, Hold] {
+        let mut b = Bench::new();
+        let s = b.timed(3, mode, 137);
+        let mut ticks_in_mode = 0;
+        for _ in 0..300 {
+            if b.mode(3) == mode {
+                ticks_in_mode += 1;
+            }
+            b.tick(1);
+        }
+        assert_eq!(
+            ticks_in_mode,
+            137 + if mode == Hold { 300 - 137 } else { 0 }
+        );
+        assert_eq!(b.mode(3), Hold);
+        let done = completions(&b.drain());
+        assert_eq!(done.len(), 1);
+        assert_eq!((done[0].seq, done[0].actual_ms), (s, 137));
+        assert_eq!(done[0].outcome, Outcome::Done);
+    }
+}
+
+#[test]
+fn hold_keeps_fill_and_inflate_adds_one_per_ms() {
+    let mut b = Bench::new();
+    b.timed(1, Inflate, 250);
+    b.tick(250);
+    assert_eq!(b.fill(1), 2500);
+    b.timed(1, Hold, 100);
+    b.tick(300);
+    assert_eq!(b.fill(1), 2500);
+    assert_eq!(completions(&b.drain())[1].fill, Fill(2500));
+}
+
+#[test]
+fn exhaust_is_slower_by_the_deflation_factor() {
+    let mut b = Bench::new();
+    b.timed(0, Inflate, 290);
+    b.tick(290);
+    b.timed(0, Exhaust, 200);
+    b.tick(200);
+    // 290 - 200 / 1.45 = 152.07 ms-eq, reported rounded up in tenths
+    assert_eq!(b.fill(0), 1521);
+    b.timed(0, Exhaust, 230);
+    b.tick(220);
+    assert_eq!(b.fill(0), 4); // 152.07 - 220 / 1.45 = 0.34
+    b.tick(1);
+    assert_eq!(b.fill(0), 0);
+    b.timed(0, Exhaust, 500);
+    b.tick(500);
+    assert_eq!(b.fill(0), 0); // never below zero
+}
+
+#[test]
+fn deflation_factor_is_configurable() {
+    let mut b = Bench::new();
+    let limits = Limits {
+        deflation_milli: 2000,
+        ..Limits::default()
+    };
+    b.send(HostMsg::SetLimits(limits));
+    b.timed(5, Inflate, 100);
+    b.tick(100);
+    b.timed(5, Exhaust, 100);
+    b.tick(100);
+    assert_eq!(b.fill(5), 500);
+}
+
+#[test]
+fn second_inflation_waits_its_turn() {
+    let mut b = Bench::new();
+    let s0 = b.timed(0, Inflate, 100);
+    let s1 = b.timed(1, Inflate, 50);
+    let s2 = b.timed(2, Exhaust, 30);
+    let out = b.drain();
+    assert!(out.contains(&BenchMsg::Ack { seq: s1 }));
+    assert_eq!(
+        (b.mode(0), b.mode(1), b.mode(2)),
+        (Inflate, Exhaust, Exhaust)
+    );
+    assert_eq!(b.c.state().queued, 1);
+    b.tick(99);
+    assert_eq!(b.mode(1), Exhaust);
+    b.tick(1);
+    assert_eq!((b.mode(0), b.mode(1)), (Hold, Inflate));
+    b.tick(50);
+    assert_eq!(b.mode(1), Hold);
+    let done = completions(&b.drain());
+    let order: Vec<_> = done.iter().map(|c| (c.seq, c.actual_ms)).collect();
+    assert_eq!(order, vec![(s2, 30), (s0, 100), (s1, 50)]);
+    assert_eq!((b.fill(0), b.fill(1)), (1000, 500));
+}
+
+#[test]
+fn commands_on_one_channel_run_in_order() {
+    let mut b = Bench::new();
+    b.timed(4, Exhaust, 10);
+    b.timed(4, Inflate, 20);
+    assert_eq!(b.mode(4), Exhaust);
+    b.tick(10);
+    assert_eq!(b.mode(4), Inflate);
+    b.tick(20);
+    assert_eq!((b.mode(4), b.fill(4)), (Hold, 200));
+}
+
+#[test]
+fn inflation_past_budget_is_refused_with_fault() {
+    let mut b = Bench::new();
+    b.timed(2, Inflate, 600);
+    let s = b.timed(2, Inflate, 401); // 600 pending + 401 > 1000
+    let out = b.drain();
+    assert!(out.contains(&BenchMsg::Nak {
+        seq: s,
+        reason: NakReason::BudgetExceeded
+    }));
+    assert!(out.contains(&BenchMsg::Fault {
+        code: FaultCode::BudgetRefused,
+        channel: Some(2)
+    }));
+    assert_eq!(b.c.latched(), None);
+    let s = b.timed(2, Inflate, 400); // exactly reaches the budget: fine
+    assert!(b.drain().contains(&BenchMsg::Ack { seq: s }));
+    b.tick(1000);
+    assert_eq!(b.fill(2), 10_000);
+    b.drain();
+    b.timed(2, Inflate, 1);
+    assert!(matches!(
+        b.drain()[0],
+        BenchMsg::Nak {
+            reason: NakReason::BudgetExceeded,
+            ..
+        }
+    ));
+    assert_eq!(b.mode(2), Hold);
+}
+
+#[test]
+fn budget_limits_are_capped_and_checked() {
+    let mut b = Bench::new();
+    for (limits, expect) in [
+        (Limits::uniform(1501), Some(NakReason::BadLimits)),
+        (Limits::uniform(1500), None),
+        (Limits::uniform(200), None),
+    ] {
+        let s = b.send(HostMsg::SetLimits(limits));
+        let want = match expect {
+            Some(reason) => BenchMsg::Nak { seq: s, reason },
+            None => BenchMsg::Ack { seq: s },
+        };
+        assert_eq!(b.drain(), vec![want]);
+    }
+    assert_eq!(b.c.limits().budget_ms[0], 200);
+    b.timed(0, Inflate, 150);
+    b.drain();
+    // busy while a command runs
+    let s = b.send(HostMsg::SetLimits(Limits::default()));
+    assert_eq!(
+        b.drain()[0],
+        BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::Busy
+        }
+    );
+    b.tick(150);
+    b.drain();
+    // a budget below the current fill is refused
+    let s = b.send(HostMsg::SetLimits(Limits::uniform(100)));
+    assert_eq!(
+        b.drain()[0],
+        BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::BadLimits
+        }
+    );
+    let s = b.timed(0, Inflate, 51);
+    assert_eq!(
+        b.drain()[0],
+        BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::BudgetExceeded
+        }
+    );
+}
+
+#[test]
+fn heartbeat_timeout_vents_within_300ms_and_latches() {
+    let mut b = Bench::silent();
+    let s = b.timed(0, Inflate, 500);
+    b.timed(6, Hold, 500);
+    b.tick(299);
+    assert_eq!(b.mode(0), Inflate);
+    b.tick(1);
+    assert!(b.c.outputs()[..9].iter().all(|&m| m == Exhaust));
+    assert_eq!(b.c.latched(), Some(FaultCode::HeartbeatTimeout));
+    let out = b.drain();
+    assert!(out.contains(&BenchMsg::Fault {
+        code: FaultCode::HeartbeatTimeout,
+        channel: None
+    }));
+    let done = completions(&out);
+    assert_eq!(done[0].seq, s);
+    assert_eq!(done[0].actual_ms, 300);
+    assert_eq!(
+        done[0].outcome,
+        Outcome::Faulted(FaultCode::HeartbeatTimeout)
+    );
+    assert_eq!(done.len(), 2);
+}
+
+#[test]
+fn heartbeats_keep_the_bench_alive() {
+    let mut b = Bench::silent();
+    b.timed(0, Inflate, 900);
+    for _ in 0..8 {
+        b.tick(250);
+        b.send(HostMsg::Heartbeat);
+    }
+    assert_eq!(b.c.latched(), None);
+    assert_eq!(b.fill(0), 9000);
+}
+
+#[test]
+fn configured_heartbeat_timeout() {
+    let mut b = Bench::silent();
+    let limits = Limits {
+        heartbeat_timeout_ms: 50,
+        ..Limits::default()
+    };
+    b.send(HostMsg::SetLimits(limits));
+    b.tick(49);
+    assert_eq!(b.c.latched(), None);
+    b.tick(1);
+    assert_eq!(b.c.latched(), Some(FaultCode::HeartbeatTimeout));
+}
+
+#[test]
+fn host_estop_latches_until_rearm() {
+    let mut b = Bench::new();
+    b.timed(0, Inflate, 100);
+    b.tick(10);
+    b.send(HostMsg::EStop);
+    assert_eq!(b.c.latched(), Some(FaultCode::HostEStop));
+    assert_eq!(b.mode(0), Exhaust);
+    b.drain();
+    for mode in [Inflate, Exhaust, Hold] {
+        let s = b.timed(0, mode, 10);
+        assert_eq!(
+            b.drain(),
+            vec![BenchMsg::Nak {
+                seq: s,
+                reason: NakReason::Latched
+            }]
+        );
+    }
+    let s = b.send(HostMsg::Rearm);
+    assert_eq!(b.drain(), vec![BenchMsg::Ack { seq: s }]);
+    assert_eq!(b.c.latched(), None);
+    assert_eq!(b.mode(0), Exhaust); // still venting until commanded
+    let s = b.timed(0, Inflate, 10);
+    assert_eq!(b.drain(), vec![BenchMsg::Ack { seq: s }]);
+    assert_eq!(b.mode(0), Inflate);
+}
+
+#[test]
+fn estop_input_latches_and_blocks_rearm() {
+    let mut b = Bench::new();
+    b.timed(7, Inflate, 100);
+    b.c.estop_input(true);
+    assert_eq!(b.c.latched(), Some(FaultCode::EStopInput));
+    assert_eq!(b.mode(7), Exhaust);
+    b.drain();
+    let s = b.send(HostMsg::Rearm);
+    assert_eq!(
+        b.drain(),
+        vec![BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::EStopActive
+        }]
+    );
+    b.c.estop_input(true);
+    b.c.estop_input(false);
+    assert_eq!(b.c.latched(), Some(FaultCode::EStopInput));
+    b.send(HostMsg::Rearm);
+    assert_eq!(b.c.latched(), None);
+}
+
+#[test]
+fn vent_all_aborts_without_latching() {
+    let mut b = Bench::new();
+    let s0 = b.timed(0, Inflate, 100);
+    let s1 = b.timed(1, Inflate, 100);
+    b.tick(40);
+    b.send(HostMsg::VentAll);
+    let done = completions(&b.drain());
+    let got: Vec<_> = done
+        .iter()
+        .map(|c| (c.seq, c.actual_ms, c.outcome))
+        .collect();
+    assert_eq!(
+        got,
+        vec![(s0, 40, Outcome::Vented), (s1, 0, Outcome::Vented)]
+    );
+    assert!(b.c.outputs()[..9].iter().all(|&m| m == Exhaust));
+    assert_eq!(b.c.latched(), None);
+}
+
+#[test]
+fn bad_arguments_and_full_queue_are_refused() {
+    let mut b = Bench::new();
+    let s = b.timed(9, Inflate, 10); // 9 channels: 0..=8
+    assert_eq!(
+        b.drain(),
+        vec![BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::BadChannel
+        }]
+    );
+    let s = b.timed(0, Exhaust, 0);
+    assert_eq!(
+        b.drain(),
+        vec![BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::BadDuration
+        }]
+    );
+    b.timed(0, Inflate, 10); // running, not queued
+    for _ in 0..COMMAND_QUEUE_LEN {
+        b.timed(1, Hold, 10);
+    }
+    assert_eq!(b.c.state().queued as usize, COMMAND_QUEUE_LEN - 1);
+    b.timed(1, Hold, 10);
+    let s = b.timed(2, Hold, 10);
+    assert_eq!(
+        b.drain().last(),
+        Some(&BenchMsg::Nak {
+            seq: s,
+            reason: NakReason::QueueFull
+        })
+    );
+}
+
+#[test]
+fn led_and_state_requests() {
+    let mut b = Bench::new();
+    b.send(HostMsg::Led { r: 1, g: 2, b: 3 });
+    assert_eq!(b.c.led(), [1, 2, 3]);
+    b.timed(8, Inflate, 20);
+    b.tick(5);
+    b.drain();
+    let s = b.send(HostMsg::RequestState);
+    let out = b.drain();
+    assert_eq!(out[0], BenchMsg::Ack { seq: s });
+    let BenchMsg::State(st) = out[1] else {
+        panic!("expected State, got {:?}", out[1]);
+    };
+    assert_eq!(st.uptime_ms, 5);
+    assert_eq!(st.channels[8].mode, Inflate);
+    assert_eq!(st.channels[8].fill, Fill(50));
+    assert_eq!(st.latched, None);
+}
+
+#[test]
+fn periodic_state_reports() {
+    let mut b = Bench::with(Config {
+        assume_full_at_boot: false,
+        state_period_ms: 100,
+        ..Config::default()
+    });
+    b.tick(350);
+    let states = b
+        .drain()
+        .iter()
+        .filter(|m| matches!(m, BenchMsg::State(_)))
+        .count();
+    assert_eq!(states, 3);
+}
+
+#[test]
+fn garbage_bytes_are_counted() {
+    let mut b = Bench::silent();
+    b.c.on_bytes(&[1, 2, 3, 0], 0);
+    b.c.on_bytes(&[0x55; 300], 0);
+    b.c.on_bytes(&[0], 0);
+    let c = b.c.state().counters;
+    assert_eq!((c.rx_corrupt, c.rx_dropped), (1, 1));
+    assert_eq!(b.c.latched(), None); // garbage does not feed the watchdog
+    b.tick(10_000);
+    assert_eq!(b.c.latched(), None);
+}
+
+#[test]
+fn missed_ticks_are_caught_up_and_backward_clock_ignored() {
+    let mut b = Bench::new();
+    b.timed(0, Inflate, 100);
+    b.c.tick(60);
+    assert_eq!(b.fill(0), 600);
+    b.c.tick(30);
+    assert_eq!(b.fill(0), 600);
+    b.c.tick(100);
+    assert_eq!((b.mode(0), b.fill(0)), (Hold, 1000));
+}
+
+#[test]
+fn budget_overrun_safety_net_latches() {
+    let mut b = Bench::new();
+    b.timed(0, Inflate, 100);
+    b.c.fills.set_units(0, 1000 * 1450); // estimate jumps to the budget
+    b.tick(1);
+    assert_eq!(b.c.latched(), Some(FaultCode::BudgetOverrun));
+    assert_eq!(b.mode(0), Exhaust);
+}
