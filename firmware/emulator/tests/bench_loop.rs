@@ -1,0 +1,145 @@
+//! The emulated bench over its real pty, from a plain host written here:
+//! handshake, a timed inflation, its completion and the plant's record.
+
+use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
+use std::time::{Duration, Instant};
+
+use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
+use paul_protocol::{
+    encode, BenchMsg, ChannelMode, Decoder, HostMsg, Outcome, Version, MAX_ENCODED_LEN,
+};
+
+fn send(port: &mut std::fs::File, msg: HostMsg, seq: u16) {
+    let mut buf = [0u8; MAX_ENCODED_LEN];
+    let n = encode(&msg, seq, &mut buf).unwrap();
+    port.write_all(&buf[..n]).unwrap();
+}
+
+fn read_until(
+    port: &mut std::fs::File,
+    dec: &mut Decoder<BenchMsg>,
+    timeout: Duration,
+    mut pred: impl FnMut(&BenchMsg) -> bool,
+) -> Option<BenchMsg> {
+    let deadline = Instant::now() + timeout;
+    let mut buf = [0u8; 256];
+    while Instant::now() < deadline {
+        match port.read(&mut buf) {
+            Ok(n) if n > 0 => {
+                for f in dec.feed(&buf[..n]).flatten() {
+                    if pred(&f.msg) {
+                        return Some(f.msg);
+                    }
+                }
+            }
+            _ => std::thread::sleep(Duration::from_millis(1)),
+        }
+    }
+    None
+}
+
+fn open(path: &std::path::Path) -> std::fs::File {
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .unwrap();
+    // Non-blocking reads.
+    let fd = f.as_raw_fd();
+    // SAFETY: plain fcntl on an fd we own.
+    unsafe {
+        let fl = libc::fcntl(fd, libc::F_GETFL);
+        libc::fcntl(fd, libc::F_SETFL, fl | libc::O_NONBLOCK);
+    }
+    f
+}
+
+#[test]
+fn a_timed_inflation_runs_exactly_and_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("bench");
+    let bench = EmulatedBench::start(
+        BenchOptions {
+            link: Some(link.clone()),
+            ..BenchOptions::default()
+        },
+        RecordingPlant::paul(),
+    )
+    .unwrap();
+    let mut port = open(&link);
+    let mut dec = Decoder::<BenchMsg>::new();
+    send(
+        &mut port,
+        HostMsg::Hello {
+            host: Version::default(),
+            protocol: paul_protocol::PROTOCOL_VERSION,
+        },
+        1,
+    );
+    let hello = read_until(&mut port, &mut dec, Duration::from_secs(2), |m| {
+        matches!(m, BenchMsg::HelloReply { .. })
+    });
+    assert!(hello.is_some(), "no HelloReply");
+    let t0 = Instant::now();
+    send(
+        &mut port,
+        HostMsg::TimedCommand {
+            channel: 4,
+            mode: ChannelMode::Inflate,
+            duration_ms: 120,
+        },
+        2,
+    );
+    let done = read_until(&mut port, &mut dec, Duration::from_secs(2), |m| {
+        matches!(m, BenchMsg::Completion(_))
+    })
+    .expect("a completion");
+    let took = t0.elapsed();
+    let BenchMsg::Completion(c) = done else {
+        unreachable!()
+    };
+    assert_eq!(
+        (c.seq, c.channel, c.actual_ms, c.outcome),
+        (2, 4, 120, Outcome::Done)
+    );
+    println!(
+        "completion after {:.1} ms of wall clock for 120 ms",
+        took.as_secs_f64() * 1e3
+    );
+    let plant = bench.plant();
+    assert_eq!(plant.inflated_ms(4), 120);
+    assert!((plant.fills_ms[4] - 120.0).abs() < 1e-9);
+}
+
+#[test]
+fn faster_than_real_time_and_heartbeat_loss_vents() {
+    let bench = EmulatedBench::start(
+        BenchOptions {
+            time_scale: 10.0,
+            ..BenchOptions::default()
+        },
+        RecordingPlant::paul(),
+    )
+    .unwrap();
+    let mut port = open(&bench.pty_path().unwrap());
+    send(&mut port, HostMsg::Heartbeat, 1);
+    send(
+        &mut port,
+        HostMsg::TimedCommand {
+            channel: 0,
+            mode: ChannelMode::Inflate,
+            duration_ms: 1000,
+        },
+        2,
+    );
+    // No more heartbeats: the watchdog (300 simulated ms) trips long before
+    // the inflation ends, about 30 ms of wall clock at 10x.
+    let s = bench
+        .wait_for(Duration::from_secs(2), |s| s.state.latched.is_some())
+        .expect("the heartbeat watchdog latches");
+    assert!(s.now_ms >= 300);
+    let inflated = bench.plant().inflated_ms(0);
+    assert!((299..=301).contains(&inflated), "{inflated}");
+    assert_eq!(s.outputs.valves[0], ChannelMode::Exhaust);
+}
