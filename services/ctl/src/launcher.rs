@@ -145,7 +145,10 @@ impl Rig {
 
     /// Waits until a child exits or `shutdown` resolves. `Ok` means shutdown
     /// was requested; `Err` names the child that died.
-    pub async fn supervise(&mut self, shutdown: impl Future<Output = ()>) -> Result<(), LaunchError> {
+    pub async fn supervise(
+        &mut self,
+        shutdown: impl Future<Output = ()>,
+    ) -> Result<(), LaunchError> {
         tokio::pin!(shutdown);
         let mut tick = tokio::time::interval(Duration::from_millis(100));
         loop {
@@ -228,7 +231,10 @@ mod tests {
     async fn a_missing_binary_is_named() {
         let dir = tempfile::tempdir().unwrap();
         script(dir.path(), "sim", "exec sleep 30");
-        let err = start(&plan(dir.path(), &["sim", "valves"])).await.err().unwrap();
+        let err = start(&plan(dir.path(), &["sim", "valves"]))
+            .await
+            .err()
+            .unwrap();
         assert_eq!(err.service(), "valves");
         assert!(err.to_string().contains("paul-valves"), "{err}");
     }
@@ -254,7 +260,11 @@ mod tests {
     #[tokio::test]
     async fn stop_terminates_children_that_honour_sigterm() {
         let dir = tempfile::tempdir().unwrap();
-        script(dir.path(), "sim", "trap 'exit 0' TERM; while true; do sleep 0.05; done");
+        script(
+            dir.path(),
+            "sim",
+            "trap 'exit 0' TERM; while true; do sleep 0.05; done",
+        );
         let mut rig = start(&plan(dir.path(), &["sim"])).await.unwrap();
         tokio::time::sleep(Duration::from_millis(200)).await;
         let unclean = rig.stop(Duration::from_secs(3)).await;

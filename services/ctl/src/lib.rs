@@ -3,7 +3,11 @@
 //! - [`launcher`]: starts the rig's services as child processes, prefixes their
 //!   logs, stops them together (`paulctl up`);
 //! - [`status`]: which services are alive, per instance, from liveliness
-//!   (`paulctl status`).
+//!   (`paulctl status`);
+//! - [`sim`]: fault injection on the simulated rig (`paulctl sim`);
+//! - [`query`]: one JSON query to a service, errors made readable.
 
 pub mod launcher;
+pub mod query;
+pub mod sim;
 pub mod status;

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use paul_common::runner::{self, ServiceArgs};
 use paul_common::{Keys, LoadedConfig};
 use paul_ctl::launcher::{self, LaunchError, LaunchPlan};
+use paul_ctl::sim::{self, SimCmd};
 use paul_ctl::status::{self, Status};
 
 /// Drive and inspect a PAUL soft-arm rig (real or simulated).
@@ -29,6 +30,16 @@ enum Cmd {
     Up(UpArgs),
     /// Which services are alive, per instance (from liveliness tokens).
     Status(StatusArgs),
+    /// Inject faults into the simulated rig, change its payload, read its truth.
+    Sim(SimArgs),
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    #[command(subcommand)]
+    cmd: SimCmd,
 }
 
 #[derive(clap::Args)]
@@ -69,6 +80,7 @@ fn main() -> ExitCode {
     let config = match &cli.cmd {
         Cmd::Up(a) => &a.service.config,
         Cmd::Status(a) => &a.service.config,
+        Cmd::Sim(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
         Ok(c) => c,
@@ -78,6 +90,13 @@ fn main() -> ExitCode {
         match cli.cmd {
             Cmd::Up(a) => up(a, loaded).await,
             Cmd::Status(a) => status_cmd(a, loaded).await,
+            Cmd::Sim(a) => {
+                let session = open_session(&a.service, &loaded).await?;
+                let keys = Keys::new(loaded.rig.rig.namespace.clone());
+                let r = sim::run(a.cmd, &session, &keys).await;
+                let _ = session.close().await;
+                r.map(|()| ExitCode::SUCCESS)
+            }
         }
     });
     match result {

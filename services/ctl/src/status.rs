@@ -109,9 +109,12 @@ mod tests {
 
     #[test]
     fn missing_services_are_listed_after_live_ones() {
-        let live: BTreeSet<_> = [("sim".to_string(), "a".to_string()), ("sim".into(), "b".into())]
-            .into_iter()
-            .collect();
+        let live: BTreeSet<_> = [
+            ("sim".to_string(), "a".to_string()),
+            ("sim".into(), "b".into()),
+        ]
+        .into_iter()
+        .collect();
         let s = Status::new("paul", &live, &["sim".into(), "valves".into()]);
         assert_eq!(s.missing(), vec!["valves"]);
         assert_eq!(s.services.len(), 3);

@@ -1,0 +1,85 @@
+//! `paulctl sim`: fault injection and payload changes on the simulated rig
+//! (`<ns>/sim/control`), and a look at its ground truth (`<ns>/sim/truth`).
+
+use std::time::Duration;
+
+use paul_common::msg::{SimControl, SimTruth};
+use paul_common::Keys;
+
+use crate::query::query_json;
+
+/// What to do to the simulated rig.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum SimCmd {
+    /// Hole a bladder: it leaks from now on (cannot be undone but by a restart).
+    Puncture {
+        /// Channel, 3 × segment + bladder (segment 0 at the base).
+        channel: usize,
+    },
+    /// Give a bladder a slow leak.
+    Leak {
+        channel: usize,
+        /// Fraction of its air lost per second (0 stops the leak; default: the rig file's).
+        #[arg(long)]
+        per_s: Option<f64>,
+    },
+    /// Hide one beacon sphere from one camera.
+    Occlude {
+        /// Camera name, e.g. cam0.
+        camera: String,
+        /// green, red or blue.
+        sphere: String,
+    },
+    /// Show a hidden sphere again.
+    Reveal { camera: String, sphere: String },
+    /// Hang a payload at the tip, grams (0 removes it).
+    Payload { grams: f64 },
+    /// List the faults in force.
+    Faults,
+    /// Print one ground-truth sample.
+    Truth,
+}
+
+impl SimCmd {
+    fn control(&self) -> Option<SimControl> {
+        Some(match self.clone() {
+            SimCmd::Puncture { channel } => SimControl::Puncture { channel },
+            SimCmd::Leak { channel, per_s } => SimControl::Leak { channel, per_s },
+            SimCmd::Occlude { camera, sphere } => SimControl::Occlude { camera, sphere },
+            SimCmd::Reveal { camera, sphere } => SimControl::Reveal { camera, sphere },
+            SimCmd::Payload { grams } => SimControl::Payload { grams },
+            SimCmd::Faults => SimControl::Faults,
+            SimCmd::Truth => return None,
+        })
+    }
+}
+
+/// Runs one `paulctl sim` command and prints its answer as JSON.
+pub async fn run(cmd: SimCmd, session: &zenoh::Session, keys: &Keys) -> anyhow::Result<()> {
+    match cmd.control() {
+        Some(control) => {
+            let body = serde_json::to_value(&control)?;
+            let reply =
+                query_json(session, &keys.sim_control(), &body, Duration::from_secs(5)).await?;
+            println!("{}", serde_json::to_string_pretty(&reply)?);
+        }
+        None => {
+            let sub = session
+                .declare_subscriber(keys.sim_truth())
+                .await
+                .map_err(|e| anyhow::anyhow!("cannot subscribe to {}: {e}", keys.sim_truth()))?;
+            let sample = tokio::time::timeout(Duration::from_secs(5), sub.recv_async())
+                .await
+                .map_err(|_| {
+                    anyhow::anyhow!(
+                        "no truth on {} within 5 s: is paul-sim running?",
+                        keys.sim_truth()
+                    )
+                })?
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            let truth: SimTruth = serde_json::from_slice(&sample.payload().to_bytes())?;
+            println!("{}", serde_json::to_string_pretty(&truth)?);
+        }
+    }
+    Ok(())
+}
