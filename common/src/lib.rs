@@ -10,6 +10,7 @@
 //! - [`runner`]: logging, signals, liveliness, systemd notification, `info`.
 
 pub mod config;
+pub mod dataset;
 pub mod geometry;
 pub mod keys;
 pub mod msg;
