@@ -35,11 +35,12 @@ pub struct ServiceArgs {
         short = 'c',
         long,
         env = "PAUL_CONFIG",
-        default_value = "deploy/sim.toml"
+        default_value = "deploy/sim.toml",
+        global = true
     )]
     pub config: PathBuf,
     /// Instance name in the liveliness token (default: the host name).
-    #[arg(long, env = "PAUL_INSTANCE")]
+    #[arg(long, env = "PAUL_INSTANCE", global = true)]
     pub instance: Option<String>,
     #[command(flatten)]
     pub zenoh: ZenohArgs,

@@ -17,19 +17,19 @@ use crate::config::LoadedConfig;
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// zenoh mode: peer, client or router (overrides `[zenoh] mode`).
-    #[arg(short = 'm', long = "mode", value_parser = ["peer", "client", "router"])]
+    #[arg(short = 'm', long = "mode", value_parser = ["peer", "client", "router"], global = true)]
     pub mode: Option<String>,
     /// Endpoint to connect to, e.g. tcp/192.0.2.10:7447 (repeatable; replaces the rig file's).
-    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", global = true)]
     pub connect: Vec<String>,
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7450 (repeatable; replaces the rig file's).
-    #[arg(short = 'l', long = "listen", value_name = "ENDPOINT")]
+    #[arg(short = 'l', long = "listen", value_name = "ENDPOINT", global = true)]
     pub listen: Vec<String>,
     /// Disable multicast scouting even if the rig file enables it.
-    #[arg(long = "no-multicast-scouting")]
+    #[arg(long = "no-multicast-scouting", global = true)]
     pub no_multicast_scouting: bool,
     /// A full zenoh config file (JSON5) to start from.
-    #[arg(long = "zenoh-config", value_name = "FILE")]
+    #[arg(long = "zenoh-config", value_name = "FILE", global = true)]
     pub zenoh_config: Option<PathBuf>,
 }
 

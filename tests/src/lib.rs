@@ -53,7 +53,12 @@ pub fn sim_config(dir: &Path) -> PathBuf {
     for line in text.lines() {
         let line = if let Some(idx) = line.find("tcp/127.0.0.1:") {
             let end = line[idx..].find('"').map(|e| idx + e).unwrap_or(line.len());
-            format!("{}tcp/127.0.0.1:{}{}", &line[..idx], free_port(), &line[end..])
+            format!(
+                "{}tcp/127.0.0.1:{}{}",
+                &line[..idx],
+                free_port(),
+                &line[end..]
+            )
         } else if line.starts_with("port = ") {
             format!("port = {:?}", dir.join("bench").display().to_string())
         } else if line.starts_with("dir = ") {

@@ -10,7 +10,10 @@ fn check_usage_error(out: std::process::Output, must_name: &str) {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "exit status 2: {stderr}");
     assert!(stderr.contains(must_name), "names {must_name:?}: {stderr}");
-    assert!(!stderr.contains("panicked") && !stderr.contains("backtrace"), "{stderr}");
+    assert!(
+        !stderr.contains("panicked") && !stderr.contains("backtrace"),
+        "{stderr}"
+    );
     let error_lines: Vec<&str> = stderr.lines().filter(|l| l.contains("error")).collect();
     assert_eq!(error_lines.len(), 1, "one error line: {stderr}");
 }
@@ -31,7 +34,10 @@ fn malformed_unknown_key_and_out_of_range() {
     let cases = [
         (good.replace("[rig]", "[rig"), "rig.toml"),
         (good.replace("[arm]", "[arm]\ncolour = \"blue\""), "colour"),
-        (good.replace("budget_ms = 1000.0", "budget_ms = 2000.0"), "safety.budget_ms"),
+        (
+            good.replace("budget_ms = 1000.0", "budget_ms = 2000.0"),
+            "safety.budget_ms",
+        ),
         (good.replace("baud = 115200", "baud = 1200"), "valves.baud"),
     ];
     for (text, name) in cases {

@@ -8,7 +8,10 @@ use paul_integration::*;
 
 #[test]
 fn systemd_units_verify() {
-    let Ok(which) = Command::new("sh").args(["-c", "command -v systemd-analyze"]).output() else {
+    let Ok(which) = Command::new("sh")
+        .args(["-c", "command -v systemd-analyze"])
+        .output()
+    else {
         panic!("cannot run sh");
     };
     if !which.status.success() {
@@ -20,10 +23,9 @@ fn systemd_units_verify() {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(&units).unwrap() {
         let p = entry.unwrap().path();
-        let text = std::fs::read_to_string(&p).unwrap().replace(
-            "/usr/local/bin/",
-            &format!("{}/", bin_dir().display()),
-        );
+        let text = std::fs::read_to_string(&p)
+            .unwrap()
+            .replace("/usr/local/bin/", &format!("{}/", bin_dir().display()));
         let dest = dir.path().join(p.file_name().unwrap());
         std::fs::write(&dest, text).unwrap();
         files.push(dest);
@@ -40,10 +42,23 @@ fn systemd_units_verify() {
         String::from_utf8_lossy(&out.stderr)
     );
     let valves = std::fs::read_to_string(units.join("paul-valves.service")).unwrap();
-    assert!(!valves.contains("PrivateDevices=yes"), "the gateway needs its serial device");
+    assert!(
+        !valves.contains("PrivateDevices=yes"),
+        "the gateway needs its serial device"
+    );
     assert!(valves.contains("DeviceAllow=char-ttyACM rw"));
-    for s in ["sim", "valves", "camera", "triangulator", "recorder", "solver"] {
+    for s in [
+        "sim",
+        "valves",
+        "camera",
+        "triangulator",
+        "recorder",
+        "solver",
+    ] {
         bin(&format!("paul-{s}"));
-        assert!(units.join(format!("paul-{s}.service")).exists(), "unit for {s}");
+        assert!(
+            units.join(format!("paul-{s}.service")).exists(),
+            "unit for {s}"
+        );
     }
 }

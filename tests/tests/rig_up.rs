@@ -10,7 +10,11 @@ use paul_integration::*;
 fn paulctl_up_brings_the_rig_up_and_down() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
-    let expected = paul_common::RigConfig::load(&cfg).unwrap().rig.launch.services;
+    let expected = paul_common::RigConfig::load(&cfg)
+        .unwrap()
+        .rig
+        .launch
+        .services;
     assert_eq!(expected.len(), 6, "the sim rig launches every service");
 
     let log = std::fs::File::create(dir.path().join("up.log")).unwrap();
@@ -79,16 +83,23 @@ fn paulctl_up_brings_the_rig_up_and_down() {
     let t0 = Instant::now();
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(pid as i32, libc::SIGTERM) };
-    let exit = wait_timeout(&mut up.0, Duration::from_secs(8)).expect("paulctl exits after SIGTERM");
+    let exit =
+        wait_timeout(&mut up.0, Duration::from_secs(8)).expect("paulctl exits after SIGTERM");
     let took = t0.elapsed();
     let log = std::fs::read_to_string(dir.path().join("up.log")).unwrap();
     assert!(exit.success(), "paulctl exit status {exit}:\n{log}");
-    assert!(took < Duration::from_secs(5), "took {took:?} to stop:\n{log}");
+    assert!(
+        took < Duration::from_secs(5),
+        "took {took:?} to stop:\n{log}"
+    );
     let left: Vec<u32> = children.into_iter().filter(|p| is_running(*p)).collect();
     assert!(left.is_empty(), "orphans left: {left:?}");
     println!("stopped in {:.2} s", took.as_secs_f64());
     for s in &expected {
-        assert!(log.contains(&format!("{s} |")), "log lines of {s} are prefixed:\n{log}");
+        assert!(
+            log.contains(&format!("{s} |")),
+            "log lines of {s} are prefixed:\n{log}"
+        );
     }
 }
 
@@ -100,10 +111,15 @@ fn paulctl_up_names_a_service_that_dies() {
     let bins = dir.path().join("bin");
     std::fs::create_dir(&bins).unwrap();
     for s in ["camera", "triangulator", "recorder"] {
-        std::os::unix::fs::symlink(bin(&format!("paul-{s}")), bins.join(format!("paul-{s}"))).unwrap();
+        std::os::unix::fs::symlink(bin(&format!("paul-{s}")), bins.join(format!("paul-{s}")))
+            .unwrap();
     }
     let solver = bins.join("paul-solver");
-    std::fs::write(&solver, "#!/bin/sh\necho 'solver: cannot load datasets' >&2\nexit 1\n").unwrap();
+    std::fs::write(
+        &solver,
+        "#!/bin/sh\necho 'solver: cannot load datasets' >&2\nexit 1\n",
+    )
+    .unwrap();
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&solver, std::fs::Permissions::from_mode(0o755)).unwrap();
     let text = std::fs::read_to_string(&cfg).unwrap().replace(

@@ -22,7 +22,11 @@ fn bad(detail: String) -> ErrorReply {
 }
 
 /// Applies `req`; returns the faults now in force, or an error naming the field.
-pub fn apply(req: &SimControl, plant: &mut ArmPlant, faults: &mut Faults) -> Result<SimFaults, ErrorReply> {
+pub fn apply(
+    req: &SimControl,
+    plant: &mut ArmPlant,
+    faults: &mut Faults,
+) -> Result<SimFaults, ErrorReply> {
     let channels = plant.arm.channels();
     let check_channel = |c: usize| {
         if c < channels {
@@ -77,7 +81,9 @@ pub fn apply(req: &SimControl, plant: &mut ArmPlant, faults: &mut Faults) -> Res
         SimControl::Occlude { camera, sphere } | SimControl::Reveal { camera, sphere } => {
             check_sphere(sphere)?;
             if camera.is_empty() {
-                return Err(bad("field `camera`: expected a camera name such as \"cam0\"".into()));
+                return Err(bad(
+                    "field `camera`: expected a camera name such as \"cam0\"".into(),
+                ));
             }
             let o = Occlusion {
                 camera: camera.clone(),
@@ -129,8 +135,19 @@ mod tests {
     fn a_channel_that_does_not_exist_is_refused() {
         let (mut p, mut f) = (plant(), Faults::default());
         let e = apply(&SimControl::Puncture { channel: 9 }, &mut p, &mut f).unwrap_err();
-        assert!(e.detail.contains("`channel`") && e.detail.contains("0 to 8"), "{e:?}");
-        let e = apply(&SimControl::Leak { channel: 12, per_s: None }, &mut p, &mut f).unwrap_err();
+        assert!(
+            e.detail.contains("`channel`") && e.detail.contains("0 to 8"),
+            "{e:?}"
+        );
+        let e = apply(
+            &SimControl::Leak {
+                channel: 12,
+                per_s: None,
+            },
+            &mut p,
+            &mut f,
+        )
+        .unwrap_err();
         assert!(e.detail.contains("`channel`"), "{e:?}");
         assert!(p.arm.punctured().is_empty());
     }
@@ -164,9 +181,25 @@ mod tests {
         let r = apply(&SimControl::Payload { grams: 155.0 }, &mut p, &mut f).unwrap();
         assert_eq!(r.payload_g, 155.0);
         assert!(apply(&SimControl::Payload { grams: -1.0 }, &mut p, &mut f).is_err());
-        let r = apply(&SimControl::Leak { channel: 2, per_s: Some(0.02) }, &mut p, &mut f).unwrap();
+        let r = apply(
+            &SimControl::Leak {
+                channel: 2,
+                per_s: Some(0.02),
+            },
+            &mut p,
+            &mut f,
+        )
+        .unwrap();
         assert_eq!(r.leaking, vec![(2, 0.02)]);
-        let r = apply(&SimControl::Leak { channel: 2, per_s: Some(0.0) }, &mut p, &mut f).unwrap();
+        let r = apply(
+            &SimControl::Leak {
+                channel: 2,
+                per_s: Some(0.0),
+            },
+            &mut p,
+            &mut f,
+        )
+        .unwrap();
         assert!(r.leaking.is_empty());
     }
 }

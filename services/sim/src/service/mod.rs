@@ -4,7 +4,7 @@
 //! behind a pseudo-terminal whose stable symlink is `valves.port` of the rig
 //! file, so `paul-valves` cannot tell it from a board), feeds the bench's
 //! valve outputs into the arm physics every simulated millisecond, publishes
-//! the ground truth on `<ns>/sim/truth` at 100 Hz, and answers fault injection
+//! the ground truth on `<ns>/sim/truth` at 125 Hz, and answers fault injection
 //! and payload changes on `<ns>/sim/control`.
 //!
 //! - [`plant`]: the arm as the bench's plant, plus the run-time faults;
@@ -28,8 +28,8 @@ use zenoh::Wait;
 use crate::physics::Arm;
 use plant::{ArmPlant, Faults};
 
-/// Period of `<ns>/sim/truth` (wall clock).
-pub const TRUTH_PERIOD: Duration = Duration::from_millis(10);
+/// Period of `<ns>/sim/truth` (wall clock): 125 Hz.
+pub const TRUTH_PERIOD: Duration = Duration::from_millis(8);
 
 /// Command-line overrides of the `[sim]` section.
 #[derive(Debug, Clone, Default)]
@@ -161,7 +161,10 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
                 });
             let _ = match result {
                 Ok(reply) => query
-                    .reply(control_key.clone(), serde_json::to_vec(&reply).unwrap_or_default())
+                    .reply(
+                        control_key.clone(),
+                        serde_json::to_vec(&reply).unwrap_or_default(),
+                    )
                     .encoding(Encoding::APPLICATION_JSON)
                     .wait(),
                 Err(err) => query
