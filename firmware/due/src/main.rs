@@ -64,8 +64,10 @@ fn main() -> ! {
     // The valve pins are already low outputs (`__pre_init`); take them.
     let mut valves = pins::Valves::new();
 
-    let (Some(dp), Some(cp)) = (atsam3x8e::Peripherals::take(), cortex_m::Peripherals::take())
-    else {
+    let (Some(dp), Some(cp)) = (
+        atsam3x8e::Peripherals::take(),
+        cortex_m::Peripherals::take(),
+    ) else {
         halt_vented();
     };
     let mut watchdog = Watchdog::start(dp.WDT);
@@ -79,6 +81,10 @@ fn main() -> ! {
     let mut leds = pwm::Leds::new(dp.PWM, &dp.PMC);
     let mut uart = uart::Uart::new(dp.UART, &dp.PMC);
     tick::start(cp.SYST);
+    // Let the e-stop debounce filter (and the line from the 16U2) settle
+    // before the first reading, so a released e-stop never reads active at
+    // boot. Far inside the watchdog period.
+    tick::delay_ms(5);
 
     let config = Config {
         channels: CHANNELS,

@@ -20,7 +20,7 @@
 //! at reset, on power loss, on panic, and of channels past the configured
 //! count. Holding air needs power, so losing the board never traps air.
 //!
-//! Pins go low in [`__pre_init`](crate::pins) (assembly, before RAM is even
+//! Pins go low in `__pre_init` (assembly, below; it runs before RAM is even
 //! initialised), because the SAM3X enables every pull-up at reset; the bench
 //! still needs gate pull-downs for the time the chip is held in reset or in
 //! the boot ROM (see `firmware/README.md`).
@@ -115,19 +115,21 @@ use Port::{A, B, C, D};
 
 /// Valve pins per channel: channel `k` uses Due pins `D(22+2k)` (inflate)
 /// and `D(23+2k)` (exhaust), the two rows of the 36-pin double header.
+#[rustfmt::skip]
 pub const VALVES: [ChannelPins; MAX_CHANNELS] = [
-    ChannelPins { inflate: pin(B, 26, 22), exhaust: pin(A, 14, 23) }, // ch 0
-    ChannelPins { inflate: pin(A, 15, 24), exhaust: pin(D, 0, 25) },  // ch 1
-    ChannelPins { inflate: pin(D, 1, 26), exhaust: pin(D, 2, 27) },   // ch 2
-    ChannelPins { inflate: pin(D, 3, 28), exhaust: pin(D, 6, 29) },   // ch 3
-    ChannelPins { inflate: pin(D, 9, 30), exhaust: pin(A, 7, 31) },   // ch 4
-    ChannelPins { inflate: pin(D, 10, 32), exhaust: pin(C, 1, 33) },  // ch 5
-    ChannelPins { inflate: pin(C, 2, 34), exhaust: pin(C, 3, 35) },   // ch 6
-    ChannelPins { inflate: pin(C, 4, 36), exhaust: pin(C, 5, 37) },   // ch 7
-    ChannelPins { inflate: pin(C, 6, 38), exhaust: pin(C, 7, 39) },   // ch 8
-    ChannelPins { inflate: pin(C, 8, 40), exhaust: pin(C, 9, 41) },   // ch 9
-    ChannelPins { inflate: pin(A, 19, 42), exhaust: pin(A, 20, 43) }, // ch 10
-    ChannelPins { inflate: pin(C, 19, 44), exhaust: pin(C, 18, 45) }, // ch 11
+    //            2/2 inflate valve        3/2 exhaust valve
+    ChannelPins { inflate: pin(B, 26, 22),  exhaust: pin(A, 14, 23) },   // ch 0
+    ChannelPins { inflate: pin(A, 15, 24),  exhaust: pin(D, 0, 25) },    // ch 1
+    ChannelPins { inflate: pin(D, 1, 26),   exhaust: pin(D, 2, 27) },    // ch 2
+    ChannelPins { inflate: pin(D, 3, 28),   exhaust: pin(D, 6, 29) },    // ch 3
+    ChannelPins { inflate: pin(D, 9, 30),   exhaust: pin(A, 7, 31) },    // ch 4
+    ChannelPins { inflate: pin(D, 10, 32),  exhaust: pin(C, 1, 33) },    // ch 5
+    ChannelPins { inflate: pin(C, 2, 34),   exhaust: pin(C, 3, 35) },    // ch 6
+    ChannelPins { inflate: pin(C, 4, 36),   exhaust: pin(C, 5, 37) },    // ch 7
+    ChannelPins { inflate: pin(C, 6, 38),   exhaust: pin(C, 7, 39) },    // ch 8
+    ChannelPins { inflate: pin(C, 8, 40),   exhaust: pin(C, 9, 41) },    // ch 9
+    ChannelPins { inflate: pin(A, 19, 42),  exhaust: pin(A, 20, 43) },   // ch 10
+    ChannelPins { inflate: pin(C, 19, 44),  exhaust: pin(C, 18, 45) },   // ch 11
 ];
 
 /// A beacon LED output: the pin and the PWM channel whose PWML output it is
@@ -139,6 +141,7 @@ pub struct LedPin {
 }
 
 /// Beacon LEDs `[red, green, blue]`, in the order of `Controller::led()`.
+#[rustfmt::skip]
 pub const LEDS: [LedPin; 3] = [
     LedPin { pin: pin(C, 24, 6), pwm_channel: 7 }, // red:   D6, PWML7
     LedPin { pin: pin(C, 23, 7), pwm_channel: 6 }, // green: D7, PWML6
@@ -232,7 +235,10 @@ const _: () = {
         while j < PIN_COUNT {
             let same_pin = pins[i].port as u8 == pins[j].port as u8 && pins[i].bit == pins[j].bit;
             assert!(!same_pin, "a SAM3X pin appears twice in the pin map");
-            assert!(pins[i].arduino != pins[j].arduino, "an Arduino pin appears twice");
+            assert!(
+                pins[i].arduino != pins[j].arduino,
+                "an Arduino pin appears twice"
+            );
             j += 1;
         }
         i += 1;
@@ -254,8 +260,12 @@ const _: () = {
 macro_rules! pre_init_port {
     ($base:literal, $mask:literal) => {
         concat!(
-            "ldr r0, =", $base, "\n",
-            "ldr r1, =", $mask, "\n",
+            "ldr r0, =",
+            $base,
+            "\n",
+            "ldr r1, =",
+            $mask,
+            "\n",
             "str r1, [r0, #0x34]\n", // PIO_CODR: output latch low
             "str r1, [r0, #0x10]\n", // PIO_OER: drive it
             "str r1, [r0, #0x00]\n", // PIO_PER: the PIO (not a peripheral) owns it
@@ -311,10 +321,7 @@ pub fn vent_all_now() {
 
 /// The 24 valve outputs. Only one exists (made in `main`), so only the main
 /// loop switches valves on.
-pub struct Valves {
-    /// Pins currently energised, per port.
-    on: [u32; 4],
-}
+pub struct Valves(());
 
 impl Valves {
     /// Takes the valve pins: asserts again that every one is a low output
@@ -336,13 +343,16 @@ impl Valves {
                 r.mddr().write_with_zero(|w| w.bits(m));
             }
         }
-        Valves { on: [0; 4] }
+        Valves(())
     }
 
     /// Drives every channel to `modes[k]`; channels at or past `channels`
     /// stay de-energised (vented) whatever `modes` says. Switches every coil
     /// that goes off before any that comes on, so between the two states
-    /// only valves that are on in both are energised.
+    /// only valves that are on in both are energised. Writes every pin on
+    /// every call (a few register stores), so the outputs are re-asserted on
+    /// every pass of the main loop rather than trusted to stay as set; a pin
+    /// that stays on or off sees no glitch.
     pub fn apply(&mut self, modes: &[ChannelMode; MAX_CHANNELS], channels: usize) {
         let mut want = [0u32; 4];
         for (k, (pins, &mode)) in VALVES.iter().zip(modes).enumerate() {
@@ -357,9 +367,6 @@ impl Valves {
                 want[pins.exhaust.port.index()] |= pins.exhaust.mask();
             }
         }
-        if want == self.on {
-            return;
-        }
         for port in Port::ALL {
             let off = VALVE_MASKS[port.index()] & !want[port.index()];
             // SAFETY: CODR clears only valve pins.
@@ -372,7 +379,6 @@ impl Valves {
                 unsafe { port.regs().sodr().write_with_zero(|w| w.bits(on)) };
             }
         }
-        self.on = want;
     }
 }
 

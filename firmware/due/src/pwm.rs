@@ -18,6 +18,17 @@ const PID_PWM: u32 = 36;
 /// Period in counts: one count per duty step.
 const PERIOD: u32 = 255;
 
+// `configure` and `set` handle PWM channels 5, 6 and 7 (the PWML outputs on
+// D8, D7, D6); the pin map must not name any other.
+const _: () = {
+    let mut i = 0;
+    while i < LEDS.len() {
+        let ch = LEDS[i].pwm_channel;
+        assert!(ch >= 5 && ch <= 7, "LED PWM channels are 5, 6, 7");
+        i += 1;
+    }
+};
+
 /// The three LED channels.
 pub struct Leds {
     pwm: PWM,
@@ -60,7 +71,14 @@ impl Leds {
         macro_rules! set {
             ($cmr:ident, $cprd:ident, $cdty:ident) => {{
                 self.pwm.$cmr().write(|w| {
-                    w.cpre().mck_div_16().calg().clear_bit().cpol().clear_bit().dte().clear_bit()
+                    w.cpre()
+                        .mck_div_16()
+                        .calg()
+                        .clear_bit()
+                        .cpol()
+                        .clear_bit()
+                        .dte()
+                        .clear_bit()
                 });
                 // SAFETY: CPRD and CDTY are 24-bit fields; 0 <= CDTY <= CPRD.
                 self.pwm.$cprd().write(|w| unsafe { w.cprd().bits(PERIOD) });

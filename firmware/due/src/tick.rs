@@ -32,9 +32,20 @@ pub fn now_ms() -> u32 {
     MS.load(Ordering::Relaxed)
 }
 
+/// Busy-waits for at least `ms` full milliseconds (start-up only).
+pub fn delay_ms(ms: u32) {
+    let start = now_ms();
+    while now_ms().wrapping_sub(start) <= ms {
+        core::hint::spin_loop();
+    }
+}
+
 #[exception]
 fn SysTick() {
     // A single writer (this handler), so load + store is enough and cannot
     // lose a count; Relaxed because no other data is published with it.
-    MS.store(MS.load(Ordering::Relaxed).wrapping_add(1), Ordering::Relaxed);
+    MS.store(
+        MS.load(Ordering::Relaxed).wrapping_add(1),
+        Ordering::Relaxed,
+    );
 }

@@ -146,13 +146,13 @@ impl Uart {
         unsafe {
             uart.cr().write_with_zero(|w| {
                 w.rstrx()
-                .set_bit()
-                .rsttx()
-                .set_bit()
-                .rxdis()
-                .set_bit()
-                .txdis()
-                .set_bit()
+                    .set_bit()
+                    .rsttx()
+                    .set_bit()
+                    .rxdis()
+                    .set_bit()
+                    .txdis()
+                    .set_bit()
                     .rststa()
                     .set_bit()
             })
@@ -164,13 +164,23 @@ impl Uart {
         unsafe { uart.idr().write_with_zero(|w| w.bits(0xFFFF_FFFF)) };
         unsafe {
             uart.ier().write_with_zero(|w| {
-                w.rxrdy().set_bit().ovre().set_bit().frame().set_bit().pare().set_bit()
+                w.rxrdy()
+                    .set_bit()
+                    .ovre()
+                    .set_bit()
+                    .frame()
+                    .set_bit()
+                    .pare()
+                    .set_bit()
             })
         };
         // SAFETY: the handler below shares only the lock-free rings and
         // atomics with the main loop.
         unsafe { NVIC::unmask(Interrupt::UART) };
-        unsafe { uart.cr().write_with_zero(|w| w.rxen().set_bit().txen().set_bit()) };
+        unsafe {
+            uart.cr()
+                .write_with_zero(|w| w.rxen().set_bit().txen().set_bit())
+        };
         Uart { uart }
     }
 

@@ -53,6 +53,10 @@ impl Watchdog {
     /// Restarts the counter.
     pub fn feed(&mut self) {
         // SAFETY: WDT_CR is write-only; with the key, WDRSTT restarts the counter.
-        unsafe { self.wdt.cr().write_with_zero(|w| w.key().passwd().wdrstt().set_bit()) };
+        unsafe {
+            self.wdt
+                .cr()
+                .write_with_zero(|w| w.key().passwd().wdrstt().set_bit())
+        };
     }
 }
