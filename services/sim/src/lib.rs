@@ -1,1 +1,7 @@
 //! paul-sim.
+
+pub mod physics;
+
+pub mod service;
+
+pub mod render;
