@@ -3,5 +3,3 @@
 pub mod physics;
 
 pub mod service;
-
-pub mod render;
