@@ -1,5 +1,6 @@
 //! paul-sim.
 
+pub mod generator;
 pub mod physics;
 
 pub mod service;
