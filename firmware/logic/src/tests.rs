@@ -2,5 +2,6 @@
 //! the random-stream safety property.
 
 mod bench;
+mod props;
 mod rules;
 mod sequence;

@@ -12,6 +12,8 @@ pub struct Bench {
     pub out: Vec<BenchMsg>,
     /// Send a `Heartbeat` every 100 ms of `tick` (on by default).
     pub keepalive: bool,
+    /// Frames given to `on_frame` so far.
+    pub frames_sent: usize,
 }
 
 impl Bench {
@@ -31,6 +33,7 @@ impl Bench {
             seq: 0,
             out: Vec::new(),
             keepalive: true,
+            frames_sent: 0,
         };
         b.drain();
         b
@@ -44,6 +47,7 @@ impl Bench {
     }
 
     pub fn send_seq(&mut self, seq: u16, msg: HostMsg) {
+        self.frames_sent += 1;
         self.c.on_frame(Frame { seq, msg }, self.now);
         self.collect();
     }
