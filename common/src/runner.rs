@@ -308,13 +308,21 @@ async fn forward_signals(trigger: ShutdownTrigger) {
     trigger.fire();
 }
 
+/// The systemd watchdog interval, when one is set for this process:
+/// `WATCHDOG_USEC`, and `WATCHDOG_PID` absent or ours (sd_watchdog_enabled(3)).
+pub fn watchdog_interval() -> Option<Duration> {
+    let usec: u64 = std::env::var("WATCHDOG_USEC").ok()?.parse().ok()?;
+    if let Ok(pid) = std::env::var("WATCHDOG_PID") {
+        if pid.parse::<u32>().ok()? != std::process::id() {
+            return None;
+        }
+    }
+    (usec > 0).then(|| Duration::from_micros(usec))
+}
+
 /// Pings the systemd watchdog at half its interval, when one is set.
 fn spawn_watchdog() -> Option<tokio::task::JoinHandle<()>> {
-    let mut usec = 0u64;
-    if !sd_notify::watchdog_enabled(false, &mut usec) || usec == 0 {
-        return None;
-    }
-    let period = Duration::from_micros(usec / 2);
+    let period = watchdog_interval()? / 2;
     Some(tokio::spawn(async move {
         let mut tick = tokio::time::interval(period);
         loop {
