@@ -10,6 +10,30 @@
 //! Each side numbers its own frames; `Ack`, `Nak` and `Completion` name the
 //! host frame they answer.
 //!
+//! Payloads (little-endian; `limits` = 12 × `budget_ms: u16`,
+//! `heartbeat_timeout_ms: u16`, `deflation_milli: u16`; `version` = 3 × `u8`;
+//! mode 0 hold / 1 inflate / 2 exhaust; fault and reason codes as in
+//! [`FaultCode::to_wire`] and [`NakReason::to_wire`]):
+//!
+//! | kind | message | payload |
+//! |---|---|---|
+//! | 0x01 | `Hello` | version, `protocol: u16` |
+//! | 0x02 | `Heartbeat` | — |
+//! | 0x03 | `TimedCommand` | `channel: u8`, `mode: u8`, `duration_ms: u16` |
+//! | 0x04 / 0x05 / 0x06 | `VentAll` / `EStop` / `Rearm` | — |
+//! | 0x07 | `Led` | `r, g, b: u8` |
+//! | 0x08 | `SetLimits` | limits |
+//! | 0x09 | `RequestState` | — |
+//! | 0x81 | `HelloReply` | version, `protocol: u16`, `channels: u8`, limits |
+//! | 0x82 | `Ack` | `seq: u16` |
+//! | 0x83 | `Nak` | `seq: u16`, `reason: u8` |
+//! | 0x84 | `Completion` | `seq: u16`, `channel: u8`, `mode: u8`, `requested_ms: u16`, `actual_ms: u16`, `fill: u16`, outcome tag `u8` (0 done, 1 vented, 2 faulted), fault code `u8` (0 unless faulted) |
+//! | 0x85 | `State` | `uptime_ms: u32`, 12 × (`mode: u8`, `fill: u16`), latched fault `u8` (0 none), `estop_input: u8`, `queued: u8`, `rx_corrupt, rx_dropped, tx_dropped: u32` |
+//! | 0x86 | `Fault` | `code: u8`, `channel: u8` (0xFF none) |
+//!
+//! Fills are tenths of a ms-eq ([`Fill`]). A payload of the wrong length, or
+//! a field out of range, rejects the frame.
+//!
 //! # Use
 //!
 //! ```

@@ -219,3 +219,79 @@ proptest! {
         assert_bit_flips_rejected::<BenchMsg>(&enc(&msg, seq));
     }
 }
+
+/// The payload sizes documented in the crate's table.
+#[test]
+fn payload_sizes_match_the_documented_table() {
+    fn payload_len<M: Message>(m: &M) -> usize {
+        let mut wire = enc(m, 0);
+        wire.pop();
+        cobs::decode_in_place(&mut wire).unwrap() - 3 - 4
+    }
+    let limits = Limits::default();
+    let host = [
+        (
+            HostMsg::Hello {
+                host: Version::default(),
+                protocol: 1,
+            },
+            5,
+        ),
+        (HostMsg::Heartbeat, 0),
+        (
+            HostMsg::TimedCommand {
+                channel: 0,
+                mode: ChannelMode::Hold,
+                duration_ms: 1,
+            },
+            4,
+        ),
+        (HostMsg::VentAll, 0),
+        (HostMsg::Led { r: 0, g: 0, b: 0 }, 3),
+        (HostMsg::SetLimits(limits), 28),
+        (HostMsg::RequestState, 0),
+    ];
+    for (m, n) in host {
+        assert_eq!(payload_len(&m), n, "{m:?}");
+    }
+    let completion = Completion {
+        seq: 0,
+        channel: 0,
+        mode: ChannelMode::Hold,
+        requested_ms: 0,
+        actual_ms: 0,
+        fill: Fill(0),
+        outcome: Outcome::Done,
+    };
+    let bench = [
+        (
+            BenchMsg::HelloReply {
+                firmware: Version::default(),
+                protocol: 1,
+                channels: 9,
+                limits,
+            },
+            34,
+        ),
+        (BenchMsg::Ack { seq: 0 }, 2),
+        (
+            BenchMsg::Nak {
+                seq: 0,
+                reason: NakReason::Stale,
+            },
+            3,
+        ),
+        (BenchMsg::Completion(completion), 12),
+        (BenchMsg::State(State::default()), 55),
+        (
+            BenchMsg::Fault {
+                code: FaultCode::EStopInput,
+                channel: None,
+            },
+            2,
+        ),
+    ];
+    for (m, n) in bench {
+        assert_eq!(payload_len(&m), n, "{m:?}");
+    }
+}
