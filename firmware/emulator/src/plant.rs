@@ -3,6 +3,8 @@
 //! [`RecordingPlant`] (air bookkeeping and a log of every valve opening) is
 //! the trivial one tests use.
 
+use std::time::Instant;
+
 use paul_protocol::{ChannelMode, MAX_CHANNELS};
 
 /// The bench's outputs during one millisecond.
@@ -43,6 +45,12 @@ pub struct Opening {
     pub ms: u64,
     /// Whether the valve is still in this mode.
     pub open: bool,
+    /// Real time it lasted, µs, from the `apply` that began it to the one
+    /// that ended it (what a stopwatch on the valve would show; grows while
+    /// open).
+    pub wall_us: u64,
+    /// Real instant of the `apply` that began it.
+    pub began_at: Instant,
 }
 
 /// A plant that keeps an air estimate per bladder and a log of every valve
@@ -111,6 +119,7 @@ impl RecordingPlant {
 impl Plant for RecordingPlant {
     fn apply(&mut self, now_ms: u64, outputs: &Outputs) {
         self.now_ms = now_ms;
+        let wall = Instant::now();
         self.led = outputs.led;
         let mut inflating = 0;
         for c in 0..self.fills_ms.len().min(outputs.channels) {
@@ -130,7 +139,9 @@ impl Plant for RecordingPlant {
                 Some(i) => self.openings[i].ms += 1,
                 None => {
                     if let Some(i) = self.current[c].take() {
-                        self.openings[i].open = false;
+                        let o = &mut self.openings[i];
+                        o.open = false;
+                        o.wall_us = wall.duration_since(o.began_at).as_micros() as u64;
                     }
                     if mode != ChannelMode::Hold {
                         self.current[c] = Some(self.openings.len());
@@ -140,6 +151,8 @@ impl Plant for RecordingPlant {
                             start_ms: now_ms,
                             ms: 1,
                             open: true,
+                            wall_us: 0,
+                            began_at: wall,
                         });
                     }
                 }

@@ -4,6 +4,20 @@
 //!
 //! - [`policy`]: the rig policy, plain and deterministic;
 //! - [`request`]: request parsing with errors that name the field;
+//! - [`link`]: the wire protocol's host end as a state machine (handshake,
+//!   stop-and-wait resends, heartbeats, completions);
+//! - [`exec`]: runs requests over the link, one actuation at a time;
+//! - [`driver`]: the serial thread (port, re-open with back-off, never 1200
+//!   baud);
+//! - [`state`]: the published state and replies;
+//! - [`service`]: the zenoh side, [`run`].
 
+pub mod driver;
+pub mod exec;
+pub mod link;
 pub mod policy;
 pub mod request;
+pub mod service;
+pub mod state;
+
+pub use service::{run, GatewayError, Overrides};

@@ -1,0 +1,425 @@
+//! The serial driver: one thread that owns the port, runs the [`Link`] and
+//! the [`Executor`], re-opens the port with back-off after an unplug, and
+//! talks to the async side through a request channel and a state watch.
+//!
+//! The port is never opened at 1200 baud: [`Baud`] cannot hold that value
+//! (opening and closing a Due's programming port at 1200 baud erases it).
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use paul_common::msg::ValveCommand;
+use serialport::{ClearBuffer, SerialPort, TTYPort};
+use tokio::sync::{oneshot, watch};
+
+use crate::exec::{Executor, JobId, JobResult};
+use crate::link::{BenchView, Link, LinkConfig};
+use crate::policy::Policy;
+
+/// The baud rate that erases an Arduino Due.
+pub const ERASE_BAUD: u32 = 1200;
+
+/// A baud rate the gateway may open the port at: never 1200.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Baud(u32);
+
+impl Baud {
+    pub fn new(baud: u32) -> Result<Baud, PortError> {
+        if baud == ERASE_BAUD {
+            return Err(PortError::EraseBaud);
+        }
+        if baud == 0 {
+            return Err(PortError::BadBaud(baud));
+        }
+        Ok(Baud(baud))
+    }
+
+    pub fn get(self) -> u32 {
+        self.0
+    }
+}
+
+/// Why the port could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum PortError {
+    #[error("valves.baud: 1200 baud is refused: opening a Due at 1200 baud erases its flash; use 115200")]
+    EraseBaud,
+    #[error("valves.baud: {0} is not a baud rate; use 115200")]
+    BadBaud(u32),
+    #[error("cannot open {port}: {source}")]
+    Open {
+        port: PathBuf,
+        source: serialport::Error,
+    },
+    #[error("{port} is in use by another process (another paul-valves?): stop it first")]
+    Busy { port: PathBuf },
+}
+
+/// Opens the bench's port: raw, 8N1, exclusive to this process (an advisory
+/// lock that dies with the process, so a killed gateway's successor can open
+/// it), stale input discarded.
+pub fn open_port(path: &Path, baud: Baud) -> Result<TTYPort, PortError> {
+    let open_err = |source| PortError::Open {
+        port: path.to_path_buf(),
+        source,
+    };
+    let mut port = serialport::new(path.to_string_lossy(), baud.get())
+        .timeout(Duration::from_millis(20))
+        .exclusive(false)
+        .open_native()
+        .map_err(open_err)?;
+    // SAFETY: flock on a descriptor we own.
+    let rc = unsafe { libc::flock(port.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if rc != 0 {
+        return Err(PortError::Busy {
+            port: path.to_path_buf(),
+        });
+    }
+    let _ = port.write_data_terminal_ready(true);
+    port.clear(ClearBuffer::Input).map_err(open_err)?;
+    Ok(port)
+}
+
+/// What the driver needs.
+#[derive(Debug, Clone)]
+pub struct DriverConfig {
+    pub port: PathBuf,
+    pub baud: Baud,
+    pub link: LinkConfig,
+    pub policy: Policy,
+}
+
+/// A request for the driver.
+pub enum Request {
+    Command(ValveCommand, oneshot::Sender<JobResult>),
+    EStop,
+    /// Vent and stop.
+    Shutdown,
+}
+
+/// What the driver publishes after every loop.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Snapshot {
+    pub view: BenchView,
+    /// Inflation times the arm is at, per channel.
+    pub nominal: Vec<f64>,
+    pub port: PathBuf,
+    /// Times the port was re-opened after losing it.
+    pub reconnects: u64,
+    pub budget_ms: f64,
+    pub channels: usize,
+}
+
+/// The running driver.
+pub struct Driver {
+    tx: mpsc::Sender<Request>,
+    wake: UnixStream,
+    state: watch::Receiver<Snapshot>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Driver {
+    /// Starts the driver thread.
+    pub fn spawn(cfg: DriverConfig) -> std::io::Result<Driver> {
+        let (tx, rx) = mpsc::channel();
+        let (wake, wake_rx) = UnixStream::pair()?;
+        wake.set_nonblocking(true)?;
+        wake_rx.set_nonblocking(true)?;
+        let (state_tx, state) = watch::channel(Snapshot::default());
+        let thread = std::thread::Builder::new()
+            .name("paul-valves-serial".into())
+            .spawn(move || Loop::new(cfg, rx, wake_rx, state_tx).run())?;
+        Ok(Driver {
+            tx,
+            wake,
+            state,
+            thread: Some(thread),
+        })
+    }
+
+    /// Hands a request to the driver thread.
+    pub fn send(&self, r: Request) {
+        let _ = self.tx.send(r);
+        let _ = (&self.wake).write(&[1]);
+    }
+
+    /// Runs a command; resolves when the bench has finished it.
+    pub async fn command(&self, cmd: ValveCommand) -> Option<JobResult> {
+        let (tx, rx) = oneshot::channel();
+        self.send(Request::Command(cmd, tx));
+        rx.await.ok()
+    }
+
+    /// The driver's state, updated after every loop.
+    pub fn state(&self) -> watch::Receiver<Snapshot> {
+        self.state.clone()
+    }
+
+    /// Vents, stops the thread and waits for it (blocking, at most ~1 s).
+    pub fn shutdown(mut self) {
+        self.send(Request::Shutdown);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            self.send(Request::Shutdown);
+        }
+    }
+}
+
+struct Loop {
+    cfg: DriverConfig,
+    rx: mpsc::Receiver<Request>,
+    wake: UnixStream,
+    state: watch::Sender<Snapshot>,
+    link: Link,
+    exec: Executor,
+    port: Option<TTYPort>,
+    replies: BTreeMap<JobId, oneshot::Sender<JobResult>>,
+    next_job: JobId,
+    start: Instant,
+    next_open: u64,
+    backoff: u64,
+    opened_once: bool,
+    reconnects: u64,
+}
+
+const MIN_BACKOFF_MS: u64 = 50;
+const MAX_BACKOFF_MS: u64 = 2000;
+
+impl Loop {
+    fn new(
+        cfg: DriverConfig,
+        rx: mpsc::Receiver<Request>,
+        wake: UnixStream,
+        state: watch::Sender<Snapshot>,
+    ) -> Self {
+        let seed = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.subsec_nanos())
+            .unwrap_or(1);
+        let first_seq = (seed ^ (seed >> 16) ^ std::process::id()) as u16;
+        let link = Link::new(cfg.link.clone(), first_seq);
+        let exec = Executor::new(cfg.policy.clone(), cfg.port.display().to_string());
+        Loop {
+            cfg,
+            rx,
+            wake,
+            state,
+            link,
+            exec,
+            port: None,
+            replies: BTreeMap::new(),
+            next_job: 1,
+            start: Instant::now(),
+            next_open: 0,
+            backoff: MIN_BACKOFF_MS,
+            opened_once: false,
+            reconnects: 0,
+        }
+    }
+
+    fn now(&self) -> u64 {
+        self.start.elapsed().as_millis() as u64
+    }
+
+    fn run(&mut self) {
+        let mut buf = [0u8; 1024];
+        loop {
+            let now = self.now();
+            if self.handle_requests(now) {
+                self.stop();
+                return;
+            }
+            if self.port.is_none() && now >= self.next_open {
+                self.try_open(now);
+            }
+            if self.port.is_some() && !self.link.poll(now) {
+                self.close(&format!(
+                    "no answer from the bench for {} ms",
+                    self.link.config().silence_ms
+                ));
+            }
+            self.settle(now);
+            self.wait_and_read(&mut buf);
+        }
+    }
+
+    /// Events → executor → replies, bytes out, state published.
+    fn settle(&mut self, now: u64) {
+        for _ in 0..4 {
+            let events = self.link.take_events();
+            if events.is_empty() {
+                break;
+            }
+            self.exec.on_events(events, &mut self.link, now);
+        }
+        self.flush();
+        self.publish();
+        for (id, result) in self.exec.take_finished() {
+            if let Some(tx) = self.replies.remove(&id) {
+                let _ = tx.send(result);
+            }
+        }
+    }
+
+    fn handle_requests(&mut self, now: u64) -> bool {
+        let mut drain = [0u8; 64];
+        while matches!((&self.wake).read(&mut drain), Ok(n) if n > 0) {}
+        while let Ok(r) = self.rx.try_recv() {
+            match r {
+                Request::Command(cmd, reply) => {
+                    let id = self.next_job;
+                    self.next_job += 1;
+                    self.replies.insert(id, reply);
+                    self.exec.submit(id, cmd, &mut self.link, now);
+                }
+                Request::EStop => self.exec.estop(&mut self.link, now),
+                Request::Shutdown => return true,
+            }
+        }
+        false
+    }
+
+    /// Vents the bench (best effort) and closes the port.
+    fn stop(&mut self) {
+        if self.port.is_some() && self.link.is_ready() {
+            let now = self.now();
+            self.exec
+                .submit(0, ValveCommand::VentAll, &mut self.link, now);
+            let deadline = Instant::now() + Duration::from_millis(300);
+            let mut buf = [0u8; 256];
+            while Instant::now() < deadline && !self.exec.is_idle() {
+                let now = self.now();
+                self.link.poll(now);
+                self.settle(now);
+                self.wait_and_read(&mut buf);
+            }
+        }
+        self.close("the gateway stopped");
+        self.settle(self.now());
+    }
+
+    fn try_open(&mut self, now: u64) {
+        match open_port(&self.cfg.port, self.cfg.baud) {
+            Ok(p) => {
+                tracing::info!(port = %self.cfg.port.display(), "bench port open");
+                if self.opened_once {
+                    self.reconnects += 1;
+                }
+                self.opened_once = true;
+                self.port = Some(p);
+                self.backoff = MIN_BACKOFF_MS;
+                self.link.opened(now);
+            }
+            Err(e) => {
+                self.link
+                    .note_problem(format!("{e}; retrying every {} ms", self.backoff));
+                self.next_open = now + self.backoff;
+                self.backoff = (self.backoff * 2).min(MAX_BACKOFF_MS);
+            }
+        }
+    }
+
+    fn close(&mut self, why: &str) {
+        if self.port.take().is_some() {
+            tracing::warn!(port = %self.cfg.port.display(), "bench link lost: {why}");
+            self.link.closed(why);
+            self.next_open = self.now() + MIN_BACKOFF_MS;
+        }
+    }
+
+    fn flush(&mut self) {
+        let bytes = self.link.take_tx();
+        if bytes.is_empty() {
+            return;
+        }
+        let Some(port) = &mut self.port else { return };
+        let r = port.write_all(&bytes).and_then(|_| port.flush());
+        match r {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                tracing::warn!("serial write timed out; {} bytes dropped", bytes.len());
+            }
+            Err(e) => self.close(&format!("write failed: {e}")),
+        }
+    }
+
+    fn publish(&mut self) {
+        let snap = Snapshot {
+            view: self.link.view().clone(),
+            nominal: self.exec.nominal().to_vec(),
+            port: self.cfg.port.clone(),
+            reconnects: self.reconnects,
+            budget_ms: self.cfg.policy.budget_ms,
+            channels: self.cfg.policy.channels,
+        };
+        self.state.send_if_modified(|old| {
+            if *old == snap {
+                false
+            } else {
+                *old = snap;
+                true
+            }
+        });
+    }
+
+    /// Waits up to 5 ms for bytes or a request, and reads what came.
+    fn wait_and_read(&mut self, buf: &mut [u8]) {
+        let mut fds = vec![libc::pollfd {
+            fd: self.wake.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        }];
+        if let Some(p) = &self.port {
+            fds.push(libc::pollfd {
+                fd: p.as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            });
+        }
+        // SAFETY: valid pollfd array of the given length.
+        let n = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, 5) };
+        if n <= 0 || fds.len() < 2 || fds[1].revents == 0 {
+            return;
+        }
+        let hup = fds[1].revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0;
+        let Some(port) = &mut self.port else { return };
+        let r = port.read(buf);
+        let now = self.now();
+        match r {
+            Ok(0) => self.close("end of file: the bench was unplugged"),
+            Ok(n) => self.link.on_bytes(&buf[..n], now),
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut && !hup => {}
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => self.close(&format!("read failed ({e}): the bench was unplugged?")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_erase_baud_cannot_be_made() {
+        assert!(matches!(Baud::new(1200), Err(PortError::EraseBaud)));
+        assert!(Baud::new(1200)
+            .unwrap_err()
+            .to_string()
+            .contains("valves.baud"));
+        assert_eq!(Baud::new(115_200).unwrap().get(), 115_200);
+        assert!(Baud::new(0).is_err());
+    }
+}
