@@ -1,7 +1,8 @@
-//! Controller tests: a small harness, one unit test module per rule, and
+//! Controller tests: a small harness, unit tests per rule (timing, safety, sequence numbers), and
 //! the random-stream safety property.
 
 mod bench;
 mod props;
-mod rules;
+mod safety;
 mod sequence;
+mod timing;
