@@ -528,6 +528,12 @@ impl Link {
                             );
                         }
                         HostMsg::VentAll | HostMsg::EStop => self.resolve_vented(),
+                        HostMsg::Rearm => {
+                            // The bench cleared its latch; its next State says so too.
+                            if let Some(s) = &mut self.view.state {
+                                s.latched = None;
+                            }
+                        }
                         _ => {}
                     }
                 }

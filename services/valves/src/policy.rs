@@ -235,14 +235,19 @@ impl Policy {
             if !t.is_finite() || t < 0.0 {
                 return Err(PolicyError::bad(
                     format!("times_ms[{i}]"),
-                    format!("expected a time from 0 to {} ms, got {t}", self.budget_ms),
+                    format!(
+                        "expected a time from 0 to {} ms, got {}",
+                        self.budget_ms,
+                        show(t)
+                    ),
                 ));
             }
             if t > self.budget_ms {
                 return Err(PolicyError::refused(
                     format!("times_ms[{i}]"),
                     format!(
-                        "{t} ms is past the budget of {} ms-eq per bladder (safety.budget_ms)",
+                        "{} ms is past the budget of {} ms-eq per bladder (safety.budget_ms)",
+                        show(t),
                         self.budget_ms
                     ),
                 ));
@@ -383,7 +388,10 @@ impl Policy {
 /// `max`. Returns it rounded to whole ms.
 fn duration(field: &str, ms: f64, max: f64, what_max: &str) -> Result<u16, PolicyError> {
     if !ms.is_finite() || ms < 0.5 || ms > max {
-        let detail = format!("expected a duration from 1 to {max} ms ({what_max}), got {ms}");
+        let detail = format!(
+            "expected a duration from 1 to {max} ms ({what_max}), got {}",
+            show(ms)
+        );
         return Err(if ms.is_finite() && ms > max && max > 0.0 {
             PolicyError::refused(field, detail)
         } else {
@@ -403,6 +411,15 @@ fn to_wire(field: &str, ms: f64) -> Result<u16, PolicyError> {
         ));
     }
     Ok(r as u16)
+}
+
+/// A number for a message: huge ones in exponent form.
+fn show(x: f64) -> String {
+    if x.is_finite() && x.abs() >= 1e9 {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 fn list(cs: &[usize]) -> String {
