@@ -5,8 +5,10 @@
 //! - [`status`]: which services are alive, per instance, from liveliness
 //!   (`paulctl status`);
 //! - [`sim`]: fault injection on the simulated rig (`paulctl sim`);
+//! - [`dataset`]: generated datasets and dataset summaries (`paulctl dataset`);
 //! - [`query`]: one JSON query to a service, errors made readable.
 
+pub mod dataset;
 pub mod launcher;
 pub mod query;
 pub mod sim;

@@ -7,6 +7,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use paul_common::runner::{self, ServiceArgs};
 use paul_common::{Keys, LoadedConfig};
+use paul_ctl::dataset::{self, DatasetCmd};
 use paul_ctl::launcher::{self, LaunchError, LaunchPlan};
 use paul_ctl::sim::{self, SimCmd};
 use paul_ctl::status::{self, Status};
@@ -32,6 +33,16 @@ enum Cmd {
     Status(StatusArgs),
     /// Inject faults into the simulated rig, change its payload, read its truth.
     Sim(SimArgs),
+    /// Generate a dataset from the simulated physics, or summarise dataset files.
+    Dataset(DatasetArgs),
+}
+
+#[derive(clap::Args)]
+struct DatasetArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    #[command(subcommand)]
+    cmd: DatasetCmd,
 }
 
 #[derive(clap::Args)]
@@ -81,6 +92,7 @@ fn main() -> ExitCode {
         Cmd::Up(a) => &a.service.config,
         Cmd::Status(a) => &a.service.config,
         Cmd::Sim(a) => &a.service.config,
+        Cmd::Dataset(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
         Ok(c) => c,
@@ -97,6 +109,7 @@ fn main() -> ExitCode {
                 let _ = session.close().await;
                 r.map(|()| ExitCode::SUCCESS)
             }
+            Cmd::Dataset(a) => dataset::run(a.cmd, &loaded).map(|()| ExitCode::SUCCESS),
         }
     });
     match result {
