@@ -4,3 +4,5 @@ pub mod generator;
 pub mod physics;
 
 pub mod service;
+
+pub mod render;
