@@ -6,10 +6,12 @@
 //!   (`paulctl status`);
 //! - [`sim`]: fault injection on the simulated rig (`paulctl sim`);
 //! - [`dataset`]: generated datasets and dataset summaries (`paulctl dataset`);
-//! - [`query`]: one JSON query to a service, errors made readable.
+//! - [`query`]: one JSON query to a service, errors made readable;
+//! - [`valves`]: drive the valve bench by hand (`paulctl valves`).
 
 pub mod dataset;
 pub mod launcher;
 pub mod query;
 pub mod sim;
 pub mod status;
+pub mod valves;

@@ -11,6 +11,7 @@ use paul_ctl::dataset::{self, DatasetCmd};
 use paul_ctl::launcher::{self, LaunchError, LaunchPlan};
 use paul_ctl::sim::{self, SimCmd};
 use paul_ctl::status::{self, Status};
+use paul_ctl::valves::{self, ValvesCmd};
 
 /// Drive and inspect a PAUL soft-arm rig (real or simulated).
 ///
@@ -35,6 +36,16 @@ enum Cmd {
     Sim(SimArgs),
     /// Generate a dataset from the simulated physics, or summarise dataset files.
     Dataset(DatasetArgs),
+    /// Drive the valve bench by hand: inflate, exhaust, set, vent, e-stop, rearm, LED, state.
+    Valves(ValvesArgs),
+}
+
+#[derive(clap::Args)]
+struct ValvesArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    #[command(subcommand)]
+    cmd: ValvesCmd,
 }
 
 #[derive(clap::Args)]
@@ -93,6 +104,7 @@ fn main() -> ExitCode {
         Cmd::Status(a) => &a.service.config,
         Cmd::Sim(a) => &a.service.config,
         Cmd::Dataset(a) => &a.service.config,
+        Cmd::Valves(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
         Ok(c) => c,
@@ -110,6 +122,13 @@ fn main() -> ExitCode {
                 r.map(|()| ExitCode::SUCCESS)
             }
             Cmd::Dataset(a) => dataset::run(a.cmd, &loaded).map(|()| ExitCode::SUCCESS),
+            Cmd::Valves(a) => {
+                let session = open_session(&a.service, &loaded).await?;
+                let keys = Keys::new(loaded.rig.rig.namespace.clone());
+                let r = valves::run(a.cmd, &session, &keys).await;
+                let _ = session.close().await;
+                r.map(|()| ExitCode::SUCCESS)
+            }
         }
     });
     match result {

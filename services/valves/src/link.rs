@@ -375,7 +375,14 @@ impl Link {
             BenchMsg::Nak { seq, reason } => self.on_answer(seq, Some(reason), now),
             BenchMsg::Completion(c) => {
                 if let Some(s) = &mut self.view.state {
-                    s.channels[usize::from(c.channel).min(s.channels.len() - 1)].fill = c.fill;
+                    // The bench puts a channel in Hold when its command ends,
+                    // and exhausts it when the command was cut short.
+                    let ch = &mut s.channels[usize::from(c.channel).min(s.channels.len() - 1)];
+                    ch.fill = c.fill;
+                    ch.mode = match c.outcome {
+                        Outcome::Done => ChannelMode::Hold,
+                        _ => ChannelMode::Exhaust,
+                    };
                 }
                 if let Some(r) = self.running.remove(&c.seq) {
                     self.events
