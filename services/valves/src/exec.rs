@@ -428,3 +428,6 @@ pub fn nak_text(r: NakReason) -> String {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

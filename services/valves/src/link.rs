@@ -427,6 +427,9 @@ impl Link {
                 self.view.note_fault(text);
                 self.events.push_back(LinkEvent::Fault(code, channel));
                 if code.latches() {
+                    if let Some(s) = &mut self.view.state {
+                        s.latched.get_or_insert(code);
+                    }
                     self.resolve_latched(code);
                 }
             }
@@ -534,7 +537,13 @@ impl Link {
                                 },
                             );
                         }
-                        HostMsg::VentAll | HostMsg::EStop => self.resolve_vented(),
+                        HostMsg::VentAll => self.resolve_vented(),
+                        HostMsg::EStop => {
+                            if let Some(s) = &mut self.view.state {
+                                s.latched.get_or_insert(FaultCode::HostEStop);
+                            }
+                            self.resolve_vented();
+                        }
                         HostMsg::Rearm => {
                             // The bench cleared its latch; its next State says so too.
                             if let Some(s) = &mut self.view.state {

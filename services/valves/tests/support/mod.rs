@@ -35,6 +35,16 @@ pub struct Rig {
 
 /// Writes a rig file for a bench at `link`, the gateway listening on `port`.
 pub fn rig_config(dir: &std::path::Path, link: &std::path::Path, port: u16) -> LoadedConfig {
+    rig_config_with(dir, link, port, 50)
+}
+
+/// As [`rig_config`], with the gateway's heartbeat period.
+pub fn rig_config_with(
+    dir: &std::path::Path,
+    link: &std::path::Path,
+    port: u16,
+    heartbeat_ms: u32,
+) -> LoadedConfig {
     let text = format!(
         r#"
 [rig]
@@ -49,7 +59,7 @@ valves = "tcp/127.0.0.1:{port}"
 [valves]
 port = "{}"
 baud = 115200
-heartbeat_ms = 50
+heartbeat_ms = {heartbeat_ms}
 state_period_ms = 50
 "#,
         link.display()
@@ -61,13 +71,18 @@ state_period_ms = 50
 
 impl Rig {
     /// A bench with `options` (its link is set here).
-    pub async fn new(mut options: BenchOptions) -> Rig {
+    pub async fn new(options: BenchOptions) -> Rig {
+        Self::with_heartbeat(options, 50).await
+    }
+
+    /// A bench with `options`, the gateway heartbeating every `heartbeat_ms`.
+    pub async fn with_heartbeat(mut options: BenchOptions, heartbeat_ms: u32) -> Rig {
         let dir = tempfile::tempdir().unwrap();
         let link = dir.path().join("bench");
         options.link = Some(link.clone());
         let bench = EmulatedBench::start(options, RecordingPlant::paul()).unwrap();
         let port = free_port();
-        let config = rig_config(dir.path(), &link, port);
+        let config = rig_config_with(dir.path(), &link, port, heartbeat_ms);
         let keys = Keys::new(config.rig.rig.namespace.clone());
         let client = session::open(&config, "ctl", &ZenohArgs::default())
             .await
