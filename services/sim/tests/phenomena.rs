@@ -61,6 +61,26 @@ fn workspace(a: &mut Arm, samples: usize, seed: u64) -> Vec<[f64; 3]> {
     tips
 }
 
+/// Horizontal reach and vertical rise (from the straight, hanging tip) of a
+/// 3-segment arm whose segments all bend `bend_deg` in one plane, no gravity:
+/// 100 mm arcs, a 20 mm connector below each, a 30 mm rod.
+fn planar_curl(bend_deg: f64) -> (f64, f64) {
+    let th = bend_deg.to_radians();
+    let r = 100.0 / th;
+    let (mut x, mut z, mut heading) = (0.0f64, 0.0f64, 0.0f64);
+    for seg in 0..3 {
+        // An arc in the plane, from heading h to h + th, hanging toward -z.
+        let (dx, dz) = (r * (1.0 - th.cos()), -r * th.sin());
+        x += dx * heading.cos() - dz * heading.sin();
+        z += dx * heading.sin() + dz * heading.cos();
+        heading += th;
+        let tail = if seg == 2 { 50.0 } else { 20.0 };
+        x += tail * heading.sin();
+        z -= tail * heading.cos();
+    }
+    (x, z + 390.0)
+}
+
 fn extents(tips: &[[f64; 3]]) -> [f64; 3] {
     let mut out = [0.0; 3];
     for (i, o) in out.iter_mut().enumerate() {
@@ -141,6 +161,21 @@ fn workspace_of_1200_samples() {
         e[0], e[1], e[2]
     );
     assert!(e[0] >= 150.0 && e[1] >= 150.0 && e[2] >= 60.0, "{e:?}");
+    // And no further than constant curvature allows: three segments, each
+    // bent as far as one bladder bends it at t_max, curled in one plane with
+    // no gravity (10 % margin for the bladders' gain spread).
+    let (reach, rise) = planar_curl(bend_after(1, T_MAX_MS));
+    println!(
+        "constant-curvature bound with that bend and no gravity: {:.0} x {:.0} x {:.0} mm",
+        2.0 * reach,
+        2.0 * reach,
+        rise
+    );
+    assert!(
+        e[0] <= 2.2 * reach && e[1] <= 2.2 * reach,
+        "{e:?} vs reach {reach}"
+    );
+    assert!(e[2] <= 1.1 * rise, "{e:?} vs rise {rise}");
     assert!(
         (e[0] / e[1] - 1.0).abs() < 0.15,
         "three-fold symmetric: {e:?}"
