@@ -14,7 +14,7 @@ use super::scene::{DrawList, SphereLook};
 
 /// Radius of the cube's profiles, mm.
 const PROFILE_RADIUS_MM: f64 = 10.0;
-/// Spacing of the floor grid, mm.
+/// Spacing of the floor grid inside the cube's bottom profiles, mm.
 const GRID_MM: f64 = 50.0;
 
 /// The background of `cam`'s frames, BGR8 without noise.
@@ -32,8 +32,8 @@ pub fn render_background(cam: &Camera, seed: u64) -> Vec<u8> {
     mount_plate(&mut canvas, cam);
     let mut list = DrawList::default();
     let half = CUBE_MM / 2.0;
-    let mut x = -half;
-    while x <= half + 1e-9 {
+    let mut x = -half + GRID_MM;
+    while x < half - 1e-9 {
         for line in [
             [[x, -half, -CUBE_MM], [x, half, -CUBE_MM]],
             [[-half, x, -CUBE_MM], [half, x, -CUBE_MM]],

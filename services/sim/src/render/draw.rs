@@ -37,6 +37,25 @@ impl Cut {
 /// Pixel ranges `[x0, x1) × [y0, y1)` covering a box around `(u, v)`.
 type Bbox = (usize, usize, usize, usize);
 
+/// The pixels `[xs, xe)` of row `y` within `[x0, x1)` that satisfy every
+/// half-plane `n · p ≤ c` (conservatively: a pixel either side of a bound).
+fn row_span(planes: &[([f64; 2], f64)], y: f64, x0: usize, x1: usize) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (x0 as f64, x1 as f64 - 1.0);
+    for &(n, c) in planes {
+        let rhs = c - n[1] * y;
+        if n[0].abs() < 1e-9 {
+            if rhs < -1e-9 {
+                return None;
+            }
+        } else if n[0] > 0.0 {
+            hi = hi.min((rhs / n[0]).floor() + 1.0);
+        } else {
+            lo = lo.max((rhs / n[0]).ceil() - 1.0);
+        }
+    }
+    (lo <= hi).then(|| (lo as usize, hi as usize + 1))
+}
+
 impl Canvas<'_> {
     fn bbox(&self, umin: f64, umax: f64, vmin: f64, vmax: f64) -> Option<Bbox> {
         if !(umin.is_finite() && umax.is_finite() && vmin.is_finite() && vmax.is_finite()) {
@@ -74,6 +93,7 @@ impl Canvas<'_> {
     /// A shaded capsule from `a` to `b` with radii `ra`, `rb` (pixels):
     /// brightest along its axis, darker toward its silhouette, like a lit
     /// cylinder. Its ends are round, except where a `cuts` entry cuts them.
+    /// Each row is scanned only over the span the capsule can cover.
     pub fn capsule(
         &mut self,
         a: [f64; 2],
@@ -93,16 +113,40 @@ impl Canvas<'_> {
             return;
         };
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let len2 = (dx * dx + dy * dy).max(1e-12);
+        let len = dx.hypot(dy);
+        let len2 = (len * len).max(1e-12);
+        // Half-planes `n · p ≤ c` bounding the capsule: the slab around its
+        // axis, and its end cuts or, without one, the round cap's extent.
+        let mut planes: Vec<([f64; 2], f64)> = Vec::with_capacity(4);
+        if len > 1e-6 {
+            let (ux, uy) = (dx / len, dy / len);
+            let n = [-uy, ux];
+            let na = n[0] * a[0] + n[1] * a[1];
+            planes.push((n, na + r));
+            planes.push(([uy, -ux], -na + r));
+            let ua = ux * a[0] + uy * a[1];
+            let ub = ux * b[0] + uy * b[1];
+            if cuts[0].is_none() {
+                planes.push(([-ux, -uy], -ua + r));
+            }
+            if cuts[1].is_none() {
+                planes.push(([ux, uy], ub + r));
+            }
+        }
+        for c in cuts.iter().flatten() {
+            planes.push((c.out, c.out[0] * c.point[0] + c.out[1] * c.point[1]));
+        }
         for y in y0..y1 {
+            let Some((xs, xe)) = row_span(&planes, y as f64, x0, x1) else {
+                continue;
+            };
             let py = y as f64 - a[1];
-            for x in x0..x1 {
-                let px = x as f64 - a[0];
-                let t_raw = (px * dx + py * dy) / len2;
+            for x in xs..xe {
                 if cuts.iter().flatten().any(|c| c.removes(x as f64, y as f64)) {
                     continue;
                 }
-                let t = t_raw.clamp(0.0, 1.0);
+                let px = x as f64 - a[0];
+                let t = ((px * dx + py * dy) / len2).clamp(0.0, 1.0);
                 let (ex, ey) = (px - t * dx, py - t * dy);
                 let d = (ex * ex + ey * ey).sqrt();
                 let rad = ra + t * (rb - ra);

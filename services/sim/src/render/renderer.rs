@@ -86,7 +86,11 @@ impl CameraRenderer {
         params.validate()?;
         let background = render_background(&camera, params.seed);
         let row_bytes = camera.width as usize * 3;
-        let noise = NoiseTable::new(params.seed ^ 0x006e_6f69_7365, params.noise_sigma, row_bytes);
+        let noise = NoiseTable::new(
+            params.seed ^ 0x006e_6f69_7365,
+            params.noise_sigma,
+            row_bytes,
+        );
         Ok(CameraRenderer {
             camera,
             params,
@@ -98,6 +102,11 @@ impl CameraRenderer {
     /// The camera it renders through.
     pub fn camera(&self) -> &Camera {
         &self.camera
+    }
+
+    /// The precomputed background, BGR8 without noise.
+    pub fn background(&self) -> &[u8] {
+        &self.background
     }
 
     /// Its parameters.

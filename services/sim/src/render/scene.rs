@@ -160,59 +160,73 @@ pub struct DrawList {
 
 impl DrawList {
     /// Adds a tube of radius `radius_mm` along `polyline`, cut flat at
-    /// both ends.
+    /// both ends. The polyline is resampled into pieces of about
+    /// `MAX_PIECE_MM`; consecutive pieces meet at mitre cuts, so every pixel
+    /// of the tube is drawn once.
     pub fn tube(&mut self, cam: &Camera, polyline: &[[f64; 3]], radius_mm: f64, colour: Bgr) {
         let eye = cam.centre();
-        let total: f64 = polyline.windows(2).map(|w| dist(w[0], w[1])).sum();
-        let first = self.items.len();
-        let mut along = 0.0;
-        // Pieces within a radius (twice, for safety) of an end get its cut.
-        let mut near_end = Vec::new();
-        for w in polyline.windows(2) {
-            let (p, q) = (w[0], w[1]);
-            let len = dist(p, q);
-            let n = ((len / MAX_PIECE_MM).ceil() as usize).max(1);
-            let at = |k: usize| lerp(p, q, k as f64 / n as f64);
-            for k in 0..n {
-                let (a, b) = (at(k), at(k + 1));
-                let s0 = along + len * k as f64 / n as f64;
-                let s1 = along + len * (k + 1) as f64 / n as f64;
-                let (Some((pa, ra)), Some((pb, rb))) = (
-                    project_disc(cam, a, radius_mm),
-                    project_disc(cam, b, radius_mm),
-                ) else {
-                    continue;
-                };
-                let depth = dist(eye, lerp(a, b, 0.5));
-                let prim = Prim::Capsule {
-                    a: pa,
-                    b: pb,
+        let pts = resample(polyline, MAX_PIECE_MM);
+        let proj: Vec<_> = pts
+            .iter()
+            .map(|&p| project_disc(cam, p, radius_mm))
+            .collect();
+        let n = pts.len().saturating_sub(1);
+        // Image direction of each piece, when it is long enough to have one.
+        let dirs: Vec<Option<[f64; 2]>> = (0..n)
+            .map(|i| match (proj[i], proj[i + 1]) {
+                (Some((a, _)), Some((b, _))) => unit([b[0] - a[0], b[1] - a[1]], 0.5),
+                _ => None,
+            })
+            .collect();
+        for i in 0..n {
+            let (Some((a, ra)), Some((b, rb)), Some(u)) = (proj[i], proj[i + 1], dirs[i]) else {
+                if let (Some((a, ra)), Some((b, rb))) = (proj[i], proj[i + 1]) {
+                    // Too short on screen for a direction: a round blob.
+                    let depth = dist(eye, lerp(pts[i], pts[i + 1], 0.5));
+                    let cuts = [None, None];
+                    self.items.push((
+                        depth,
+                        Prim::Capsule {
+                            a,
+                            b,
+                            ra,
+                            rb,
+                            cuts,
+                            colour,
+                        },
+                    ));
+                }
+                continue;
+            };
+            let start = if i == 0 {
+                Some(u)
+            } else {
+                dirs[i - 1].and_then(|p| unit([p[0] + u[0], p[1] + u[1]], 1e-3))
+            };
+            let end = if i + 1 == n {
+                Some(u)
+            } else {
+                dirs[i + 1].and_then(|q| unit([q[0] + u[0], q[1] + u[1]], 1e-3))
+            };
+            let cuts = [
+                start.map(|s| Cut {
+                    point: a,
+                    out: [-s[0], -s[1]],
+                }),
+                end.map(|e| Cut { point: b, out: e }),
+            ];
+            let depth = dist(eye, lerp(pts[i], pts[i + 1], 0.5));
+            self.items.push((
+                depth,
+                Prim::Capsule {
+                    a,
+                    b,
                     ra,
                     rb,
-                    cuts: [None, None],
+                    cuts,
                     colour,
-                };
-                near_end.push([s0 < 2.0 * radius_mm, s1 > total - 2.0 * radius_mm]);
-                self.items.push((depth, prim));
-            }
-            along += len;
-        }
-        let pieces = &mut self.items[first..];
-        let ends = match (pieces.first(), pieces.last()) {
-            (
-                Some((_, Prim::Capsule { a: a0, b: b0, .. })),
-                Some((_, Prim::Capsule { a: a1, b: b1, .. })),
-            ) => [cut(*a0, *b0, 1.0), cut(*b1, *a1, 1.0)],
-            _ => return,
-        };
-        for ((_, prim), near) in pieces.iter_mut().zip(near_end) {
-            if let Prim::Capsule { cuts, .. } = prim {
-                for e in 0..2 {
-                    if near[e] {
-                        cuts[e] = ends[e];
-                    }
-                }
-            }
+                },
+            ));
         }
     }
 
@@ -268,14 +282,42 @@ impl DrawList {
     }
 }
 
-/// The half-plane beyond `end` away from `inner`, when they are apart.
-fn cut(end: [f64; 2], inner: [f64; 2], min_px: f64) -> Option<Cut> {
-    let d = [end[0] - inner[0], end[1] - inner[1]];
-    let n = (d[0] * d[0] + d[1] * d[1]).sqrt();
-    (n >= min_px).then(|| Cut {
-        point: end,
-        out: [d[0] / n, d[1] / n],
-    })
+/// `v` normalised, or `None` when it is shorter than `min`.
+fn unit(v: [f64; 2], min: f64) -> Option<[f64; 2]> {
+    let n = v[0].hypot(v[1]);
+    (n >= min).then(|| [v[0] / n, v[1] / n])
+}
+
+/// The polyline's points, dropping those closer than `step` (along it) to
+/// the last one kept, and splitting segments longer than `step`; both ends
+/// are kept.
+fn resample(polyline: &[[f64; 3]], step: f64) -> Vec<[f64; 3]> {
+    let mut out: Vec<[f64; 3]> = Vec::with_capacity(polyline.len());
+    let Some((&first, rest)) = polyline.split_first() else {
+        return out;
+    };
+    out.push(first);
+    let mut run = 0.0;
+    for (k, &p) in rest.iter().enumerate() {
+        let prev = polyline[k];
+        let len = dist(prev, p);
+        if len > step {
+            if run > 0.0 {
+                out.push(prev);
+            }
+            let m = (len / step).ceil() as usize;
+            out.extend((1..m).map(|j| lerp(prev, p, j as f64 / m as f64)));
+            out.push(p);
+            run = 0.0;
+            continue;
+        }
+        run += len;
+        if run >= step * 0.999 || k + 1 == rest.len() {
+            out.push(p);
+            run = 0.0;
+        }
+    }
+    out
 }
 
 /// The pixel of a point and the pixel radius of a disc of `radius_mm` around
