@@ -65,6 +65,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let view = r.render_checkerboard(&board, &pose, 0, &mut frame)?;
         println!("cam{i} board fully visible: {}", view.all_visible);
         save(&frame, &dir.join(format!("paul-cam{i}-board.png")))?;
+        let corner = view.corners_px[0];
+        save(&crop(&frame, corner, 40, 12), &dir.join(format!("paul-cam{i}-corner.png")))?;
+        println!("cam{i} first inner corner at {corner:?}");
     }
     Ok(())
 }

@@ -3,7 +3,7 @@
 //! (painter's algorithm: each primitive is drawn far to near, by the distance
 //! from the camera centre to its own centre).
 
-use paul_common::msg::Spheres;
+use paul_common::msg::{Occlusion, Spheres};
 
 use super::camera::Camera;
 use super::draw::{Bgr, Canvas, Cut};
@@ -36,6 +36,23 @@ impl SphereColor {
             SphereColor::Red => "red",
             SphereColor::Blue => "blue",
         }
+    }
+
+    /// The colour of a key (`green`, `red`, `blue`).
+    pub fn from_key(key: &str) -> Option<SphereColor> {
+        SphereColor::ALL.into_iter().find(|c| c.key() == key)
+    }
+
+    /// The spheres `occlusions` hide from camera `camera` (unknown sphere
+    /// keys are ignored), for [`Scene::occluded`].
+    pub fn occluded_for(camera: &str, occlusions: &[Occlusion]) -> Vec<SphereColor> {
+        let mut out: Vec<SphereColor> = occlusions
+            .iter()
+            .filter(|o| o.camera == camera)
+            .filter_map(|o| SphereColor::from_key(&o.sphere))
+            .collect();
+        out.dedup();
+        out
     }
 
     /// The sphere's centre in `spheres`.

@@ -209,3 +209,61 @@ fn bad_scenes_and_parameters_are_refused() {
         })
     ));
 }
+
+#[test]
+fn a_bent_body_is_drawn_without_gaps_and_cut_flat_at_its_ends() {
+    let (body, _) = demo_arm(40.0, 150.0);
+    let far = [0.0, 0.0, 5000.0];
+    let spheres = Spheres {
+        green: far,
+        red: far,
+        blue: far,
+    };
+    for r in renderers() {
+        let frame = r.render(&Scene::new(spheres, [0; 3], &body), 0).unwrap();
+        let cam = r.camera();
+        // Along the backbone and 10 mm to either side of it (across the
+        // image), away from the cut ends, every pixel is silicone-bright,
+        // never background.
+        let right = cam.dir_to_rig([1.0, 0.0, 0.0]);
+        for (k, p) in body.iter().enumerate().skip(3).take(body.len() - 6) {
+            for off in [-10.0, 0.0, 10.0] {
+                let q: [f64; 3] = std::array::from_fn(|i| p[i] + off * right[i]);
+                let px = cam.project(q).unwrap();
+                let v = frame.bgr(px[0].round() as u32, px[1].round() as u32);
+                assert!(v.iter().all(|&c| c > 90), "point {k} offset {off}: {v:?}");
+            }
+        }
+        // Beyond the tip along the tangent, 8 mm past its end: background.
+        let (tip, before) = (body[body.len() - 1], body[body.len() - 2]);
+        let beyond: [f64; 3] = std::array::from_fn(|i| tip[i] + 1.6 * (tip[i] - before[i]));
+        let px = cam.project(beyond).unwrap();
+        let v = frame.bgr(px[0].round() as u32, px[1].round() as u32);
+        assert!(v.iter().all(|&c| c < 90), "the tip is cut flat: {v:?}");
+    }
+}
+
+#[test]
+fn occlusions_from_the_truth_message_select_spheres_per_camera() {
+    use paul_common::msg::Occlusion;
+    let o = |camera: &str, sphere: &str| Occlusion {
+        camera: camera.into(),
+        sphere: sphere.into(),
+    };
+    let list = [
+        o("cam0", "red"),
+        o("cam1", "green"),
+        o("cam0", "blue"),
+        o("cam0", "purple"),
+    ];
+    assert_eq!(
+        SphereColor::occluded_for("cam0", &list),
+        vec![SphereColor::Red, SphereColor::Blue]
+    );
+    assert_eq!(
+        SphereColor::occluded_for("cam1", &list),
+        vec![SphereColor::Green]
+    );
+    assert!(SphereColor::occluded_for("cam2", &list).is_empty());
+    assert_eq!(SphereColor::from_key("green"), Some(SphereColor::Green));
+}
