@@ -58,7 +58,7 @@ impl LinkConfig {
             hello_retry_ms: 250,
             silence_ms: 1000,
             completion_grace_ms: 25,
-            completion_timeout_ms: 3000,
+            completion_timeout_ms: 10_000,
         }
     }
 }

@@ -17,7 +17,12 @@ async fn one_percent_corrupt_bytes_no_wrong_actuation_every_command_completes() 
     })
     .await;
     rig.start_gateway().await;
-    rig.bench.set_corruption(0.01).unwrap();
+    // PAUL_TEST_NOISE overrides the rate, to stress the link by hand.
+    let rate: f64 = std::env::var("PAUL_TEST_NOISE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.01);
+    rig.bench.set_corruption(rate).unwrap();
     let t0 = rig.bench.snapshot().now_ms;
     let mut expected = Vec::new();
     for i in 0..30u64 {
