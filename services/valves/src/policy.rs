@@ -10,6 +10,10 @@
 //! - a move between two non-zero states is multiplied by the transition
 //!   factor (1.2), for the silicone's hysteresis;
 //! - no bladder ever holds more than the budget (1000 ms-eq).
+//!
+//! `inflate` and `exhaust` are the raw moves of a person at the rig: the
+//! inflation time is sent as asked, the exhaust time times the deflation
+//! factor. `set` moves the arm between states and applies both factors.
 
 use paul_common::RigConfig;
 

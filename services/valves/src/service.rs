@@ -135,8 +135,9 @@ pub async fn run(
         }
     }
     drop(queryable);
-    let driver = std::sync::Arc::try_unwrap(driver);
-    if let Ok(d) = driver {
+    // Vent and stop; requests still waiting get a `stopping` error.
+    driver.send(Request::Shutdown);
+    if let Ok(d) = std::sync::Arc::try_unwrap(driver) {
         let _ = tokio::task::spawn_blocking(move || d.shutdown()).await;
     }
     Ok(())
