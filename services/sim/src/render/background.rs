@@ -9,8 +9,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::camera::Camera;
 use super::draw::Canvas;
+use super::drawlist::{DrawList, SphereLook};
 use super::presets::CUBE_MM;
-use super::scene::{DrawList, SphereLook};
 
 /// Radius of the cube's profiles, mm.
 const PROFILE_RADIUS_MM: f64 = 10.0;

@@ -156,7 +156,11 @@ impl Canvas<'_> {
                 }
                 // Shade by the distance to the axis line, not to the piece,
                 // so consecutive pieces of a tube join without seams.
-                let perp = (px * dy - py * dx).abs() / len2.sqrt();
+                let perp = if len > 1e-6 {
+                    (px * dy - py * dx).abs() / len
+                } else {
+                    d
+                };
                 let s = (perp / rad).min(1.0);
                 let shade = (0.5 + 0.5 * (1.0 - s * s).sqrt()) as f32;
                 self.blend(x, y, colour.map(|c| c * shade), alpha);

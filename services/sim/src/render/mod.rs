@@ -15,6 +15,7 @@ mod camera;
 mod checkerboard;
 mod demo;
 mod draw;
+mod drawlist;
 mod frame;
 mod noise;
 mod presets;

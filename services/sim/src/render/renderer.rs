@@ -7,9 +7,10 @@ use super::background::render_background;
 use super::camera::Camera;
 use super::checkerboard::{BoardPose, BoardView, Checkerboard};
 use super::draw::{Bgr, Canvas};
+use super::drawlist::{DrawList, SphereLook};
 use super::frame::Frame;
 use super::noise::NoiseTable;
-use super::scene::{DrawList, Scene, SphereLook};
+use super::scene::Scene;
 use super::RenderError;
 
 /// How frames look. Every field has a documented range, checked by
