@@ -46,8 +46,8 @@ pub struct Opening {
     /// Whether the valve is still in this mode.
     pub open: bool,
     /// Real time it lasted, µs, from the `apply` that began it to the one
-    /// that ended it (what a stopwatch on the valve would show; grows while
-    /// open).
+    /// that ended it (what a stopwatch on the valve would show); 0 while
+    /// `open`.
     pub wall_us: u64,
     /// Real instant of the `apply` that began it.
     pub began_at: Instant,

@@ -38,7 +38,9 @@ async fn timed_commands_complete_within_5_ms_of_their_duration() {
             sent.push((c, op, wire));
         }
     }
-    // What the valves did, on the bench's own millisecond clock.
+    // What the valves did, on the bench's own millisecond clock (the plant
+    // sees a valve close on the millisecond after the completion).
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     let plant = rig.bench.plant().clone();
     let mut opened: Vec<_> = plant.openings.iter().filter(|o| o.start_ms > t0).collect();
     opened.sort_by_key(|o| o.start_ms);
@@ -51,7 +53,7 @@ async fn timed_commands_complete_within_5_ms_of_their_duration() {
         } else {
             ChannelMode::Exhaust
         };
-        assert_eq!((o.channel, o.mode), (*c, mode));
+        assert_eq!((o.channel, o.mode, o.open), (*c, mode, false));
         bench_err.push(o.ms as f64 - *wire as f64);
         bench_wall_err.push(o.wall_us as f64 / 1e3 - *wire as f64);
     }
