@@ -147,6 +147,21 @@ fn main() {
     }
     std::hint::black_box(&out);
 
+    let mut body_only = Vec::with_capacity(frames);
+    let mut spheres_only = Vec::with_capacity(frames);
+    for (k, (body, spheres)) in poses.iter().enumerate() {
+        let scenes = [
+            (Scene::new(empty.spheres, [0; 3], body), &mut body_only),
+            (Scene::new(*spheres, [255; 3], &[]), &mut spheres_only),
+        ];
+        for (scene, times) in scenes {
+            let t = Instant::now();
+            r.render_into(&scene, k as u64, &mut out).unwrap();
+            times.push(t.elapsed());
+        }
+    }
+    std::hint::black_box(&out);
+
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut naive = Vec::with_capacity(naive_frames);
     for (body, spheres) in poses.iter().take(naive_frames) {
@@ -173,7 +188,9 @@ fn main() {
     );
     for (name, t) in [
         (format!("renderer ({frames} frames)"), fast),
-        ("  of which background + noise".to_string(), base),
+        ("  background + noise only".to_string(), base),
+        ("  background + noise + body".to_string(), body_only),
+        ("  background + noise + spheres".to_string(), spheres_only),
         (format!("naive per-pixel ({naive_frames} frames)"), naive),
         ("checkerboard view (5 poses)".to_string(), boards),
     ] {

@@ -9,6 +9,21 @@
 //! Typical use: one [`CameraRenderer`] per camera, built once (it precomputes
 //! the background and the noise table), then [`CameraRenderer::render_into`]
 //! every frame with a [`Scene`] built from the simulator's truth.
+//!
+//! ```
+//! use paul_sim::render::{default_cameras, demo_arm, CameraRenderer, Frame, RenderParams, Scene, SphereColor};
+//!
+//! let cam = default_cameras()[0].clone();
+//! let renderer = CameraRenderer::new(cam, RenderParams::with_seed(1)).unwrap();
+//! let (backbone, spheres) = demo_arm(30.0, 45.0);
+//! let mut scene = Scene::new(spheres, [255, 255, 255], &backbone);
+//! scene.occluded = &[SphereColor::Blue]; // hidden from this camera
+//! let mut frame = Frame::new(0, 0);
+//! renderer.render_into(&scene, 0, &mut frame).unwrap();
+//! assert_eq!(frame.data.len(), 1920 * 1080 * 3);
+//! let green_px = renderer.camera().project(spheres.green).unwrap();
+//! assert!(renderer.camera().in_image(green_px));
+//! ```
 
 mod background;
 mod camera;
