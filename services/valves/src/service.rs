@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use paul_common::msg::ErrorReply;
 use paul_common::{Keys, LoadedConfig};
-use paul_protocol::{Limits, MAX_CHANNELS};
+use paul_protocol::{Limits, MAX_CHANNELS, MAX_HEARTBEAT_TIMEOUT_MS};
 use zenoh::bytes::Encoding;
 
 use crate::driver::{Baud, Driver, DriverConfig, PortError, Request};
@@ -60,6 +60,11 @@ pub fn driver_config(cfg: &LoadedConfig, o: &Overrides) -> Result<DriverConfig, 
         field: "safety.heartbeat_timeout_ms",
         detail: "at most 1000 ms".into(),
     })?;
+    // A simulated bench faster than real time counts its heartbeat timeout in
+    // simulated ms: beat that much faster, and give it as much simulated
+    // slack as the protocol allows, so a busy test machine does not starve it.
+    let time_scale = rig.sim.as_ref().map_or(1.0, |sim| sim.time_scale.max(1.0));
+    let timeout = ((f64::from(timeout) * time_scale) as u16).min(MAX_HEARTBEAT_TIMEOUT_MS);
     let mut limits = Limits::uniform(s.budget_ms.floor() as u16);
     limits.heartbeat_timeout_ms = timeout;
     limits.deflation_milli = (s.deflation_factor * 1000.0).round() as u16;
@@ -67,11 +72,8 @@ pub fn driver_config(cfg: &LoadedConfig, o: &Overrides) -> Result<DriverConfig, 
         field: "safety",
         detail: e.to_string(),
     })?;
-    let link = LinkConfig::new(
-        policy.channels as u8,
-        limits,
-        u64::from(v.heartbeat_ms.max(5)),
-    );
+    let heartbeat_ms = ((f64::from(v.heartbeat_ms) / time_scale).floor() as u64).max(1);
+    let link = LinkConfig::new(policy.channels as u8, limits, heartbeat_ms);
     Ok(DriverConfig {
         port,
         baud,

@@ -1,0 +1,136 @@
+//! The simulated rig end to end, as a person at the rig drives it: `paul-sim`
+//! and `paul-valves` as separate processes over the sim's pseudo-terminal,
+//! `paulctl valves` commands over zenoh, `paulctl sim truth` to see the arm.
+//! Run once at real time and once with the rig file at 10× real time.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use paul_integration::*;
+
+fn paulctl(cfg: &Path, args: &[&str]) -> std::process::Output {
+    run_with_timeout(
+        Command::new(bin("paulctl"))
+            .args(args)
+            .arg("--config")
+            .arg(cfg),
+        Duration::from_secs(30),
+    )
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(out.status.success(), "{out:?}");
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {out:?}"))
+}
+
+fn start(cfg: &Path, service: &str, log: &Path) -> Guard {
+    let log = std::fs::File::create(log).unwrap();
+    Guard(
+        Command::new(bin(&format!("paul-{service}")))
+            .arg("--config")
+            .arg(cfg)
+            .stdout(Stdio::from(log.try_clone().unwrap()))
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    )
+}
+
+fn drive_the_arm(time_scale: f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("time_scale = 1.0", &format!("time_scale = {time_scale:.1}"));
+    std::fs::write(&cfg, text).unwrap();
+    let _sim = start(&cfg, "sim", &dir.path().join("sim.log"));
+    let _valves = start(&cfg, "valves", &dir.path().join("valves.log"));
+
+    // The gateway finds the bench by itself.
+    let t0 = Instant::now();
+    loop {
+        let out = paulctl(&cfg, &["valves", "state", "--json"]);
+        if out.status.success() {
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            if v["connected"] == true {
+                break;
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "gateway never connected:\n{}",
+            std::fs::read_to_string(dir.path().join("valves.log")).unwrap()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+
+    let rest = json(&paulctl(&cfg, &["sim", "truth"]));
+    let v = json(&paulctl(&cfg, &["valves", "inflate", "0", "600", "--json"]));
+    assert_eq!(v["ok"], true, "{v}");
+    let fill = v["state"]["channels"][0]["fill_ms"].as_f64().unwrap();
+    assert!((fill - 600.0).abs() < 1.0, "gateway's fill estimate {fill}");
+
+    // Let the swing die down (2 s of simulated time), then look at the arm.
+    std::thread::sleep(Duration::from_secs_f64(2.0 / time_scale + 0.3));
+    let bent = json(&paulctl(&cfg, &["sim", "truth"]));
+    let fills: Vec<f64> = serde_json::from_value(bent["fills_ms"].clone()).unwrap();
+    let logs = || {
+        format!(
+            "sim:\n{}\nvalves:\n{}",
+            std::fs::read_to_string(dir.path().join("sim.log")).unwrap_or_default(),
+            std::fs::read_to_string(dir.path().join("valves.log")).unwrap_or_default()
+        )
+    };
+    assert!(
+        fills[0] > 400.0 && fills[0] < 620.0,
+        "bladder 0 holds air: {fills:?}\n{bent}\n{}",
+        logs()
+    );
+    assert!(
+        fills[1..].iter().all(|f| *f < 1.0),
+        "only bladder 0: {fills:?}"
+    );
+    let moved = paul_common::geometry::distance_mm(
+        serde_json::from_value(rest["position_mm"].clone()).unwrap(),
+        serde_json::from_value(bent["position_mm"].clone()).unwrap(),
+    );
+    println!(
+        "time scale {time_scale}: bladder 0 at {:.0} ms-eq, tip moved {moved:.1} mm",
+        fills[0]
+    );
+    assert!(moved > 20.0, "the tip moved {moved} mm");
+
+    // A third bladder in segment 0 is refused, and nothing moves.
+    json(&paulctl(&cfg, &["valves", "inflate", "1", "100", "--json"]));
+    let refused = paulctl(&cfg, &["valves", "inflate", "2", "100"]);
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("channel"), "{err}");
+    let after = json(&paulctl(&cfg, &["sim", "truth"]));
+    let fills: Vec<f64> = serde_json::from_value(after["fills_ms"].clone()).unwrap();
+    assert!(fills[2] < 1.0, "no air into bladder 2: {fills:?}");
+
+    // Back to zero under the policy: exhaust takes the deflation factor.
+    let v = json(&paulctl(
+        &cfg,
+        &[
+            "valves", "set", "0", "0", "0", "0", "0", "0", "0", "0", "0", "--json",
+        ],
+    ));
+    assert_eq!(v["ok"], true, "{v}");
+    std::thread::sleep(Duration::from_secs_f64(0.5 / time_scale + 0.2));
+    let empty = json(&paulctl(&cfg, &["sim", "truth"]));
+    let fills: Vec<f64> = serde_json::from_value(empty["fills_ms"].clone()).unwrap();
+    assert!(fills.iter().all(|f| *f < 30.0), "vented back: {fills:?}");
+}
+
+#[test]
+fn a_person_drives_the_simulated_arm() {
+    drive_the_arm(1.0);
+}
+
+#[test]
+fn the_simulated_rig_runs_ten_times_faster() {
+    drive_the_arm(10.0);
+}
