@@ -12,6 +12,10 @@ use serde::{Deserialize, Serialize};
 
 use super::RenderError;
 
+/// How far beyond the image's corners a point still counts as in the lens's
+/// field, as a factor of their undistorted radius.
+pub const FIELD_MARGIN: f64 = 1.25;
+
 /// Focal lengths and principal point, pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
@@ -201,6 +205,36 @@ impl Camera {
     /// is behind the camera. The pixel may lie outside the image.
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         self.project_camera(self.to_camera(p))
+    }
+
+    /// The largest undistorted normalised radius (tangent of the off-axis
+    /// angle) of the image's corners.
+    pub fn field_radius(&self) -> f64 {
+        let (w, h) = (self.width as f64 - 0.5, self.height as f64 - 0.5);
+        [[-0.5, -0.5], [w, -0.5], [-0.5, h], [w, h]]
+            .iter()
+            .map(|&[u, v]| {
+                let r = self.pixel_ray(u, v);
+                r[0].hypot(r[1])
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Like [`Camera::project_camera`], but `None` beyond `field` (an
+    /// undistorted normalised radius, e.g. [`FIELD_MARGIN`] ×
+    /// [`Camera::field_radius`]): out there the distortion polynomial is
+    /// meaningless and can fold far-off points back into the image.
+    pub fn project_camera_in_field(&self, pc: [f64; 3], field: f64) -> Option<[f64; 2]> {
+        if pc[2] <= 1e-6 || pc[0].hypot(pc[1]) > field * pc[2] {
+            return None;
+        }
+        self.project_camera(pc)
+    }
+
+    /// Pixel of a rig-frame point the lens can see (within [`FIELD_MARGIN`]
+    /// of the image's field), else `None`.
+    pub fn project_in_field(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        self.project_camera_in_field(self.to_camera(p), FIELD_MARGIN * self.field_radius())
     }
 
     /// The viewing ray of a pixel: a camera-frame direction with z = 1

@@ -13,7 +13,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
-use super::camera::Camera;
+use super::camera::{Camera, FIELD_MARGIN};
 use super::draw::{Bgr, Canvas};
 use super::RenderError;
 
@@ -59,8 +59,9 @@ pub struct BoardPose {
 /// What a camera sees of a rendered board.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoardView {
-    /// Inner corners' true pixel positions, in the order of
-    /// [`Checkerboard::object_points`]. Entries behind the camera are NaN.
+    /// Inner corners' true pixel positions (`cv::projectPoints` of the
+    /// object points), in the order of [`Checkerboard::object_points`].
+    /// Entries behind the camera are NaN.
     pub corners_px: Vec<[f64; 2]>,
     /// The printed face is toward the camera and every inner corner is in
     /// the image (so a detector should find the board).
@@ -171,8 +172,12 @@ impl Checkerboard {
             .into_iter()
             .map(|p| camera.project(pose.to_rig(p)).unwrap_or([f64::NAN; 2]))
             .collect();
-        let all_visible =
-            self.faces(camera, pose) && corners_px.iter().all(|&c| camera.in_image(c));
+        let seen = |p: [f64; 3]| {
+            camera
+                .project_in_field(pose.to_rig(p))
+                .is_some_and(|c| camera.in_image(c))
+        };
+        let all_visible = self.faces(camera, pose) && self.object_points().into_iter().all(seen);
         BoardView {
             corners_px,
             all_visible,
@@ -265,7 +270,8 @@ impl Checkerboard {
 
     /// Pixel box `[x0, x1) × [y0, y1)` around the paper's projection (its
     /// outline sampled finely, so curved edges are covered), or the whole
-    /// image when part of the paper is behind the camera.
+    /// image when part of the paper is behind the camera or out of the lens's
+    /// field.
     fn pixel_box(
         &self,
         camera: &Camera,
@@ -275,12 +281,14 @@ impl Checkerboard {
         let [x0, x1, y0, y1] = self.paper();
         let (w, h) = (canvas.width as f64, canvas.height as f64);
         let mut b = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+        let field = FIELD_MARGIN * camera.field_radius();
         const N: usize = 32;
         for k in 0..=N {
             let t = k as f64 / N as f64;
             let (xs, ys) = (x0 + t * (x1 - x0), y0 + t * (y1 - y0));
             for p in [[xs, y0], [xs, y1], [x0, ys], [x1, ys]] {
-                match camera.project(pose.to_rig([p[0], p[1], 0.0])) {
+                let pc = camera.to_camera(pose.to_rig([p[0], p[1], 0.0]));
+                match camera.project_camera_in_field(pc, field) {
                     Some(px) => {
                         b = [
                             b[0].min(px[0]),

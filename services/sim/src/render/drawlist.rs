@@ -3,7 +3,7 @@
 //! camera centre to its own centre): tubes as mitre-jointed capsules, and
 //! the spheres.
 
-use super::camera::Camera;
+use super::camera::{Camera, FIELD_MARGIN};
 use super::draw::{Bgr, Canvas, Cut};
 use super::scene::{Scene, SphereColor};
 
@@ -51,10 +51,11 @@ impl DrawList {
     /// of the tube is drawn once.
     pub fn tube(&mut self, cam: &Camera, polyline: &[[f64; 3]], radius_mm: f64, colour: Bgr) {
         let eye = cam.centre();
+        let field = FIELD_MARGIN * cam.field_radius();
         let pts = resample(polyline, MAX_PIECE_MM);
         let proj: Vec<_> = pts
             .iter()
-            .map(|&p| project_disc(cam, p, radius_mm))
+            .map(|&p| project_disc(cam, p, radius_mm, field))
             .collect();
         let n = pts.len().saturating_sub(1);
         // Image direction of each piece, when it is long enough to have one.
@@ -120,6 +121,7 @@ impl DrawList {
     pub fn scene(&mut self, cam: &Camera, scene: &Scene, body_colour: Bgr) {
         self.tube(cam, scene.body, scene.body_radius_mm, body_colour);
         let eye = cam.centre();
+        let field = FIELD_MARGIN * cam.field_radius();
         for colour in SphereColor::ALL {
             if scene.occluded.contains(&colour) {
                 continue;
@@ -133,7 +135,7 @@ impl DrawList {
             // the radius on the focal plane.
             let r_eff =
                 scene.sphere_radius_mm * d / (d * d - scene.sphere_radius_mm.powi(2)).sqrt();
-            let Some((c, r)) = project_disc(cam, centre, r_eff) else {
+            let Some((c, r)) = project_disc(cam, centre, r_eff, field) else {
                 continue;
             };
             let lit = colour.brightness(scene.led_rgb) as f32 / 255.0;
@@ -217,10 +219,10 @@ fn resample(polyline: &[[f64; 3]], step: f64) -> Vec<[f64; 3]> {
 
 /// The pixel of a point and the pixel radius of a disc of `radius_mm` around
 /// it facing the camera (measured through the distortion, along the image's
-/// horizontal), or `None` when it is behind the camera.
-fn project_disc(cam: &Camera, p: [f64; 3], radius_mm: f64) -> Option<([f64; 2], f64)> {
+/// horizontal), or `None` when it is behind the camera or outside `field`.
+fn project_disc(cam: &Camera, p: [f64; 3], radius_mm: f64, field: f64) -> Option<([f64; 2], f64)> {
     let pc = cam.to_camera(p);
-    let c = cam.project_camera(pc)?;
+    let c = cam.project_camera_in_field(pc, field)?;
     let e = cam.project_camera([pc[0] + radius_mm, pc[1], pc[2]])?;
     let r = ((e[0] - c[0]).powi(2) + (e[1] - c[1]).powi(2)).sqrt();
     Some((c, r))

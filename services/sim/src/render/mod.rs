@@ -40,7 +40,7 @@ mod scene;
 #[cfg(test)]
 mod tests;
 
-pub use camera::{Camera, Distortion, Intrinsics};
+pub use camera::{Camera, Distortion, Intrinsics, FIELD_MARGIN};
 pub use checkerboard::{BoardPose, BoardView, Checkerboard};
 pub use demo::demo_arm;
 pub use frame::Frame;

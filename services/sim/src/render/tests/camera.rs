@@ -145,3 +145,28 @@ fn default_cameras_see_the_whole_workspace_from_two_sides() {
     let angle = axis(&cams[0]).angle(&axis(&cams[1])).to_degrees();
     assert!((70.0..110.0).contains(&angle), "views {angle}° apart");
 }
+
+#[test]
+fn points_far_outside_the_field_do_not_fold_back_into_the_image() {
+    // With strong barrel distortion x(1 + k1 x²) turns back beyond x ≈ 1.05:
+    // OpenCV's formula puts x = 1.6 (58° off axis) inside the image.
+    let mut cam = test_camera(IDENTITY, [0.0, 0.0, 0.0]);
+    cam.distortion = Distortion {
+        k1: -0.3,
+        ..Distortion::NONE
+    };
+    let far = [1600.0, 0.0, 1000.0];
+    let folded = cam.project(far).unwrap();
+    assert!(
+        cam.in_image(folded),
+        "OpenCV's model folds it to {folded:?}"
+    );
+    assert!(cam.project_in_field(far).is_none());
+    let near = [300.0, 100.0, 1000.0];
+    assert_eq!(cam.project_in_field(near), cam.project(near));
+    assert!(
+        cam.field_radius() > 0.9 && cam.field_radius() < 1.3,
+        "{}",
+        cam.field_radius()
+    );
+}
