@@ -66,7 +66,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("cam{i} board fully visible: {}", view.all_visible);
         save(&frame, &dir.join(format!("paul-cam{i}-board.png")))?;
         let corner = view.corners_px[0];
-        save(&crop(&frame, corner, 40, 12), &dir.join(format!("paul-cam{i}-corner.png")))?;
+        save(
+            &crop(&frame, corner, 40, 12),
+            &dir.join(format!("paul-cam{i}-corner.png")),
+        )?;
         println!("cam{i} first inner corner at {corner:?}");
     }
     Ok(())
