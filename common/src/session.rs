@@ -129,6 +129,11 @@ pub fn zenoh_config(
         "scouting/multicast/enabled",
         json(&ep.multicast_scouting),
     )?;
+    // A service started before its router (boot order, a router restart)
+    // waits for it instead of exiting; the command line (`ctl`) fails fast.
+    if ep.mode == "client" && service != "ctl" && file.is_none() {
+        set(&mut zc, "connect/timeout_ms", "-1".into())?;
+    }
     Ok((zc, ep))
 }
 

@@ -1,0 +1,73 @@
+//! zenoh's command-line conventions override the rig file, as in zenoh's own
+//! tools: one service runs as a router, another as a client of it, and
+//! `paulctl status` reaches both through the router alone, whichever
+//! started first.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use paul_integration::*;
+
+#[test]
+fn services_meet_through_a_router_given_on_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    let router = format!("tcp/127.0.0.1:{}", free_port());
+    let spawn = |service: &str, args: &[&str]| {
+        Guard(
+            Command::new(bin(&format!("paul-{service}")))
+                .arg("--config")
+                .arg(&cfg)
+                .args(args)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    // The client first: a service started before its router waits for it.
+    let _recorder = spawn(
+        "recorder",
+        &["-m", "client", "-e", &router, "--instance", "lab-b"],
+    );
+    std::thread::sleep(Duration::from_millis(700));
+    let _solver = spawn(
+        "solver",
+        &["-m", "router", "-l", &router, "--no-multicast-scouting"],
+    );
+
+    let start = Instant::now();
+    loop {
+        let out = run_with_timeout(
+            Command::new(bin("paulctl"))
+                .args([
+                    "status",
+                    "--json",
+                    "--wait-ms",
+                    "700",
+                    "-m",
+                    "client",
+                    "-e",
+                    &router,
+                ])
+                .arg("--config")
+                .arg(&cfg),
+            Duration::from_secs(15),
+        );
+        assert!(out.status.success(), "{out:?}");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let alive = |s: &str, i: Option<&str>| {
+            v["services"].as_array().unwrap().iter().any(|e| {
+                e["service"] == s && e["alive"] == true && i.is_none_or(|i| e["instance"] == i)
+            })
+        };
+        if alive("solver", None) && alive("recorder", Some("lab-b")) {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "not both alive: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
