@@ -54,7 +54,12 @@ fn services_meet_through_a_router_given_on_the_command_line() {
                 .arg(&cfg),
             Duration::from_secs(15),
         );
-        assert!(out.status.success(), "{out:?}");
+        // paulctl fails fast while the router is not listening yet.
+        if !out.status.success() {
+            assert!(start.elapsed() < Duration::from_secs(20), "{out:?}");
+            std::thread::sleep(Duration::from_millis(200));
+            continue;
+        }
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let alive = |s: &str, i: Option<&str>| {
             v["services"].as_array().unwrap().iter().any(|e| {
