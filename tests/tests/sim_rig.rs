@@ -42,10 +42,12 @@ fn sim_publishes_truth_and_takes_faults() {
     let target = std::fs::read_link(&link).unwrap();
     assert!(target.starts_with("/dev/pts/"), "{target:?}");
 
-    // Rate: count truth samples seen by a subscriber over two seconds.
+    // Rate: truth samples seen by a subscriber over two seconds; the period
+    // is judged by the median gap between the samples' own stamps, so a
+    // moment of load on the test machine does not decide it.
     let common = paul_common::RigConfig::load(&cfg).unwrap();
     let rt = tokio_rt();
-    let (count, first, last) = rt.block_on(async {
+    let (count, gaps, first, last) = rt.block_on(async {
         let session = paul_common::session::open(&common, "test", &Default::default())
             .await
             .unwrap();
@@ -60,21 +62,32 @@ fn sim_publishes_truth_and_takes_faults() {
             serde_json::from_slice(&first.payload().to_bytes()).unwrap();
         let start = Instant::now();
         let mut n = 0u32;
+        let mut gaps = Vec::new();
         let mut last = first.clone();
         while start.elapsed() < Duration::from_secs(2) {
             if let Ok(Ok(s)) =
                 tokio::time::timeout(Duration::from_millis(200), sub.recv_async()).await
             {
-                last = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+                let truth: paul_common::msg::SimTruth =
+                    serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+                gaps.push(truth.stamp_ns.saturating_sub(last.stamp_ns) as f64 * 1e-6);
+                last = truth;
                 n += 1;
             }
         }
         let _ = session.close().await;
-        (n, first, last)
+        (n, gaps, first, last)
     });
+    let mut gaps = gaps;
+    gaps.sort_by(f64::total_cmp);
+    let median = gaps[gaps.len() / 2];
     let rate = count as f64 / 2.0;
-    println!("truth rate {rate:.0} Hz");
-    assert!(rate >= 100.0, "truth at {rate} Hz");
+    println!("truth: {rate:.0} samples/s received, median period {median:.2} ms");
+    assert!(
+        median <= 10.0,
+        "truth slower than 100 Hz: median period {median} ms"
+    );
+    assert!(rate >= 80.0, "truth at {rate} Hz");
     assert!(
         last.sim_time_s > first.sim_time_s + 1.5,
         "sim time advances"
