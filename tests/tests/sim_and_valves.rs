@@ -47,14 +47,23 @@ fn drive_the_arm(time_scale: f64) {
     let _sim = start(&cfg, "sim", &dir.path().join("sim.log"));
     let _valves = start(&cfg, "valves", &dir.path().join("valves.log"));
 
-    // The gateway finds the bench by itself.
+    // The gateway finds the bench by itself. (A machine loaded enough to
+    // starve the gateway for the whole heartbeat timeout while it starts
+    // makes the bench latch, as it should; a person would re-arm, so do we.)
     let t0 = Instant::now();
     loop {
         let out = paulctl(&cfg, &["valves", "state", "--json"]);
         if out.status.success() {
             let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-            if v["connected"] == true {
+            if v["connected"] == true && v["latched_fault"].is_null() {
                 break;
+            }
+            if v["connected"] == true {
+                println!(
+                    "bench latched at start-up ({}): re-arming",
+                    v["latched_fault"]
+                );
+                paulctl(&cfg, &["valves", "rearm"]);
             }
         }
         assert!(
@@ -125,12 +134,11 @@ fn drive_the_arm(time_scale: f64) {
     assert!(fills.iter().all(|f| *f < 30.0), "vented back: {fills:?}");
 }
 
+/// One after the other, not in parallel: at 10× the bench's heartbeat
+/// timeout is 100 ms of real time, and two rigs at once on a 2-core machine
+/// are more load than the test is about.
 #[test]
-fn a_person_drives_the_simulated_arm() {
+fn a_person_drives_the_simulated_arm_at_1x_then_10x() {
     drive_the_arm(1.0);
-}
-
-#[test]
-fn the_simulated_rig_runs_ten_times_faster() {
     drive_the_arm(10.0);
 }

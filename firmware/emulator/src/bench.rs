@@ -304,6 +304,11 @@ fn outputs_of(c: &Controller, channels: usize) -> Outputs {
     }
 }
 
+/// Most simulated ms the bench catches up after its thread was held up; a
+/// longer stall slips the clock (see [`SimClock::slip`]). Well under the
+/// heartbeat timeout, so a stall of this process never reads as a silent host.
+pub const MAX_CATCH_UP_MS: u64 = 50;
+
 /// The bench thread's state.
 struct Loop<P> {
     shared: Arc<Shared<P>>,
@@ -328,7 +333,11 @@ impl<P: Plant> Loop<P> {
             self.handle_control();
             // Bytes first, stamped with the current tick.
             self.receive(&mut buf);
-            let now = self.clock.now_ms();
+            let mut now = self.clock.now_ms();
+            if now > self.tick_ms + MAX_CATCH_UP_MS {
+                self.clock.slip(now - self.tick_ms - MAX_CATCH_UP_MS);
+                now = self.clock.now_ms();
+            }
             if now > self.tick_ms {
                 let mut plant = lock(&self.shared.plant);
                 while self.tick_ms < now {

@@ -1,6 +1,9 @@
 //! The emulated bench's millisecond clock: derived from the monotonic clock,
 //! scaled, so ticks are exact on average however late the thread wakes, and
-//! a simulated rig can run faster than real time.
+//! a simulated rig can run faster than real time. When the bench thread falls
+//! far behind (a loaded machine), the clock slips instead of jumping: the
+//! simulation runs slower for a moment rather than living through a silence
+//! of the host that never happened.
 
 use std::time::{Duration, Instant};
 
@@ -35,6 +38,11 @@ impl SimClock {
         self.ms_at(Instant::now())
     }
 
+    /// Moves the clock back by `ms` simulated milliseconds (time slips).
+    pub fn slip(&mut self, ms: u64) {
+        self.start += Duration::from_secs_f64(ms as f64 / 1000.0 / self.scale);
+    }
+
     /// The real instant simulated ms `ms` begins.
     pub fn instant_of(&self, ms: u64) -> Instant {
         self.start + Duration::from_secs_f64(ms as f64 / 1000.0 / self.scale)
@@ -53,5 +61,13 @@ mod tests {
         assert_eq!(c.ms_at(c.instant_of(0)), 0);
         let real = c.instant_of(1000) - c.instant_of(0);
         assert!((real.as_secs_f64() - 0.1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_slip_moves_simulated_time_back() {
+        let mut c = SimClock::new(10.0);
+        let at = c.instant_of(5000);
+        c.slip(2000);
+        assert_eq!(c.ms_at(at + Duration::from_micros(1)), 3000);
     }
 }

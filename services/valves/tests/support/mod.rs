@@ -4,7 +4,6 @@
 
 #![allow(dead_code)]
 
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -14,13 +13,7 @@ use paul_common::{Keys, LoadedConfig, RigConfig};
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
 use serde_json::Value;
 
-pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+pub use paul_integration::free_port;
 
 /// A bench, a rig config naming its link, and a client session.
 pub struct Rig {
