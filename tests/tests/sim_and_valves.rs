@@ -132,6 +132,29 @@ fn drive_the_arm(time_scale: f64) {
     let empty = json(&paulctl(&cfg, &["sim", "truth"]));
     let fills: Vec<f64> = serde_json::from_value(empty["fills_ms"].clone()).unwrap();
     assert!(fills.iter().all(|f| *f < 30.0), "vented back: {fills:?}");
+
+    // E-stop from the command line latches the bench until re-armed.
+    let out = paulctl(&cfg, &["valves", "estop"]);
+    assert!(out.status.success(), "{out:?}");
+    let t0 = Instant::now();
+    loop {
+        let v = json(&paulctl(&cfg, &["valves", "state", "--json"]));
+        if !v["latched_fault"].is_null() {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "e-stop did not latch: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let refused = paulctl(&cfg, &["valves", "inflate", "4", "100"]);
+    assert!(
+        !refused.status.success(),
+        "inflating while latched is refused"
+    );
+    json(&paulctl(&cfg, &["valves", "rearm", "--json"]));
+    json(&paulctl(&cfg, &["valves", "inflate", "4", "100", "--json"]));
 }
 
 /// One after the other, not in parallel: at 10× the bench's heartbeat

@@ -122,8 +122,13 @@ pub async fn run(cmd: ValvesCmd, session: &zenoh::Session, keys: &Keys) -> anyho
     }
     match cmd {
         ValvesCmd::Estop => {
+            // An e-stop must not be dropped under congestion nor wait behind
+            // other traffic (a put is `Drop` and `Data` priority by default).
             session
                 .put(keys.valves_estop(), "{}")
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .priority(zenoh::qos::Priority::RealTime)
+                .express(true)
                 .await
                 .map_err(|e| anyhow::anyhow!("cannot send the e-stop: {e}"))?;
             println!(
