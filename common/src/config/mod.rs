@@ -30,7 +30,8 @@ pub enum ConfigError {
 }
 
 /// A field-level validation failure, before the file name is attached.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: expected {expected}")]
 pub struct FieldError {
     pub field: String,
     pub expected: String,

@@ -93,7 +93,9 @@ pub struct SimParams {
     // --- mechanics ---
     /// Effective bending stiffness EI of a segment with its chambers
     /// pressurised, N·mm². Calibrated so that two segments hanging below
-    /// barely reduce a segment's bend (§5 Bending Experiments).
+    /// barely reduce a segment's bend (§5 Bending Experiments); the example
+    /// `stiffness-tradeoff` of paul-sim prints what a softer arm gains in
+    /// payload sensitivity and loses in bend.
     pub bending_stiffness_nmm2: f64,
     /// Natural frequency of the arm's swing, Hz. Estimate: a 0.4 m soft arm
     /// swings at 1–2 Hz; the paper sees a damped oscillation after each move (§5.3).
