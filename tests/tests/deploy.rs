@@ -47,14 +47,7 @@ fn systemd_units_verify() {
         "the gateway needs its serial device"
     );
     assert!(valves.contains("DeviceAllow=char-ttyACM rw"));
-    for s in [
-        "sim",
-        "valves",
-        "camera",
-        "triangulator",
-        "recorder",
-        "solver",
-    ] {
+    for s in paul_common::config::SERVICES {
         bin(&format!("paul-{s}"));
         assert!(
             units.join(format!("paul-{s}.service")).exists(),

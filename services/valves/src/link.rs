@@ -396,12 +396,7 @@ impl Link {
                     .is_some_and(|old| s.uptime_ms < old.uptime_ms && old.uptime_ms < u32::MAX / 2);
                 if rebooted && self.phase == Phase::Ready {
                     self.view.state = Some(s);
-                    self.fail_all("the bench rebooted");
-                    self.view.ready = false;
-                    self.view.note_fault("bench rebooted".into());
-                    self.events
-                        .push_back(LinkEvent::Down("the bench rebooted".into()));
-                    self.send_hello(now);
+                    self.restart_after_reboot(now);
                     return;
                 }
                 self.view.state = Some(s);
@@ -436,6 +431,17 @@ impl Link {
         }
     }
 
+    /// The bench rebooted under us: fail what was in flight, report it, and
+    /// start the handshake again.
+    fn restart_after_reboot(&mut self, now: u64) {
+        self.fail_all("the bench rebooted");
+        self.view.ready = false;
+        self.view.note_fault("bench rebooted".into());
+        self.events
+            .push_back(LinkEvent::Down("the bench rebooted".into()));
+        self.send_hello(now);
+    }
+
     fn on_hello(&mut self, fw: Version, protocol: u16, channels: u8, limits: Limits, now: u64) {
         if self.phase != Phase::Hello {
             // A late answer to a resent Hello is not a reboot.
@@ -443,12 +449,7 @@ impl Link {
                 return;
             }
             // Unprompted: the bench rebooted. Start again.
-            self.fail_all("the bench rebooted");
-            self.view.ready = false;
-            self.view.note_fault("bench rebooted".into());
-            self.events
-                .push_back(LinkEvent::Down("the bench rebooted".into()));
-            self.send_hello(now);
+            self.restart_after_reboot(now);
             return;
         }
         self.view.firmware = Some(fw);

@@ -123,6 +123,20 @@ pub struct Policy {
 }
 
 impl Policy {
+    /// The paper's rig: 9 channels in 3 segments, 2 inflated per segment,
+    /// a 1000 ms-eq budget, deflation 1.45, transition 1.2 (for tests).
+    #[cfg(test)]
+    pub(crate) fn paper() -> Self {
+        Policy {
+            channels: 9,
+            bladders_per_segment: 3,
+            max_inflated_per_segment: 2,
+            budget_ms: 1000.0,
+            deflation_factor: 1.45,
+            transition_factor: 1.2,
+        }
+    }
+
     pub fn from_config(rig: &RigConfig) -> Self {
         Policy {
             channels: rig.arm.channels(),

@@ -3,14 +3,7 @@
 use super::*;
 
 fn policy() -> Policy {
-    Policy {
-        channels: 9,
-        bladders_per_segment: 3,
-        max_inflated_per_segment: 2,
-        budget_ms: 1000.0,
-        deflation_factor: 1.45,
-        transition_factor: 1.2,
-    }
+    Policy::paper()
 }
 
 fn empty() -> Vec<ChannelView> {
