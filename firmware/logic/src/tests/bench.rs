@@ -2,7 +2,7 @@
 //! a record of every frame it sent.
 
 use crate::{Config, Controller};
-use paul_protocol::{BenchMsg, ChannelMode, Frame, HostMsg, MAX_CHANNELS};
+use paul_protocol::{BenchMsg, ChannelMode, Completion, Frame, HostMsg, MAX_CHANNELS};
 
 pub struct Bench {
     pub c: Controller,
@@ -113,4 +113,14 @@ impl Bench {
     pub fn fill(&self, c: usize) -> u16 {
         self.c.state().channels[c].fill.0
     }
+}
+
+/// The completion reports among the bench's replies.
+pub fn completions(out: &[BenchMsg]) -> Vec<Completion> {
+    out.iter()
+        .filter_map(|m| match m {
+            BenchMsg::Completion(c) => Some(*c),
+            _ => None,
+        })
+        .collect()
 }

@@ -1,20 +1,9 @@
 //! Safety rules: budgets and their limits, heartbeat loss, e-stop input and
 //! host e-stop, the latch and `Rearm`, venting, the budget safety net.
 
-use super::bench::Bench;
+use super::bench::{completions, Bench};
 use crate::Config;
-use paul_protocol::{
-    BenchMsg, ChannelMode::*, Completion, FaultCode, HostMsg, Limits, NakReason, Outcome,
-};
-
-fn completions(out: &[BenchMsg]) -> Vec<Completion> {
-    out.iter()
-        .filter_map(|m| match m {
-            BenchMsg::Completion(c) => Some(*c),
-            _ => None,
-        })
-        .collect()
-}
+use paul_protocol::{BenchMsg, ChannelMode::*, FaultCode, HostMsg, Limits, NakReason, Outcome};
 
 #[test]
 fn boot_vents_and_assumes_full() {

@@ -1,21 +1,11 @@
 //! Timing and bookkeeping rules: exact durations, fill accounting and the
 //! deflation factor, the one-inflation queue, replies, reports, counters.
 
-use super::bench::Bench;
+use super::bench::{completions, Bench};
 use crate::{Config, ConfigError, Controller, COMMAND_QUEUE_LEN};
 use paul_protocol::{
-    BenchMsg, ChannelMode::*, Completion, Fill, HostMsg, Limits, NakReason, Outcome,
-    PROTOCOL_VERSION,
+    BenchMsg, ChannelMode::*, Fill, HostMsg, Limits, NakReason, Outcome, PROTOCOL_VERSION,
 };
-
-fn completions(out: &[BenchMsg]) -> Vec<Completion> {
-    out.iter()
-        .filter_map(|m| match m {
-            BenchMsg::Completion(c) => Some(*c),
-            _ => None,
-        })
-        .collect()
-}
 
 #[test]
 fn config_is_validated() {
