@@ -62,6 +62,10 @@ impl Keys {
     pub fn solver_info(&self) -> String {
         self.key("solver/info")
     }
+    /// `<ns>/solver/suggest`: the next time vectors worth measuring.
+    pub fn solver_suggest(&self) -> String {
+        self.key("solver/suggest")
+    }
     /// `<ns>/sim/truth`
     pub fn sim_truth(&self) -> String {
         self.key("sim/truth")

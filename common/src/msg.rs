@@ -152,6 +152,10 @@ pub struct IkRequest {
     pub current_times_ms: Option<Vec<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<Method>,
+    /// With an orientation target: how many mm one degree of orientation
+    /// error counts as (the solver's default is 1 mm per degree).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mm_per_deg: Option<f64>,
 }
 
 /// `<ns>/solver/ik` reply.
@@ -492,6 +496,7 @@ mod tests {
                 euler_zyx_deg: Some([0.0, 5.0, 0.0]),
                 current_times_ms: Some(vec![0.0; 9]),
                 method: None,
+                mm_per_deg: None,
             },
         );
         round_trip(

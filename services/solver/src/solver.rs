@@ -1,0 +1,281 @@
+//! The synchronous solver: a table, its fitted model, and the request checks.
+//! The zenoh service, `paulctl fk|ik|eval` in-process and the benchmark all
+//! go through [`Solver`]; every bad request becomes an [`ErrorReply`] naming
+//! the field and the fix.
+
+use std::sync::Arc;
+
+use paul_common::geometry::{quat_from_euler_zyx_deg, quat_from_wxyz};
+use paul_common::msg::{
+    ErrorKind, ErrorReply, FkReply, FkRequest, IkReply, IkRequest, Method, Pose, SolverInfo,
+};
+
+use crate::gp::Gp;
+use crate::gp_fit::FitOptions;
+use crate::ik::{IkOptions, IkTarget};
+use crate::table::{Table, Times, CHANNELS, PER_SEGMENT};
+use crate::{paper, SolverError};
+
+/// Limits and knobs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverConfig {
+    /// Requests' times must lie in `0..=t_max_ms` (the rig's).
+    pub t_max_ms: f64,
+    pub fit: FitOptions,
+    pub ik: IkOptions,
+    /// Default weight of orientation against position in IK, mm per degree.
+    pub mm_per_deg: f64,
+}
+
+impl SolverConfig {
+    pub fn new(t_max_ms: f64) -> Self {
+        Self {
+            t_max_ms,
+            fit: FitOptions::default(),
+            ik: IkOptions::default(),
+            mm_per_deg: 1.0,
+        }
+    }
+}
+
+/// A table and its `default` model.
+#[derive(Debug)]
+pub struct Solver {
+    pub cfg: SolverConfig,
+    table: Table,
+    gp: Option<Arc<Gp>>,
+}
+
+fn bad(detail: String) -> ErrorReply {
+    ErrorReply::bad_request(detail)
+}
+
+/// Checks a time vector: nine finite values in `0..=t_max`.
+pub fn check_times(field: &str, v: &[f64], t_max: f64) -> Result<Times, ErrorReply> {
+    if v.len() != CHANNELS {
+        return Err(bad(format!(
+            "field `{field}`: {} values, expected {CHANNELS} (one per channel, ms)",
+            v.len()
+        )));
+    }
+    let mut t = [0.0; CHANNELS];
+    for (c, (&x, o)) in v.iter().zip(t.iter_mut()).enumerate() {
+        if !x.is_finite() {
+            return Err(bad(format!(
+                "field `{field}`[{c}]: {x} is not a finite number"
+            )));
+        }
+        if !(0.0..=t_max).contains(&x) {
+            return Err(bad(format!(
+                "field `{field}`[{c}]: {x} ms is outside 0..={t_max} ms (the rig's t_max_ms)"
+            )));
+        }
+        *o = x;
+    }
+    Ok(t)
+}
+
+fn check_finite(field: &str, v: &[f64]) -> Result<(), ErrorReply> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(bad(format!(
+            "field `{field}`[{i}]: {} is not a finite number",
+            v[i]
+        ))),
+        None => Ok(()),
+    }
+}
+
+impl Solver {
+    /// A solver over `table`; call [`Solver::fit`] for the `default` model.
+    pub fn new(cfg: SolverConfig, mut table: Table) -> Self {
+        table.reindex();
+        Self {
+            cfg,
+            table,
+            gp: None,
+        }
+    }
+
+    /// Fits the `default` model on the whole table.
+    pub fn fit(&mut self) -> Result<(), SolverError> {
+        self.gp = Some(Arc::new(Gp::fit(&self.table, &self.cfg.fit)?));
+        Ok(())
+    }
+
+    /// Installs a model fitted elsewhere (the service refits in the background).
+    pub fn set_model(&mut self, gp: Arc<Gp>) {
+        self.gp = Some(gp);
+    }
+
+    pub fn model(&self) -> Option<&Arc<Gp>> {
+        self.gp.as_ref()
+    }
+
+    pub fn table(&self) -> &Table {
+        &self.table
+    }
+
+    /// Adds samples (live ones) and reindexes the table.
+    pub fn table_mut(&mut self) -> &mut Table {
+        &mut self.table
+    }
+
+    fn need_samples(&self) -> Result<(), ErrorReply> {
+        if self.table.is_empty() {
+            return Err(ErrorReply::new(
+                ErrorKind::Unavailable,
+                "no samples loaded: give `[solver] datasets` in the rig file or --dataset FILE, \
+                 or publish samples on <ns>/dataset/sample",
+            ));
+        }
+        Ok(())
+    }
+
+    fn need_model(&self) -> Result<&Gp, ErrorReply> {
+        self.gp.as_deref().ok_or_else(|| {
+            ErrorReply::new(
+                ErrorKind::Unavailable,
+                "the `default` model is not fitted yet (it needs at least 2 samples); \
+                 retry shortly or ask for \"method\":\"paper\"",
+            )
+        })
+    }
+
+    fn indices(&self, rows: &[usize]) -> Vec<u64> {
+        rows.iter()
+            .map(|&r| self.table.entries()[r].index)
+            .collect()
+    }
+
+    /// Forward kinematics.
+    pub fn fk(&self, req: &FkRequest) -> Result<FkReply, ErrorReply> {
+        let t = check_times("times_ms", &req.times_ms, self.cfg.t_max_ms)?;
+        self.need_samples()?;
+        let method = req.method.unwrap_or(Method::Default);
+        let (pose, rows) = match method {
+            Method::Paper => paper::fk(&self.table, &t).ok_or_else(|| bad("empty".into()))?,
+            Method::Default => {
+                let gp = self.need_model()?;
+                let rows = self.table.nearest_times(&t, paper::K);
+                (gp.pose(&t), rows.iter().map(|r| r.0).collect())
+            }
+        };
+        Ok(FkReply {
+            position_mm: pose.position_mm,
+            quaternion_wxyz: pose.quaternion_wxyz,
+            euler_zyx_deg: pose.euler_zyx_deg,
+            method,
+            neighbours: self.indices(&rows),
+        })
+    }
+
+    /// The predicted pose of `times` by `method` (no checks; for evaluation).
+    pub fn predict(&self, times: &Times, method: Method) -> Option<Pose> {
+        match method {
+            Method::Paper => paper::fk(&self.table, times).map(|p| p.0),
+            Method::Default => self.gp.as_ref().map(|g| g.pose(times)),
+        }
+    }
+
+    /// Inverse kinematics.
+    pub fn ik(&self, req: &IkRequest) -> Result<IkReply, ErrorReply> {
+        check_finite("position_mm", &req.position_mm)?;
+        let orientation = match (req.quaternion_wxyz, req.euler_zyx_deg) {
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    "give either `quaternion_wxyz` or `euler_zyx_deg`, not both".into(),
+                ))
+            }
+            (Some(q), None) => {
+                check_finite("quaternion_wxyz", &q)?;
+                let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if n < 1e-6 {
+                    return Err(bad(
+                        "field `quaternion_wxyz`: the zero quaternion is no orientation".into(),
+                    ));
+                }
+                Some(quat_from_wxyz(q))
+            }
+            (None, Some(e)) => {
+                check_finite("euler_zyx_deg", &e)?;
+                Some(quat_from_euler_zyx_deg(e))
+            }
+            (None, None) => None,
+        };
+        let current = match &req.current_times_ms {
+            Some(c) => Some(check_times("current_times_ms", c, self.cfg.t_max_ms)?),
+            None => None,
+        };
+        let mm_per_deg = req.mm_per_deg.unwrap_or(self.cfg.mm_per_deg);
+        if !(mm_per_deg.is_finite() && mm_per_deg >= 0.0) {
+            return Err(bad(format!(
+                "field `mm_per_deg`: {mm_per_deg} must be a finite number ≥ 0"
+            )));
+        }
+        self.need_samples()?;
+        let method = req.method.unwrap_or(Method::Default);
+        let t_hi = self.t_hi();
+        let times = match method {
+            Method::Paper => {
+                let p =
+                    paper::ik(&self.table, &req.position_mm).ok_or_else(|| bad("empty".into()))?;
+                p.times_ms.map(|t| t.clamp(0.0, t_hi))
+            }
+            Method::Default => {
+                let gp = self.need_model()?;
+                let target = IkTarget {
+                    position_mm: req.position_mm,
+                    orientation,
+                    mm_per_deg,
+                };
+                crate::ik::solve(
+                    &self.table,
+                    gp,
+                    &target,
+                    current.as_ref(),
+                    t_hi,
+                    &self.cfg.ik,
+                )
+                .ok_or_else(|| bad("empty".into()))?
+                .times_ms
+            }
+        };
+        let predicted = self
+            .predict(&times, method)
+            .ok_or_else(|| ErrorReply::new(ErrorKind::Internal, "no prediction"))?;
+        let err = paul_common::geometry::distance_mm(predicted.position_mm, req.position_mm);
+        let ang = orientation.map(|q| {
+            paul_common::geometry::angle_between_deg(&quat_from_wxyz(predicted.quaternion_wxyz), &q)
+        });
+        let opts = &self.cfg.ik;
+        Ok(IkReply {
+            times_ms: times.to_vec(),
+            predicted,
+            predicted_error_mm: err,
+            reachable: err <= opts.reach_tolerance_mm
+                && ang.is_none_or(|a| a <= opts.reach_tolerance_deg),
+            method,
+        })
+    }
+
+    /// The largest time IK may answer: the rig's and the data's `t_max`.
+    pub fn t_hi(&self) -> f64 {
+        self.cfg.t_max_ms.min(self.table.t_max_ms())
+    }
+
+    /// `<ns>/solver/info`.
+    pub fn info(&self) -> SolverInfo {
+        SolverInfo {
+            samples: self.table.len() as u64,
+            datasets: self.table.datasets().to_vec(),
+            t_max_ms: self.table.t_max_ms(),
+            methods: vec![Method::Paper, Method::Default],
+        }
+    }
+}
+
+/// Whether `t` inflates at most two bladders per segment.
+pub fn within_policy(t: &Times) -> bool {
+    t.chunks(PER_SEGMENT)
+        .all(|s| s.iter().filter(|&&v| v > 0.0).count() < PER_SEGMENT)
+}

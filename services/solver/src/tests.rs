@@ -1,0 +1,3 @@
+//! Unit tests of the core on generated data (no zenoh).
+
+mod core;
