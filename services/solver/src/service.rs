@@ -1,8 +1,9 @@
 //! The zenoh service: queryables `<ns>/solver/{fk,ik,suggest,info}`, live
 //! samples from `<ns>/dataset/sample`.
 //!
-//! The table loads before anything is served (a missing, empty or foreign
-//! dataset stops the start with an error naming it). The `paper` method
+//! The table loads before anything is served; a missing, empty or foreign
+//! dataset leaves the table empty and every query answers with that error,
+//! naming the file (the service stays up: live samples may still come). The `paper` method
 //! answers at once; `default` answers `unavailable` until its first fit
 //! (seconds) is done. Live samples join the table (trees rebuilt every
 //! [`REINDEX`]); once [`refit_due`] says enough arrived, the model is refitted
@@ -25,7 +26,7 @@ use tokio::sync::Semaphore;
 use tokio::task::JoinSet;
 
 use crate::gp::Gp;
-use crate::{load_table, Solver, SolverConfig, SolverError};
+use crate::{load_table, Solver, SolverConfig, SolverError, Table};
 
 /// Queries computed at once.
 pub const MAX_IN_FLIGHT: usize = 16;
@@ -76,13 +77,29 @@ pub async fn run(
 ) -> Result<(), SolverError> {
     let keys = Keys::new(config.rig.rig.namespace.clone());
     let paths = dataset_paths(&config, &datasets);
-    let table = load_table(&paths, Some(config.rig.rig.id.clone()))?;
-    tracing::info!(samples = table.len(), datasets = ?table.datasets(), "table loaded");
+    let rig = Some(config.rig.rig.id.clone());
+    let cfg = SolverConfig::new(config.rig.rig.t_max_ms);
+    let mut solver = match load_table(&paths, rig.clone()) {
+        Ok(table) => {
+            tracing::info!(samples = table.len(), datasets = ?table.datasets(), "table loaded");
+            Solver::new(cfg, table)
+        }
+        Err(e) => {
+            // Stay up: queries say what is wrong, live samples may still fill the table.
+            tracing::error!("{e}; answering with this error until samples arrive");
+            let mut s = Solver::new(cfg, Table::new(rig));
+            s.set_load_error(load_error_reply(&e));
+            s
+        }
+    };
+    if paths.is_empty() {
+        solver.set_load_error(ErrorReply::new(
+            ErrorKind::Unavailable,
+            "no datasets configured: set `[solver] datasets` in the rig file or pass --dataset FILE",
+        ));
+    }
     let shared = Arc::new(Shared {
-        solver: RwLock::new(Solver::new(
-            SolverConfig::new(config.rig.rig.t_max_ms),
-            table,
-        )),
+        solver: RwLock::new(solver),
         fitting: AtomicBool::new(false),
         fitted_rows: AtomicU64::new(0),
         seed: AtomicU64::new(1),
@@ -172,6 +189,15 @@ pub async fn run(
     .await;
     fits.abort_all();
     Ok(())
+}
+
+/// The error reply for a dataset that did not load.
+pub fn load_error_reply(e: &SolverError) -> ErrorReply {
+    let kind = match e {
+        SolverError::Missing(_) => ErrorKind::NotFound,
+        _ => ErrorKind::Unavailable,
+    };
+    ErrorReply::new(kind, e.to_string())
 }
 
 /// Computes one answer as JSON text.

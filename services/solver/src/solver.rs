@@ -44,6 +44,7 @@ pub struct Solver {
     pub cfg: SolverConfig,
     table: Table,
     gp: Option<Arc<Gp>>,
+    load_error: Option<ErrorReply>,
 }
 
 fn bad(detail: String) -> ErrorReply {
@@ -93,7 +94,14 @@ impl Solver {
             cfg,
             table,
             gp: None,
+            load_error: None,
         }
+    }
+
+    /// Remembers why the datasets did not load: queries on an empty table
+    /// answer with it.
+    pub fn set_load_error(&mut self, e: ErrorReply) {
+        self.load_error = Some(e);
     }
 
     /// Fits the `default` model on the whole table.
@@ -122,6 +130,9 @@ impl Solver {
 
     fn need_samples(&self) -> Result<(), ErrorReply> {
         if self.table.is_empty() {
+            if let Some(e) = &self.load_error {
+                return Err(e.clone());
+            }
             return Err(ErrorReply::new(
                 ErrorKind::Unavailable,
                 "no samples loaded: give `[solver] datasets` in the rig file or --dataset FILE, \

@@ -1,0 +1,275 @@
+//! The kinematics solver as a process: the real `paul-solver` on loopback
+//! zenoh with the shipped dataset answers fk, ik and info; under 1 000
+//! queries/s of mixed good and malformed requests for 10 s it answers every
+//! one (a result or an error reply) and stays up.
+
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use paul_common::msg::{ErrorKind, FkReply, FkRequest, IkReply, IkRequest, Method, SolverInfo};
+use paul_common::query::{query, QueryError};
+use paul_integration::*;
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn fk(times_ms: Vec<f64>, method: Method) -> FkRequest {
+    FkRequest {
+        times_ms,
+        method: Some(method),
+    }
+}
+
+fn ik(position_mm: [f64; 3], method: Method) -> IkRequest {
+    IkRequest {
+        position_mm,
+        quaternion_wxyz: None,
+        euler_zyx_deg: None,
+        current_times_ms: None,
+        method: Some(method),
+        mm_per_deg: None,
+    }
+}
+
+/// Sends raw bytes; whether any reply (a result or an error) came back.
+async fn answered(session: &zenoh::Session, key: &str, body: Vec<u8>) -> bool {
+    let Ok(replies) = session
+        .get(key)
+        .payload(body)
+        .timeout(Duration::from_secs(10))
+        .await
+    else {
+        return false;
+    };
+    replies.recv_async().await.is_ok()
+}
+
+/// `<ns>/solver/info` carries two answers (the runner's service info and the
+/// solver's table info): the one that reads as [`SolverInfo`].
+async fn solver_info(session: &zenoh::Session, key: &str) -> Option<SolverInfo> {
+    let replies = session
+        .get(key)
+        .timeout(Duration::from_secs(5))
+        .await
+        .ok()?;
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(s) = r.result() {
+            if let Ok(info) = serde_json::from_slice::<SolverInfo>(&s.payload().to_bytes()) {
+                return Some(info);
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn solver_answers_and_survives_a_mixed_flood() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    let dataset = root().join("recordings/sim-1200.mcap");
+    let mut child = Guard(
+        Command::new(bin("paul-solver"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(&dataset)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let common = paul_common::RigConfig::load(&cfg).unwrap();
+    let keys = paul_common::Keys::new("paul");
+    rt().block_on(async {
+        let session = paul_common::session::open(
+            &common,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap();
+        let good_times = vec![200.0, 0.0, 500.0, 0.0, 300.0, 100.0, 700.0, 0.0, 50.0];
+        // The default model is fitted in the background: wait for it, with a deadline.
+        let t0 = Instant::now();
+        let reply = loop {
+            let r = query::<FkReply>(
+                &session,
+                &keys.solver_fk(),
+                &fk(good_times.clone(), Method::Default),
+                Duration::from_secs(3),
+            )
+            .await;
+            match r {
+                Ok(r) => break r,
+                Err(e) => {
+                    assert!(
+                        t0.elapsed() < Duration::from_secs(120),
+                        "no default fk: {e}"
+                    );
+                    tokio::time::sleep(Duration::from_millis(300)).await;
+                }
+            }
+        };
+        assert_eq!(reply.method, Method::Default);
+        assert!(reply.position_mm[2] < -200.0, "{reply:?}");
+        let paper: FkReply = query(
+            &session,
+            &keys.solver_fk(),
+            &fk(good_times.clone(), Method::Paper),
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap();
+        assert_eq!(paper.neighbours.len(), 3);
+        let target = reply.position_mm;
+        let inv: IkReply = query(
+            &session,
+            &keys.solver_ik(),
+            &ik(target, Method::Default),
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap();
+        assert_eq!(inv.times_ms.len(), 9);
+        assert!(inv.predicted_error_mm < 10.0, "{inv:?}");
+        let info = solver_info(&session, &keys.solver_info())
+            .await
+            .expect("solver info");
+        assert_eq!(info.samples, 1200);
+        // Bad input: named errors.
+        let e = query::<FkReply>(
+            &session,
+            &keys.solver_fk(),
+            &fk(vec![0.0; 4], Method::Paper),
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap_err();
+        let QueryError::Refused { reply, .. } = e else {
+            panic!("{e}")
+        };
+        assert_eq!(reply.error, ErrorKind::BadRequest);
+        assert!(reply.detail.contains("times_ms"), "{}", reply.detail);
+
+        // The flood: 10 s at 1 000 queries/s, half of them malformed.
+        let good_fk = serde_json::to_vec(&fk(good_times.clone(), Method::Default)).unwrap();
+        let paper_fk = serde_json::to_vec(&fk(good_times.clone(), Method::Paper)).unwrap();
+        let good_ik = serde_json::to_vec(&ik(target, Method::Default)).unwrap();
+        let paper_ik = serde_json::to_vec(&ik(target, Method::Paper)).unwrap();
+        let bodies: Vec<(String, Vec<u8>)> = vec![
+            (keys.solver_fk(), good_fk),
+            (keys.solver_fk(), paper_fk),
+            (keys.solver_fk(), br#"{"times_ms":[1,2,3]}"#.to_vec()),
+            (
+                keys.solver_fk(),
+                br#"{"times_ms":[NaN,0,0,0,0,0,0,0,0]}"#.to_vec(),
+            ),
+            (
+                keys.solver_fk(),
+                br#"{"times_ms":[0,0,0,0,0,0,0,0,1e9]}"#.to_vec(),
+            ),
+            (keys.solver_ik(), br#"{"position_mm":[1,2]}"#.to_vec()),
+            (keys.solver_ik(), b"\xff\xfe garbage".to_vec()),
+            (
+                keys.solver_fk(),
+                br#"{"times_ms":[0,0,0,0,0,0,0,0,0],"bogus":1}"#.to_vec(),
+            ),
+            (keys.solver_suggest(), br#"{"count":0}"#.to_vec()),
+            (
+                keys.solver_fk(),
+                serde_json::to_vec(&fk(vec![0.0; 9], Method::Paper)).unwrap(),
+            ),
+        ];
+        let sent = Arc::new(AtomicU64::new(0));
+        let ok = Arc::new(AtomicU64::new(0));
+        let mut tasks = tokio::task::JoinSet::new();
+        let mut tick = tokio::time::interval(Duration::from_millis(10));
+        let start = Instant::now();
+        let mut i = 0usize;
+        while start.elapsed() < Duration::from_secs(10) {
+            tick.tick().await;
+            for _ in 0..10 {
+                // one IK in 20 (half paper, half default), the rest from the list
+                let (key, body) = match i % 40 {
+                    0 => (keys.solver_ik(), good_ik.clone()),
+                    20 => (keys.solver_ik(), paper_ik.clone()),
+                    n => bodies[n % bodies.len()].clone(),
+                };
+                i += 1;
+                let (s, sent, ok) = (session.clone(), sent.clone(), ok.clone());
+                sent.fetch_add(1, Ordering::Relaxed);
+                tasks.spawn(async move {
+                    if answered(&s, &key, body).await {
+                        ok.fetch_add(1, Ordering::Relaxed);
+                    }
+                });
+            }
+        }
+        while tasks.join_next().await.is_some() {}
+        let (sent, ok) = (sent.load(Ordering::Relaxed), ok.load(Ordering::Relaxed));
+        assert!(sent >= 5_000, "sent {sent}");
+        assert_eq!(ok, sent, "every query answered");
+        assert!(child.0.try_wait().unwrap().is_none(), "the solver stays up");
+        let info = solver_info(&session, &keys.solver_info())
+            .await
+            .expect("info after the flood");
+        assert_eq!(info.samples, 1200);
+        let _ = session.close().await;
+    });
+}
+
+#[test]
+fn a_missing_dataset_is_named_in_every_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = sim_config(dir.path());
+    let missing = dir.path().join("no-such.mcap");
+    let _child = Guard(
+        Command::new(bin("paul-solver"))
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--dataset")
+            .arg(&missing)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let common = paul_common::RigConfig::load(&cfg).unwrap();
+    let keys = paul_common::Keys::new("paul");
+    rt().block_on(async {
+        let session = paul_common::session::open(
+            &common,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap();
+        let t0 = Instant::now();
+        let reply = loop {
+            let r = query::<FkReply>(
+                &session,
+                &keys.solver_fk(),
+                &fk(vec![0.0; 9], Method::Paper),
+                Duration::from_secs(3),
+            )
+            .await;
+            match r {
+                Err(QueryError::Refused { reply, .. }) => break reply,
+                other => {
+                    assert!(t0.elapsed() < Duration::from_secs(60), "{other:?}");
+                    tokio::time::sleep(Duration::from_millis(300)).await;
+                }
+            }
+        };
+        assert_eq!(reply.error, ErrorKind::NotFound);
+        assert!(reply.detail.contains("no-such.mcap"), "{}", reply.detail);
+        let _ = session.close().await;
+    });
+}
