@@ -1,19 +1,21 @@
 //! Beacon triangulator: pairs the cameras' detections by time, triangulates the three spheres and publishes `<ns>/beacon/pose`.
 //!
-//! Status: this crate only joins the rig so far. Through the shared runner it
-//! reads its config sections, joins zenoh, declares its liveliness token and
-//! answers `<ns>/triangulator/info`; its own job comes with its issue.
+//! - [`calib`]: the rig's calibration file (OpenCV YAML), read and written;
+//! - [`matcher`]: frames of every camera grouped by capture stamp;
+//! - [`triangulate`]: one point from N ≥ 2 views (DLT, then Gauss–Newton);
+//! - [`kabsch`]: the beacon's known geometry fitted to the three centres;
+//! - [`pose`]: one frame set to one `BeaconPose`, with the gates and reasons;
+//! - [`service`]: the zenoh process around them.
+//!
+//! Everything but [`service`] is plain synchronous code, unit-tested
+//! without zenoh.
 
-use paul_common::runner::{BoxError, Context};
-use paul_common::LoadedConfig;
+pub mod calib;
+pub mod kabsch;
+pub mod matcher;
+pub mod pose;
+pub mod service;
+pub mod triangulate;
+pub mod undistort;
 
-/// What `<ns>/triangulator/info` reports of the config.
-pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
-    serde_json::json!({ "cameras": cfg.rig.cameras.iter().map(|c| c.name.clone()).collect::<Vec<_>>(), "calibration": cfg.rig.calibration.file.as_ref().map(|p| cfg.resolve(p)) })
-}
-
-/// Runs the service until `ctx.shutdown` resolves.
-pub async fn run(ctx: Context) -> Result<(), BoxError> {
-    ctx.shutdown.wait().await;
-    Ok(())
-}
+pub use service::{run, summary, Settings, TriangulatorError};

@@ -1,11 +1,12 @@
-//! `paul-triangulator`: Beacon triangulator.
+//! `paul-triangulator`: config, wiring and signals only (see the library,
+//! `paul_triangulator`).
 
 use clap::Parser;
-use paul_common::runner::{run_service, ServiceArgs};
+use paul_common::runner::{run_service, BoxError, ServiceArgs};
 
 /// Beacon triangulator: pairs the cameras' detections by time, triangulates the three spheres and publishes `<ns>/beacon/pose`.
 #[derive(Parser)]
-#[command(version)]
+#[command(name = "paul-triangulator", version)]
 struct Args {
     #[command(flatten)]
     service: ServiceArgs,
@@ -17,6 +18,11 @@ fn main() -> std::process::ExitCode {
         "triangulator",
         args.service,
         paul_triangulator::summary,
-        paul_triangulator::run,
+        |ctx| async move {
+            let shutdown = ctx.shutdown.clone().wait();
+            paul_triangulator::run(ctx.config, ctx.session, shutdown)
+                .await
+                .map_err(BoxError::from)
+        },
     )
 }

@@ -1,0 +1,360 @@
+//! One matched frame set to one `BeaconPose`: undistort every camera's
+//! blobs, triangulate each sphere over the cameras that saw it (trying every
+//! combination when a camera saw several candidates of one colour), gate on
+//! the reprojection error, fit the beacon's known geometry (Kabsch) for the
+//! orientation and check the fit. An invalid pose says why, naming the
+//! camera and the sphere.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
+use paul_common::msg::{BeaconPose, Spheres};
+
+use crate::calib::{CalibError, Calibration, CameraCalibration};
+use crate::kabsch;
+use crate::matcher::FrameSet;
+use crate::triangulate::{triangulate, Triangulated, View};
+use crate::undistort::undistort_pixels;
+
+/// The sphere keys, in DESIGN §11's order.
+pub const SPHERES: [&str; 3] = ["green", "red", "blue"];
+
+/// Most candidate combinations tried for one sphere.
+const MAX_COMBINATIONS: usize = 64;
+
+/// The beacon's geometry in its own frame (geometry.rs's convention: origin
+/// at green, x toward red, blue in the x-y plane on +y).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeaconGeometry {
+    /// Distance of red and blue from green, mm (at right angles).
+    pub sphere_offset_mm: f64,
+}
+
+impl BeaconGeometry {
+    /// Model points of green, red, blue.
+    pub fn model(&self) -> [Vector3<f64>; 3] {
+        let s = self.sphere_offset_mm;
+        [
+            Vector3::zeros(),
+            Vector3::new(s, 0.0, 0.0),
+            Vector3::new(0.0, s, 0.0),
+        ]
+    }
+}
+
+/// Gates of the solver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gates {
+    /// Largest RMS reprojection error of one sphere, px.
+    pub reprojection_px: f64,
+    /// Largest RMS misfit of the beacon geometry to the three centres, mm.
+    pub geometry_mm: f64,
+    /// Two fitting candidates farther apart than this are ambiguous, mm.
+    pub ambiguity_mm: f64,
+}
+
+impl Default for Gates {
+    fn default() -> Self {
+        Gates {
+            reprojection_px: 2.0,
+            geometry_mm: 3.0,
+            ambiguity_mm: 10.0,
+        }
+    }
+}
+
+/// One calibrated camera, ready to triangulate.
+#[derive(Debug, Clone)]
+struct Cam {
+    cal: CameraCalibration,
+    k: Matrix3<f64>,
+    r: Matrix3<f64>,
+    t: Vector3<f64>,
+}
+
+/// Turns frame sets into beacon poses.
+#[derive(Debug, Clone)]
+pub struct PoseSolver {
+    cams: Vec<(String, Cam)>,
+    beacon: BeaconGeometry,
+    gates: Gates,
+}
+
+/// Why a camera of the rig cannot be used.
+fn not_ready(file: &std::path::Path, cam: &str, what: &str) -> CalibError {
+    CalibError::Field {
+        file: file.to_path_buf(),
+        field: format!("cameras ({cam})"),
+        detail: what.to_string(),
+    }
+}
+
+/// A sphere seen in one camera: undistorted pixel candidates.
+struct Seen<'a> {
+    cam: &'a str,
+    view: &'a Cam,
+    candidates: Vec<[f64; 2]>,
+}
+
+/// The outcome for one sphere.
+enum SphereResult {
+    Ok(Triangulated),
+    Bad(String, Option<Triangulated>),
+}
+
+impl PoseSolver {
+    /// A solver for `cameras` (the rig file's, in order) from `cal`, read
+    /// from `file`: every camera must be in it with its extrinsics.
+    pub fn new(
+        cal: &Calibration,
+        file: &std::path::Path,
+        cameras: &[String],
+        beacon: BeaconGeometry,
+        gates: Gates,
+    ) -> Result<PoseSolver, CalibError> {
+        let mut cams = Vec::new();
+        for name in cameras {
+            let c = cal
+                .camera(name)
+                .ok_or_else(|| not_ready(file, name, "the camera is not in the file: run `paulctl calibrate intrinsics --camera NAME`"))?;
+            let e = c.extrinsics.as_ref().ok_or_else(|| {
+                not_ready(
+                    file,
+                    name,
+                    "no extrinsics (rotation, translation_mm): run `paulctl calibrate extrinsics`",
+                )
+            })?;
+            cams.push((
+                name.clone(),
+                Cam {
+                    k: c.k(),
+                    r: e.r(),
+                    t: e.t(),
+                    cal: c.clone(),
+                },
+            ));
+        }
+        Ok(PoseSolver {
+            cams,
+            beacon,
+            gates,
+        })
+    }
+
+    /// The cameras, in order.
+    pub fn cameras(&self) -> impl Iterator<Item = &str> {
+        self.cams.iter().map(|(n, _)| n.as_str())
+    }
+
+    /// The pose of one frame set, `seq` its number.
+    pub fn solve(&self, set: &FrameSet, seq: u64) -> BeaconPose {
+        let mut reasons: Vec<String> = Vec::new();
+        // Undistorted candidates per camera and sphere.
+        let mut seen: [Vec<Seen>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        let mut missing: [Vec<&str>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        for (name, cam) in &self.cams {
+            let frame = set
+                .frames
+                .iter()
+                .find(|(n, _)| n == name)
+                .and_then(|(_, f)| f.as_ref());
+            let Some(frame) = frame else {
+                reasons.push(format!("{name}: no frame at this stamp"));
+                continue;
+            };
+            for (s, key) in SPHERES.iter().enumerate() {
+                let raw: Vec<[f64; 2]> = frame
+                    .blobs
+                    .iter()
+                    .filter(|b| b.color == *key && b.u.is_finite() && b.v.is_finite())
+                    .map(|b| [b.u, b.v])
+                    .collect();
+                if raw.is_empty() {
+                    missing[s].push(name);
+                    continue;
+                }
+                match undistort_pixels(&cam.cal, &raw) {
+                    Ok(candidates) => seen[s].push(Seen {
+                        cam: name,
+                        view: cam,
+                        candidates,
+                    }),
+                    Err(e) => {
+                        reasons.push(format!("{name}: cannot undistort {key}: {}", e.message))
+                    }
+                }
+            }
+        }
+        let mut centres: [Option<Triangulated>; 3] = [None, None, None];
+        for (s, key) in SPHERES.iter().enumerate() {
+            if seen[s].len() < 2 {
+                let who = match seen[s].first() {
+                    None => "seen by no camera".to_string(),
+                    Some(one) => format!("seen by {} only", one.cam),
+                };
+                let lost = if missing[s].is_empty() {
+                    String::new()
+                } else {
+                    format!(" (not detected by {})", missing[s].join(", "))
+                };
+                reasons.push(format!("{key}: {who}{lost}"));
+                continue;
+            }
+            match self.sphere(key, &seen[s]) {
+                SphereResult::Ok(t) => centres[s] = Some(t),
+                SphereResult::Bad(why, t) => {
+                    reasons.push(why);
+                    centres[s] = t;
+                }
+            }
+        }
+        let point = |s: usize| centres[s].as_ref().map(|t| t.point);
+        let spheres = Spheres {
+            green: point(0).map_or([0.0; 3], Into::into),
+            red: point(1).map_or([0.0; 3], Into::into),
+            blue: point(2).map_or([0.0; 3], Into::into),
+        };
+        let all_res: Vec<f64> = centres
+            .iter()
+            .flatten()
+            .flat_map(|t| t.residuals_px.iter().copied())
+            .collect();
+        let reprojection_px = if all_res.is_empty() {
+            0.0
+        } else {
+            (all_res.iter().map(|r| r * r).sum::<f64>() / all_res.len() as f64).sqrt()
+        };
+        let mut orientation = UnitQuaternion::identity();
+        if let (Some(g), Some(r), Some(b)) = (point(0), point(1), point(2)) {
+            match kabsch::fit(&self.beacon.model(), &[g, r, b]) {
+                Some(fit) if fit.rms_mm <= self.gates.geometry_mm => orientation = fit.rotation,
+                Some(fit) => {
+                    orientation = fit.rotation;
+                    reasons.push(format!(
+                        "beacon: the three centres misfit its geometry by {:.1} mm RMS (over the {:.1} mm gate): a sphere is mis-detected",
+                        fit.rms_mm, self.gates.geometry_mm
+                    ));
+                }
+                None => reasons.push("beacon: the three centres are collinear".into()),
+            }
+        }
+        BeaconPose {
+            stamp_ns: set.stamp_ns,
+            seq,
+            valid: reasons.is_empty(),
+            reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
+            position_mm: spheres.green,
+            quaternion_wxyz: quat_wxyz(&orientation),
+            euler_zyx_deg: euler_zyx_deg(&orientation),
+            spheres_mm: spheres,
+            reprojection_px,
+        }
+    }
+
+    /// Triangulates one sphere over the cameras that saw it.
+    fn sphere(&self, key: &str, seen: &[Seen]) -> SphereResult {
+        let combos: usize = seen.iter().map(|s| s.candidates.len()).product();
+        if combos > MAX_COMBINATIONS {
+            let many: Vec<String> = seen
+                .iter()
+                .filter(|s| s.candidates.len() > 1)
+                .map(|s| format!("{} candidates in {}", s.candidates.len(), s.cam))
+                .collect();
+            return SphereResult::Bad(format!("{key}: ambiguous ({})", many.join(", ")), None);
+        }
+        let mut fits: Vec<Triangulated> = Vec::new();
+        for i in 0..combos {
+            let mut rest = i;
+            let views: Vec<View> = seen
+                .iter()
+                .map(|s| {
+                    let c = rest % s.candidates.len();
+                    rest /= s.candidates.len();
+                    View {
+                        k: s.view.k,
+                        r: s.view.r,
+                        t: s.view.t,
+                        px: s.candidates[c],
+                    }
+                })
+                .collect();
+            if let Some(t) = self.best_subset(&views) {
+                fits.push(t);
+            }
+        }
+        fits.sort_by(|a, b| a.rms_px.total_cmp(&b.rms_px));
+        let Some(best) = fits.first().cloned() else {
+            let cams: Vec<&str> = seen.iter().map(|s| s.cam).collect();
+            return SphereResult::Bad(
+                format!(
+                    "{key}: the rays of {} do not meet in front of the cameras",
+                    cams.join(", ")
+                ),
+                None,
+            );
+        };
+        let gate = self.gates.reprojection_px;
+        if best.rms_px > gate {
+            let per: Vec<String> = seen
+                .iter()
+                .zip(&best.residuals_px)
+                .map(|(s, r)| format!("{} {r:.1} px", s.cam))
+                .collect();
+            return SphereResult::Bad(
+                format!(
+                    "{key}: reprojection error {:.1} px over the {gate:.1} px gate ({})",
+                    best.rms_px,
+                    per.join(", ")
+                ),
+                Some(best),
+            );
+        }
+        let rival = fits[1..]
+            .iter()
+            .find(|t| t.rms_px <= gate && (t.point - best.point).norm() > self.gates.ambiguity_mm);
+        if rival.is_some() {
+            let many: Vec<String> = seen
+                .iter()
+                .filter(|s| s.candidates.len() > 1)
+                .map(|s| format!("{} candidates in {}", s.candidates.len(), s.cam))
+                .collect();
+            return SphereResult::Bad(
+                format!("{key}: ambiguous ({} fit)", many.join(", ")),
+                Some(best),
+            );
+        }
+        SphereResult::Ok(best)
+    }
+
+    /// The triangulation of all views; with three or more views over the
+    /// gate, the best one leaving one camera out, when that passes.
+    fn best_subset(&self, views: &[View]) -> Option<Triangulated> {
+        let all = triangulate(views)?;
+        if all.rms_px <= self.gates.reprojection_px || views.len() < 3 {
+            return Some(all);
+        }
+        let best = (0..views.len())
+            .filter_map(|skip| {
+                let sub: Vec<View> = views
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != skip)
+                    .map(|(_, v)| *v)
+                    .collect();
+                triangulate(&sub).map(|t| (skip, t))
+            })
+            .min_by(|a, b| a.1.rms_px.total_cmp(&b.1.rms_px));
+        match best {
+            Some((skip, t)) if t.rms_px <= self.gates.reprojection_px => {
+                tracing::debug!(
+                    skipped = skip,
+                    "one view left out of a sphere over the gate"
+                );
+                Some(t)
+            }
+            _ => Some(all),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
