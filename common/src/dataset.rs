@@ -40,6 +40,7 @@
 
 mod error;
 pub mod foxglove;
+mod raw;
 mod reader;
 mod recording;
 mod scan;
@@ -48,8 +49,9 @@ mod time;
 mod writer;
 
 pub use error::DatasetError;
+pub use raw::{read_raw, RawMessage, RawRecording};
 pub use reader::{parse_dataset, read_dataset, read_datasets, Dataset, DatasetUnion, ReadReport};
-pub use recording::{Channel, RecordingSummary, RecordingWriter, WriterOptions};
+pub use recording::{Channel, RawChannel, RecordingSummary, RecordingWriter, WriterOptions};
 pub use schema::{JsonMessage, DATASET_SAMPLE_SCHEMA, VALVE_STATE_SCHEMA};
 pub use writer::{DatasetInfo, DatasetWriter, DATASET_METADATA};
 

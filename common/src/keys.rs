@@ -74,6 +74,18 @@ impl Keys {
     pub fn sim_control(&self) -> String {
         self.key("sim/control")
     }
+    /// `<ns>/recorder/control`: start/stop/status of recordings.
+    pub fn recorder_control(&self) -> String {
+        self.key("recorder/control")
+    }
+    /// `<ns>/recorder/campaign`: start/stop/status/resume of campaigns.
+    pub fn recorder_campaign(&self) -> String {
+        self.key("recorder/campaign")
+    }
+    /// `<ns>/recorder/progress`: a running campaign's progress.
+    pub fn recorder_progress(&self) -> String {
+        self.key("recorder/progress")
+    }
     /// `<ns>/<service>/info`: every service answers what it is here.
     pub fn service_info(&self, service: &str) -> String {
         self.key(&format!("{service}/info"))

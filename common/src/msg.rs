@@ -76,6 +76,9 @@ pub enum SampleSource {
     Camera,
     /// Computed directly from the simulator's physics.
     Generated,
+    /// Measured on the simulated rig by a campaign, the pose taken from the
+    /// simulator's ground truth (`<ns>/sim/truth`) instead of the cameras.
+    Truth,
 }
 
 /// Conditions a dataset sample was taken under.

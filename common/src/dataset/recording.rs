@@ -50,6 +50,10 @@ impl<T> Clone for Channel<T> {
 
 impl<T> Copy for Channel<T> {}
 
+/// A channel of a [`RecordingWriter`] that carries raw bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawChannel(u16);
+
 /// What [`RecordingWriter::finish`] wrote.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RecordingSummary {
@@ -84,6 +88,30 @@ impl RecordingWriter {
             action: "create the file",
             source,
         })?;
+        Self::from_file(file, path, options)
+    }
+
+    /// Creates the MCAP file at `path`, refusing to replace an existing one
+    /// (an [`DatasetError::Io`] of kind `AlreadyExists`): a recorder never
+    /// overwrites an old recording.
+    pub fn create_new(
+        path: impl AsRef<Path>,
+        options: WriterOptions,
+    ) -> Result<Self, DatasetError> {
+        let path = path.as_ref().to_path_buf();
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(|source| DatasetError::Io {
+                path: path.clone(),
+                action: "create the file (it must not exist yet)",
+                source,
+            })?;
+        Self::from_file(file, path, options)
+    }
+
+    fn from_file(file: File, path: PathBuf, options: WriterOptions) -> Result<Self, DatasetError> {
         let writer = WriteOptions::new()
             .compression(options.compression)
             // Chunks here are small and frequent: no worker threads.
@@ -149,6 +177,61 @@ impl RecordingWriter {
             id,
             _message: PhantomData,
         })
+    }
+
+    /// Adds a channel on `topic` whose messages are written as raw bytes
+    /// ([`write_raw`](Self::write_raw)): for a recorder that stores what it
+    /// received as it was. `schema` is `(name, encoding, data)`, or `None` for
+    /// a schemaless channel; `message_encoding` is e.g. `json`.
+    pub fn add_raw_channel(
+        &mut self,
+        topic: &str,
+        schema: Option<(&str, &str, &[u8])>,
+        message_encoding: &str,
+    ) -> Result<RawChannel, DatasetError> {
+        let schema_id = match schema {
+            Some((name, encoding, data)) => {
+                let err = self.mcap_err("add a schema");
+                self.inner().add_schema(name, encoding, data).map_err(err)?
+            }
+            None => 0,
+        };
+        let err = self.mcap_err("add a channel");
+        let id = self
+            .inner()
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
+            .map_err(err)?;
+        self.topics.insert(id, topic.to_owned());
+        Ok(RawChannel(id))
+    }
+
+    /// Writes `data` as it is on a raw channel, with log time `log_time_ns`
+    /// and publish time `publish_time_ns`.
+    pub fn write_raw(
+        &mut self,
+        channel: RawChannel,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), DatasetError> {
+        let sequence = self.sequences.entry(channel.0).or_insert(0);
+        let header = MessageHeader {
+            channel_id: channel.0,
+            sequence: *sequence,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
+        *sequence = sequence.wrapping_add(1);
+        let err = self.mcap_err("write a message");
+        self.inner()
+            .write_to_known_channel(&header, data)
+            .map_err(err)?;
+        self.messages += 1;
+        self.unflushed += 1;
+        if self.unflushed >= self.flush_every {
+            self.flush()?;
+        }
+        Ok(())
     }
 
     /// Writes a metadata record (e.g. what a recording session was) and

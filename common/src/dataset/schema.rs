@@ -85,8 +85,8 @@ impl JsonMessage for DatasetSample {
                     "required": ["pressure_bar", "temperature_c", "payload_g"]
                 },
                 "source": {
-                    "type": "string", "enum": ["camera", "generated"],
-                    "description": "camera-measured or generated from the simulator; absent means camera"
+                    "type": "string", "enum": ["camera", "generated", "truth"],
+                    "description": "camera-measured, generated from the simulator, or measured on the simulated rig with the simulator's truth as the pose; absent means camera"
                 }
             },
             "required": ["rig", "dataset", "index", "stamp_ns", "t_max_ms", "times_pct",

@@ -37,10 +37,12 @@ impl DatasetInfo {
         }
     }
 
-    pub(crate) fn to_metadata(&self) -> BTreeMap<String, String> {
+    /// The `paul.dataset` metadata record's key/value pairs.
+    pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let source = match self.source {
             SampleSource::Camera => "camera",
             SampleSource::Generated => "generated",
+            SampleSource::Truth => "truth",
         };
         [
             ("rig", self.rig.clone()),
@@ -55,7 +57,7 @@ impl DatasetInfo {
     }
 
     /// Parses the `paul.dataset` record; the error says which key is wrong.
-    pub(crate) fn from_metadata(map: &BTreeMap<String, String>) -> Result<Self, String> {
+    pub fn from_metadata(map: &BTreeMap<String, String>) -> Result<Self, String> {
         let get = |key: &str| {
             map.get(key)
                 .cloned()
@@ -64,9 +66,10 @@ impl DatasetInfo {
         let source = match get("source")?.as_str() {
             "camera" => SampleSource::Camera,
             "generated" => SampleSource::Generated,
+            "truth" => SampleSource::Truth,
             other => {
                 return Err(format!(
-                    "key `source` is `{other}`, expected `camera` or `generated`"
+                    "key `source` is `{other}`, expected `camera`, `generated` or `truth`"
                 ))
             }
         };

@@ -1,19 +1,37 @@
-//! Dataset recorder: runs sampling campaigns and records dataset samples, poses, images and valve states to MCAP.
+//! Dataset recorder: runs sampling campaigns and records dataset samples,
+//! poses, images and valve states to MCAP.
 //!
-//! Status: this crate only joins the rig so far. Through the shared runner it
-//! reads its config sections, joins zenoh, declares its liveliness token and
-//! answers `<ns>/recorder/info`; its own job comes with its issue.
+//! - [`channels`]: how a message of a zenoh key is stored (schemas, Foxglove views);
+//! - [`session`]: a recording's files, split by size or duration, flushed every second;
+//! - [`record`]: recording key expressions (`<ns>/recorder/control`);
+//! - [`settle`]: deciding from the pose stream that the arm has settled;
+//! - [`times`]: random time vectors under the paper's rules;
+//! - [`campaign`]: campaigns (`<ns>/recorder/campaign`, `<ns>/recorder/progress`);
+//! - [`service`]: the zenoh side, [`run`].
+//!
+//! The core (the writer, splitting, flushing, settling, sampling) is plain,
+//! synchronous and unit-tested without zenoh.
 
-use paul_common::runner::{BoxError, Context};
+pub mod campaign;
+pub mod channels;
+mod error;
+pub mod record;
+pub mod service;
+pub mod session;
+pub mod settle;
+pub mod times;
+
+pub use error::RecorderError;
+pub use service::run;
+
+use paul_common::msg::RecorderInfo;
 use paul_common::LoadedConfig;
 
 /// What `<ns>/recorder/info` reports of the config.
-pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
-    serde_json::json!({ "dir": cfg.resolve(&cfg.rig.recorder.dir), "t_max_ms": cfg.rig.rig.t_max_ms })
-}
-
-/// Runs the service until `ctx.shutdown` resolves.
-pub async fn run(ctx: Context) -> Result<(), BoxError> {
-    ctx.shutdown.wait().await;
-    Ok(())
+pub fn summary(cfg: &LoadedConfig) -> RecorderInfo {
+    RecorderInfo {
+        dir: cfg.resolve(&cfg.rig.recorder.dir),
+        t_max_ms: cfg.rig.rig.t_max_ms,
+        time_scale: cfg.rig.sim.as_ref().map_or(1.0, |s| s.time_scale),
+    }
 }

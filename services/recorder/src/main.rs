@@ -1,4 +1,4 @@
-//! `paul-recorder`: Dataset recorder.
+//! `paul-recorder`: the dataset recorder (see the library, `paul_recorder`).
 
 use clap::Parser;
 use paul_common::runner::{run_service, ServiceArgs};
@@ -17,6 +17,9 @@ fn main() -> std::process::ExitCode {
         "recorder",
         args.service,
         paul_recorder::summary,
-        paul_recorder::run,
+        |ctx| async move {
+            let shutdown = ctx.shutdown.clone().wait();
+            paul_recorder::run(ctx.config, ctx.session, shutdown).await
+        },
     )
 }

@@ -1,0 +1,227 @@
+//! The campaign's view of the rig over zenoh: the valve gateway (set a
+//! state, vent, re-arm), the pose stream as [`Obs`], the rig's clock. Waits
+//! for an absent service while saying what it waits for, then gives up.
+
+use std::time::{Duration, Instant};
+
+use paul_common::msg::{BeaconPose, ErrorKind, PoseSource, SimTruth, ValveCommand, ValveReply};
+use paul_common::query::{query, QueryError};
+use paul_common::Keys;
+use tokio::sync::{mpsc, watch};
+
+use crate::settle::Obs;
+
+/// Why a campaign step did not complete.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Abort {
+    /// Stop was asked.
+    Stopped,
+    /// A service stayed absent: what was waited for.
+    GaveUp(String),
+    /// The gateway refused in a way a retry does not fix.
+    Refused(String),
+}
+
+/// What the campaign reports while it waits.
+pub type Waiting = watch::Sender<Option<String>>;
+
+/// The rig as one campaign sees it.
+pub struct Rig {
+    pub session: zenoh::Session,
+    pub keys: Keys,
+    pub pose_source: PoseSource,
+    pub time_scale: f64,
+    pub wait: Duration,
+    pub poses: mpsc::UnboundedReceiver<Obs>,
+    pub stop: watch::Receiver<bool>,
+    pub waiting: Waiting,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// Longest a valve command may take, wall.
+const COMMAND_TIMEOUT: Duration = Duration::from_secs(60);
+
+impl Rig {
+    /// Subscribes to the pose stream of `pose_source`.
+    pub async fn open(
+        session: zenoh::Session,
+        keys: Keys,
+        pose_source: PoseSource,
+        time_scale: f64,
+        wait: Duration,
+        stop: watch::Receiver<bool>,
+        waiting: Waiting,
+    ) -> Result<Self, zenoh::Error> {
+        let (tx, poses) = mpsc::unbounded_channel();
+        let key = match pose_source {
+            PoseSource::Beacon => keys.beacon_pose(),
+            PoseSource::Truth => keys.sim_truth(),
+        };
+        let scale = time_scale;
+        let subscriber = session
+            .declare_subscriber(key)
+            .callback(move |s| {
+                let bytes = s.payload().to_bytes();
+                if let Some(obs) = parse_obs(pose_source, &bytes, scale) {
+                    let _ = tx.send(obs);
+                }
+            })
+            .await?;
+        Ok(Self {
+            session,
+            keys,
+            pose_source,
+            time_scale,
+            wait,
+            poses,
+            stop,
+            waiting,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Who publishes the poses, for "waiting for ..." messages.
+    pub fn pose_origin(&self) -> String {
+        match self.pose_source {
+            PoseSource::Beacon => {
+                format!("poses on {} (paul-triangulator)", self.keys.beacon_pose())
+            }
+            PoseSource::Truth => format!("truth on {} (paul-sim)", self.keys.sim_truth()),
+        }
+    }
+
+    pub fn stopped(&self) -> bool {
+        *self.stop.borrow()
+    }
+
+    /// Sends a valve command, waiting for an absent gateway up to `wait` and
+    /// re-arming a latched bench once.
+    pub async fn command(&mut self, cmd: &ValveCommand) -> Result<ValveReply, Abort> {
+        let key = self.keys.valves_command();
+        let started = Instant::now();
+        let mut rearmed = false;
+        loop {
+            if self.stopped() {
+                return Err(Abort::Stopped);
+            }
+            match query::<ValveReply>(&self.session, &key, cmd, COMMAND_TIMEOUT).await {
+                Ok(reply) => {
+                    self.waiting.send_replace(None);
+                    return Ok(reply);
+                }
+                Err(QueryError::Refused { reply, .. })
+                    if reply.error == ErrorKind::Latched && !rearmed =>
+                {
+                    tracing::warn!("bench latched ({}): re-arming once", reply.detail);
+                    rearmed = true;
+                    let _ = query::<ValveReply>(
+                        &self.session,
+                        &key,
+                        &ValveCommand::Rearm,
+                        COMMAND_TIMEOUT,
+                    )
+                    .await;
+                }
+                Err(QueryError::Refused { reply, .. })
+                    if reply.error == ErrorKind::Disconnected =>
+                {
+                    self.wait_a_bit(started, format!("the bench to connect ({})", reply.detail))
+                        .await?;
+                }
+                Err(QueryError::Refused { reply, .. }) => {
+                    return Err(Abort::Refused(format!("{}: {}", reply.error, reply.detail)));
+                }
+                Err(_) => {
+                    let what = format!("the valve gateway (paul-valves) on {key}");
+                    self.wait_a_bit(started, what).await?;
+                }
+            }
+        }
+    }
+
+    async fn wait_a_bit(&mut self, since: Instant, what: String) -> Result<(), Abort> {
+        if since.elapsed() >= self.wait {
+            return Err(Abort::GaveUp(what));
+        }
+        if self.waiting.borrow().as_deref() != Some(what.as_str()) {
+            tracing::warn!("waiting for {what}");
+            self.waiting.send_replace(Some(what));
+        }
+        self.sleep_wall(Duration::from_millis(250)).await
+    }
+
+    /// Sleeps `d` of wall time unless stopped.
+    pub async fn sleep_wall(&mut self, d: Duration) -> Result<(), Abort> {
+        let mut stop = self.stop.clone();
+        tokio::select! {
+            _ = tokio::time::sleep(d) => Ok(()),
+            _ = stop.wait_for(|s| *s) => Err(Abort::Stopped),
+        }
+    }
+
+    /// Sleeps `ms` of rig time (a fixed pause: the paper protocol only).
+    pub async fn sleep_rig_ms(&mut self, ms: f64) -> Result<(), Abort> {
+        let wall = Duration::from_secs_f64((ms / 1000.0 / self.time_scale).max(0.0));
+        self.sleep_wall(wall).await
+    }
+
+    /// The next pose stamped at or after `after_ns`; waits for an absent
+    /// pose stream up to `wait`, saying so.
+    pub async fn next_pose(&mut self, after_ns: u64) -> Result<Obs, Abort> {
+        let started = Instant::now();
+        let mut stop = self.stop.clone();
+        loop {
+            let got = tokio::select! {
+                o = tokio::time::timeout(Duration::from_secs(1), self.poses.recv()) => o,
+                _ = stop.wait_for(|s| *s) => return Err(Abort::Stopped),
+            };
+            match got {
+                Ok(Some(o)) if o.stamp_ns >= after_ns => {
+                    if self.waiting.borrow().is_some() {
+                        self.waiting.send_replace(None);
+                    }
+                    return Ok(o);
+                }
+                Ok(Some(_)) => {}
+                Ok(None) => return Err(Abort::GaveUp(self.pose_origin())),
+                Err(_) => {
+                    let what = self.pose_origin();
+                    if started.elapsed() >= self.wait {
+                        return Err(Abort::GaveUp(what));
+                    }
+                    if self.waiting.borrow().as_deref() != Some(what.as_str()) {
+                        tracing::warn!("waiting for {what}");
+                        self.waiting.send_replace(Some(what));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One pose message as an observation; rig time from the simulator's clock
+/// for truth, from the stamp times the time scale for beacon poses.
+pub fn parse_obs(source: PoseSource, bytes: &[u8], time_scale: f64) -> Option<Obs> {
+    match source {
+        PoseSource::Truth => {
+            let t: SimTruth = serde_json::from_slice(bytes).ok()?;
+            Some(Obs {
+                rig_ms: t.sim_time_s * 1000.0,
+                stamp_ns: t.stamp_ns,
+                valid: true,
+                spheres: t.spheres_mm,
+                reprojection_px: 0.0,
+            })
+        }
+        PoseSource::Beacon => {
+            let p: BeaconPose = serde_json::from_slice(bytes).ok()?;
+            Some(Obs {
+                rig_ms: p.stamp_ns as f64 / 1e6 * time_scale,
+                stamp_ns: p.stamp_ns,
+                valid: p.valid,
+                spheres: p.spheres_mm,
+                reprojection_px: p.reprojection_px,
+            })
+        }
+    }
+}

@@ -1,0 +1,288 @@
+//! One campaign run: for every index still to do, set the state through the
+//! gateway, wait until the pose has settled (or, `--protocol paper`, pause
+//! for fixed times), record the sample, return to zero. A failed detection
+//! is retried once, then the index is discarded and counted.
+
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+use paul_common::dataset::DatasetInfo;
+use paul_common::msg::{
+    CampaignEvent, CampaignRequest, CampaignState, DatasetSample, Protocol, SampleMeta,
+    SettleParams, ValveCommand,
+};
+use zenoh::bytes::Encoding;
+
+use super::file::CampaignFile;
+use super::rig::{Abort, Rig};
+use super::Shared;
+use crate::settle::{Settled, Settler, Unsettled};
+use crate::times::{times_for, TimeRules};
+
+/// The paper's exhaust-all: 2 × 1500 ms (PAUL.m `Deflate()`), then a 3 s pause.
+pub const PAPER_EXHAUST_MS: f64 = 3000.0;
+pub const PAPER_REST_PAUSE_MS: f64 = 3000.0;
+/// The paper protocol's pause between the fill and the capture, rig ms.
+pub const PAPER_CAPTURE_PAUSE_MS: f64 = 1000.0;
+/// The paper's camera retries when a sphere is not found.
+pub const PAPER_CAPTURE_TRIES: u32 = 10;
+
+/// What one run needs besides the rig.
+pub struct Plan {
+    pub request: CampaignRequest,
+    pub info: DatasetInfo,
+    pub rules: TimeRules,
+    pub settle: SettleParams,
+    pub done: BTreeSet<u64>,
+    pub meta: SampleMeta,
+}
+
+/// Runs the campaign to its end, a stop, or a give-up; the file is finished
+/// in every case.
+pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Shared) {
+    let started = Instant::now();
+    let result = campaign(&mut rig, &mut file, &plan, &shared, started).await;
+    // Leave the arm at zero, whatever happened (best effort: the gateway may be gone).
+    if !matches!(result, Err(Abort::GaveUp(_))) {
+        let zero = ValveCommand::Set {
+            times_ms: vec![0.0; plan.rules.segments * plan.rules.bladders_per_segment],
+        };
+        let (_stop_tx, stop) = tokio::sync::watch::channel(false);
+        rig.stop = stop;
+        rig.wait = std::time::Duration::from_secs(2);
+        let _ = rig.command(&zero).await;
+    }
+    let finished = file.finish();
+    shared.update(|p| {
+        p.index = None;
+        p.waiting_for = None;
+        match (&result, &finished) {
+            (_, Err(e)) => {
+                p.state = CampaignState::Failed;
+                p.error = Some(format!("cannot finish the file: {e}"));
+            }
+            (Ok(()), _) => p.state = CampaignState::Done,
+            (Err(Abort::Stopped), _) => p.state = CampaignState::Stopped,
+            (Err(Abort::GaveUp(what)), _) => {
+                p.state = CampaignState::Failed;
+                p.error = Some(format!(
+                    "gave up after {:.0} s waiting for {what}; the file so far is readable",
+                    rig.wait.as_secs_f64()
+                ));
+            }
+            (Err(Abort::Refused(why)), _) => {
+                p.state = CampaignState::Failed;
+                p.error = Some(why.clone());
+            }
+        }
+    });
+    shared.publish().await;
+    let p = shared.snapshot();
+    tracing::info!(
+        "campaign {} {:?}: {} samples, {} discarded, {} retries, rig {:.1} s ({:.2} s per sample, {:.0} samples per rig-hour){}",
+        p.id,
+        p.state,
+        p.recorded,
+        p.failures,
+        p.retries,
+        p.rig_s,
+        if p.recorded > 0 { p.rig_s / p.recorded as f64 } else { 0.0 },
+        p.samples_per_rig_hour,
+        p.error.map(|e| format!(": {e}")).unwrap_or_default()
+    );
+}
+
+async fn campaign(
+    rig: &mut Rig,
+    file: &mut CampaignFile,
+    plan: &Plan,
+    shared: &Shared,
+    started: Instant,
+) -> Result<(), Abort> {
+    let channels = plan.rules.segments * plan.rules.bladders_per_segment;
+    let zero = vec![0.0; channels];
+    let mut measured_this_run = 0u64;
+    let write_err = |e: paul_common::dataset::DatasetError| Abort::Refused(e.to_string());
+    let run = CampaignEvent::Run {
+        stamp_ns: paul_common::now_ns(),
+        time_scale: rig.time_scale,
+    };
+    file.write_event(&run).map_err(write_err)?;
+    // The arm may hold air from a crashed run: back to zero and settled first.
+    let first = rig.next_pose(0).await?;
+    let first_rig_ms = first.rig_ms;
+    set(rig, plan, &zero).await?;
+    let after = paul_common::now_ns();
+    let _ = settle(rig, plan, after).await?;
+
+    for index in 0..plan.request.samples {
+        if plan.done.contains(&index) {
+            continue;
+        }
+        if rig.stopped() {
+            return Err(Abort::Stopped);
+        }
+        shared.update(|p| p.index = Some(index));
+        shared.publish().await;
+        let times = times_for(&plan.rules, plan.request.seed, index);
+        let (result, retried) = measure_one(rig, plan, &times).await?;
+        let rig_ms_now = rig_now_ms(rig, started, first_rig_ms);
+        match result {
+            Ok(settled) => {
+                let sample = build_sample(plan, index, &times, &settled);
+                file.write_sample(&sample).map_err(write_err)?;
+                if let Ok(body) = serde_json::to_vec(&sample) {
+                    let _ = rig
+                        .session
+                        .put(rig.keys.dataset_sample(), body)
+                        .encoding(Encoding::APPLICATION_JSON)
+                        .await;
+                }
+                measured_this_run += 1;
+                shared.update(|p| p.recorded += 1);
+            }
+            Err(why) => {
+                tracing::warn!("index {index} discarded: {why}");
+                let ev = CampaignEvent::Discarded {
+                    index,
+                    reason: why.to_string(),
+                    stamp_ns: paul_common::now_ns(),
+                };
+                file.write_event(&ev).map_err(write_err)?;
+                shared.update(|p| p.failures += 1);
+            }
+        }
+        let left = plan.request.samples - plan.done.len() as u64;
+        shared.update(|p| {
+            if retried {
+                p.retries += 1;
+            }
+            let handled = (p.recorded + p.failures).saturating_sub(plan.done.len() as u64);
+            p.rig_s = rig_ms_now / 1000.0;
+            p.wall_s = started.elapsed().as_secs_f64();
+            p.samples_per_rig_hour = if p.rig_s > 0.0 {
+                measured_this_run as f64 / (p.rig_s / 3600.0)
+            } else {
+                0.0
+            };
+            p.eta_s = (handled > 0)
+                .then(|| p.wall_s / handled as f64 * left.saturating_sub(handled) as f64);
+        });
+        shared.publish().await;
+    }
+    Ok(())
+}
+
+/// Rig time of this run so far, ms: the simulator's clock for truth poses,
+/// wall time times the time scale otherwise.
+fn rig_now_ms(rig: &mut Rig, started: Instant, first: f64) -> f64 {
+    let mut latest = None;
+    while let Ok(o) = rig.poses.try_recv() {
+        latest = Some(o.rig_ms);
+    }
+    match (rig.pose_source, latest) {
+        (paul_common::msg::PoseSource::Truth, Some(b)) => b - first,
+        _ => started.elapsed().as_secs_f64() * 1000.0 * rig.time_scale,
+    }
+}
+
+async fn set(rig: &mut Rig, plan: &Plan, times: &[f64]) -> Result<(), Abort> {
+    let _ = plan;
+    rig.command(&ValveCommand::Set {
+        times_ms: times.to_vec(),
+    })
+    .await
+    .map(|_| ())
+}
+
+/// Waits for the pose stamped after `after_ns` to settle.
+async fn settle(
+    rig: &mut Rig,
+    plan: &Plan,
+    after_ns: u64,
+) -> Result<Result<Settled, Unsettled>, Abort> {
+    let mut settler = Settler::new(plan.settle);
+    loop {
+        let obs = rig.next_pose(after_ns).await?;
+        if let Some(decided) = settler.push(obs) {
+            return Ok(decided);
+        }
+    }
+}
+
+/// The paper's capture: the next valid pose, up to ten tries.
+async fn snapshot(rig: &mut Rig, after_ns: u64) -> Result<Result<Settled, Unsettled>, Abort> {
+    let params = SettleParams {
+        window_ms: 0.0,
+        threshold_mm: f64::INFINITY,
+        timeout_ms: f64::INFINITY,
+        min_poses: 1,
+    };
+    let mut settler = Settler::new(params);
+    for _ in 0..PAPER_CAPTURE_TRIES {
+        let obs = rig.next_pose(after_ns).await?;
+        if let Some(decided) = settler.push(obs) {
+            return Ok(decided);
+        }
+    }
+    Ok(Err(settler.give_up()))
+}
+
+/// Measures one time vector: `(result, whether it was retried)`.
+async fn measure_one(
+    rig: &mut Rig,
+    plan: &Plan,
+    times: &[f64],
+) -> Result<(Result<Settled, Unsettled>, bool), Abort> {
+    let channels = times.len();
+    match plan.request.protocol {
+        Protocol::Ours => {
+            set(rig, plan, times).await?;
+            let mut result = settle(rig, plan, paul_common::now_ns()).await?;
+            let retried = result.is_err();
+            if retried {
+                result = settle(rig, plan, paul_common::now_ns()).await?;
+            }
+            set(rig, plan, &vec![0.0; channels]).await?;
+            if let Err(why) = settle(rig, plan, paul_common::now_ns()).await? {
+                tracing::warn!("the arm did not settle at rest: {why}");
+            }
+            Ok((result, retried))
+        }
+        Protocol::Paper => {
+            set(rig, plan, times).await?;
+            rig.sleep_rig_ms(PAPER_CAPTURE_PAUSE_MS).await?;
+            let mut result = snapshot(rig, paul_common::now_ns()).await?;
+            let retried = result.is_err();
+            if retried {
+                result = snapshot(rig, paul_common::now_ns()).await?;
+            }
+            rig.command(&ValveCommand::VentAll).await?;
+            rig.sleep_rig_ms(PAPER_EXHAUST_MS).await?;
+            // The gateway's state back to zero (nothing left to exhaust).
+            set(rig, plan, &vec![0.0; channels]).await?;
+            rig.sleep_rig_ms(PAPER_REST_PAUSE_MS).await?;
+            Ok((result, retried))
+        }
+    }
+}
+
+fn build_sample(plan: &Plan, index: u64, times: &[f64], s: &Settled) -> DatasetSample {
+    let t_max = plan.request.t_max_ms;
+    DatasetSample {
+        rig: plan.info.rig.clone(),
+        dataset: plan.info.dataset.clone(),
+        index,
+        stamp_ns: s.stamp_ns,
+        t_max_ms: t_max,
+        times_pct: times.iter().map(|t| 100.0 * t / t_max).collect(),
+        position_mm: s.position_mm,
+        quaternion_wxyz: s.quaternion_wxyz,
+        euler_zyx_deg: s.euler_zyx_deg,
+        spheres_mm: s.spheres,
+        reprojection_px: s.reprojection_px,
+        settle_ms: s.settle_ms,
+        meta: plan.meta.clone(),
+        source: plan.info.source,
+    }
+}
