@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
+use rand::Rng;
+
 /// The folder of the workspace's built binaries (`target/debug`).
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
@@ -47,14 +49,10 @@ pub fn free_port() -> u16 {
     static GIVEN: Mutex<Option<HashSet<u16>>> = Mutex::new(None);
     let mut given = GIVEN.lock().unwrap_or_else(|e| e.into_inner());
     let given = given.get_or_insert_with(HashSet::new);
-    let seed = std::process::id() as u64 ^ (now_nanos() << 7);
-    let mut x = seed | 1;
+    // Random, so that test processes running at once draw different ports.
+    let mut rng = rand::thread_rng();
     for _ in 0..10_000 {
-        // xorshift64: cheap, and different in every test process.
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let port = 20_000 + (x % 12_000) as u16;
+        let port = rng.gen_range(20_000..32_000);
         if given.contains(&port) {
             continue;
         }
@@ -66,11 +64,56 @@ pub fn free_port() -> u16 {
     panic!("no free port on 127.0.0.1 between 20000 and 32000");
 }
 
-fn now_nanos() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
+/// How often [`wait_until`] and [`wait_until_async`] look again.
+pub const POLL: Duration = Duration::from_millis(5);
+
+/// Calls `f` every `every` until it returns `Some` or `within` has passed,
+/// and returns what it returned last: `None` when the deadline passed first.
+/// `f` runs at least once, and once more at the deadline. For conditions
+/// that are costly to look at (a `paulctl` run); otherwise [`wait_until`].
+pub fn wait_for<T>(
+    within: Duration,
+    every: Duration,
+    mut f: impl FnMut() -> Option<T>,
+) -> Option<T> {
+    let deadline = Instant::now() + within;
+    loop {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return None;
+        }
+        std::thread::sleep(every.min(deadline - now));
+    }
+}
+
+/// Waits until `cond` holds, looking every [`POLL`], for at most `within`;
+/// whether it held. Assert on the result with a message that says what was
+/// awaited:
+///
+/// ```ignore
+/// assert!(wait_until(Duration::from_secs(2), || done()), "the valve closes");
+/// ```
+pub fn wait_until(within: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    wait_for(within, POLL, || cond().then_some(())).is_some()
+}
+
+/// [`wait_until`] for async tests: sleeps on tokio's clock between looks, so
+/// the runtime's workers stay free for the code under test.
+pub async fn wait_until_async(within: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + within;
+    loop {
+        if cond() {
+            return true;
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return false;
+        }
+        tokio::time::sleep(POLL.min(deadline - now)).await;
+    }
 }
 
 /// Writes `deploy/sim.toml` into `dir` with every zenoh port replaced by a

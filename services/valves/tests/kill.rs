@@ -72,12 +72,15 @@ async fn killing_the_gateway_mid_inflation_vents_within_400_ms() {
         .timeout(Duration::from_secs(5))
         .await
         .unwrap();
-    bench
+    let started = bench
         .wait_for(Duration::from_secs(5), |s| {
             s.outputs.valves[0] == ChannelMode::Inflate
         })
         .expect("the inflation starts");
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    // Kill it 100 ms into the inflation, on the bench's clock.
+    bench
+        .wait_for(Duration::from_secs(5), |s| s.now_ms >= started.now_ms + 100)
+        .expect("the bench's clock runs 100 ms into the inflation");
 
     // SIGKILL: no chance to say goodbye.
     // SAFETY: plain kill(2) on our own child.

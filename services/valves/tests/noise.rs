@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
-use support::Rig;
+use support::{wait_until_async, Rig};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_percent_corrupt_bytes_no_wrong_actuation_every_command_completes() {
@@ -44,16 +44,23 @@ async fn one_percent_corrupt_bytes_no_wrong_actuation_every_command_completes() 
             expected.push((c, mode, wire));
         }
     }
-    tokio::time::sleep(Duration::from_millis(50)).await;
+    // The plant sees a valve close on the millisecond after its completion.
+    let all_closed = wait_until_async(Duration::from_secs(2), || {
+        let plant = rig.bench.plant();
+        let since: Vec<_> = plant.openings.iter().filter(|o| o.start_ms > t0).collect();
+        since.len() >= expected.len() && since.iter().all(|o| !o.open)
+    })
+    .await;
+    assert!(
+        all_closed,
+        "the bench closes the last of the {} valve openings",
+        expected.len()
+    );
     let snap = rig.bench.snapshot();
     let plant = rig.bench.plant().clone();
-    let mut got: Vec<_> = plant
-        .openings
-        .iter()
-        .filter(|o| o.start_ms > t0)
-        .map(|o| (o.channel, o.mode, o.ms))
-        .collect();
-    got.sort_by_key(|_| 0);
+    let mut opened: Vec<_> = plant.openings.iter().filter(|o| o.start_ms > t0).collect();
+    opened.sort_by_key(|o| o.start_ms);
+    let got: Vec<_> = opened.iter().map(|o| (o.channel, o.mode, o.ms)).collect();
     assert_eq!(
         got, expected,
         "the valves did exactly the commands, in order, for exactly their durations"

@@ -3,11 +3,11 @@
 
 mod support;
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
-use support::{print_distribution, Rig};
+use support::{print_distribution, wait_until_async, Rig};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn timed_commands_complete_within_5_ms_of_their_duration() {
@@ -40,7 +40,17 @@ async fn timed_commands_complete_within_5_ms_of_their_duration() {
     }
     // What the valves did, on the bench's own millisecond clock (the plant
     // sees a valve close on the millisecond after the completion).
-    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    let all_closed = wait_until_async(Duration::from_secs(2), || {
+        let plant = rig.bench.plant();
+        let since: Vec<_> = plant.openings.iter().filter(|o| o.start_ms > t0).collect();
+        since.len() >= sent.len() && since.iter().all(|o| !o.open)
+    })
+    .await;
+    assert!(
+        all_closed,
+        "the bench closes the last of the {} valve openings",
+        sent.len()
+    );
     let plant = rig.bench.plant().clone();
     let mut opened: Vec<_> = plant.openings.iter().filter(|o| o.start_ms > t0).collect();
     opened.sort_by_key(|o| o.start_ms);
