@@ -11,6 +11,7 @@ APT_PACKAGES=(
   clang libclang-dev           # bindings generation (opencv crate)
   libopencv-dev                # OpenCV, for the camera and triangulator services
   socat                        # named pseudo-terminals for manual bench tests
+  systemd                      # systemd-analyze, which checks the shipped units
 )
 
 as_root() {

@@ -30,6 +30,10 @@ impl Keys {
     pub fn camera_image(&self, cam: &str) -> String {
         self.key(&format!("camera/{cam}/image"))
     }
+    /// `<ns>/camera/<cam>/info`: one camera process's state and figures.
+    pub fn camera_info(&self, cam: &str) -> String {
+        self.key(&format!("camera/{cam}/info"))
+    }
     /// `<ns>/beacon/pose`
     pub fn beacon_pose(&self) -> String {
         self.key("beacon/pose")
@@ -122,6 +126,7 @@ mod tests {
         let k = Keys::default();
         assert_eq!(k.camera_blobs("cam0"), "paul/camera/cam0/blobs");
         assert_eq!(k.camera_image("cam1"), "paul/camera/cam1/image");
+        assert_eq!(k.camera_info("cam1"), "paul/camera/cam1/info");
         assert_eq!(k.beacon_pose(), "paul/beacon/pose");
         assert_eq!(k.valves_command(), "paul/valves/command");
         assert_eq!(k.valves_state(), "paul/valves/state");

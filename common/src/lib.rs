@@ -7,14 +7,26 @@
 //! - [`config`]: the rig file (DESIGN §4) with validation;
 //! - [`geometry`]: beacon orientation, quaternion and Euler conventions;
 //! - [`session`]: zenoh session set-up from the config and the command line;
-//! - [`runner`]: logging, signals, liveliness, systemd notification, `info`.
+//! - [`query`]: typed zenoh queries and replies, with the shared error body;
+//! - [`runner`]: logging, signals, liveliness, systemd notification, `info`;
+//! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas.
+//!
+//! Cargo features split the contract from the runtime: with
+//! `default-features = false` a tool gets the types, keys, config and
+//! geometry alone, without zenoh, tokio or mcap. `runtime` (default) adds
+//! [`session`], [`query`] and [`runner`]; `mcap` (default) adds [`dataset`].
 
 pub mod config;
+#[cfg(feature = "mcap")]
 pub mod dataset;
 pub mod geometry;
 pub mod keys;
 pub mod msg;
+#[cfg(feature = "runtime")]
+pub mod query;
+#[cfg(feature = "runtime")]
 pub mod runner;
+#[cfg(feature = "runtime")]
 pub mod session;
 
 pub use config::{LoadedConfig, RigConfig};
@@ -26,4 +38,9 @@ pub fn now_ns() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
+}
+
+/// A multi-line message (zenoh's, toml's) folded onto one line.
+pub fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }

@@ -7,12 +7,78 @@
 
 use serde::{Deserialize, Serialize};
 
+mod recorder;
+mod solver;
+mod vision;
+pub use recorder::*;
+pub use solver::*;
+pub use vision::*;
+
 /// A point or vector in the rig frame, mm.
 pub type Vec3 = [f64; 3];
 /// A unit quaternion `[w, x, y, z]`.
 pub type QuatWxyz = [f64; 4];
 /// Intrinsic Z-Y-X Euler angles `[yaw z, pitch y, roll x]`, degrees.
 pub type EulerZyxDeg = [f64; 3];
+
+/// One of the beacon's spheres; JSON `green`, `red`, `blue` (the tip is green).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sphere {
+    Green,
+    Red,
+    Blue,
+}
+
+impl Sphere {
+    /// All three, in the order of DESIGN §11.
+    pub const ALL: [Sphere; 3] = [Sphere::Green, Sphere::Red, Sphere::Blue];
+
+    /// `green`, `red` or `blue`, as in the public JSON shapes.
+    pub fn key(self) -> &'static str {
+        match self {
+            Sphere::Green => "green",
+            Sphere::Red => "red",
+            Sphere::Blue => "blue",
+        }
+    }
+
+    /// The sphere of a key (`green`, `red`, `blue`).
+    pub fn from_key(key: &str) -> Option<Sphere> {
+        Sphere::ALL.into_iter().find(|c| c.key() == key)
+    }
+
+    /// Its LED's brightness in an `[r, g, b]` LED command.
+    pub fn brightness(self, led_rgb: [u8; 3]) -> u8 {
+        match self {
+            Sphere::Red => led_rgb[0],
+            Sphere::Green => led_rgb[1],
+            Sphere::Blue => led_rgb[2],
+        }
+    }
+
+    /// The sphere's centre in `spheres`.
+    pub fn centre(self, spheres: &Spheres) -> Vec3 {
+        match self {
+            Sphere::Green => spheres.green,
+            Sphere::Red => spheres.red,
+            Sphere::Blue => spheres.blue,
+        }
+    }
+}
+
+impl std::fmt::Display for Sphere {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.key())
+    }
+}
+
+impl std::str::FromStr for Sphere {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Sphere::from_key(s).ok_or_else(|| format!("expected green, red or blue, got {s:?}"))
+    }
+}
 
 /// The three beacon sphere centres, mm. The tip position is the green one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -203,16 +269,29 @@ pub enum ValveCommand {
 pub struct ValveReply {
     pub ok: bool,
     pub state: ValveState,
+    /// The timed valve commands the request became, in the order they ran.
+    #[serde(default)]
+    pub steps: Vec<ValveStep>,
 }
 
-/// What one valve channel is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ChannelMode {
-    Inflate,
-    Hold,
-    Exhaust,
+/// One timed valve command the gateway sent for a request.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ValveStep {
+    pub channel: u8,
+    /// `inflate` or `exhaust`.
+    pub mode: ChannelMode,
+    /// Valve time sent, ms (factors applied).
+    pub ms: u16,
+    /// Valve time the bench ran, ms.
+    pub actual_ms: u16,
+    /// The bench's completion was lost on the line and inferred from a state.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub inferred: bool,
 }
+
+/// What one valve channel is doing (`inflate`, `hold`, `exhaust`): the
+/// bench protocol's own type, so the wire and the JSON share one definition.
+pub use paul_protocol::ChannelMode;
 
 /// One channel in the valve state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -225,13 +304,59 @@ pub struct ChannelState {
 }
 
 /// `<ns>/valves/state`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ValveState {
     pub stamp_ns: u64,
     pub connected: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latched_fault: Option<String>,
     pub channels: Vec<ChannelState>,
+    /// Inflation times the arm is at, per channel, ms (what `set` moves from).
+    #[serde(default)]
+    pub times_ms: Vec<f64>,
+    /// The serial port the gateway drives.
+    #[serde(default)]
+    pub port: String,
+    /// Why the link is not ready, when it is not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub problem: Option<String>,
+    /// Recent bench faults, newest last.
+    #[serde(default)]
+    pub faults: Vec<String>,
+    /// The bench's own counters (absent while no state has arrived).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bench: Option<BenchCounters>,
+    /// The gateway's link counters.
+    #[serde(default)]
+    pub link: LinkCounters,
+}
+
+/// What the bench reports of itself, in [`ValveState`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct BenchCounters {
+    pub uptime_ms: u32,
+    /// Timed commands waiting on the bench.
+    pub queued: u8,
+    /// The e-stop input is asserted.
+    pub estop_input: bool,
+    pub rx_corrupt: u32,
+    pub rx_dropped: u32,
+    pub tx_dropped: u32,
+}
+
+/// The gateway's side of the serial link, in [`ValveState`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LinkCounters {
+    /// Frames resent.
+    pub resends: u64,
+    /// Corrupt frames received.
+    pub rx_corrupt: u64,
+    /// Completions inferred from a state (the bench's report was lost).
+    pub inferred_completions: u64,
+    /// Handshakes completed.
+    pub handshakes: u64,
+    /// Times the port was re-opened after losing it.
+    pub reconnects: u64,
 }
 
 /// `<ns>/sim/truth`: ground truth of the simulated rig.
@@ -289,10 +414,10 @@ pub enum SimControl {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         per_s: Option<f64>,
     },
-    /// Hide one sphere (`green`, `red`, `blue`) from one camera.
-    Occlude { camera: String, sphere: String },
+    /// Hide one sphere from one camera.
+    Occlude { camera: String, sphere: Sphere },
     /// Show it again.
-    Reveal { camera: String, sphere: String },
+    Reveal { camera: String, sphere: Sphere },
     /// Hang this payload at the tip, grams (0 removes it).
     Payload { grams: f64 },
     /// Report the current faults without changing anything.
@@ -303,7 +428,7 @@ pub enum SimControl {
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Occlusion {
     pub camera: String,
-    pub sphere: String,
+    pub sphere: Sphere,
 }
 
 /// `<ns>/sim/control` reply: the faults now in force.
@@ -317,23 +442,96 @@ pub struct SimFaults {
     pub payload_g: f64,
 }
 
+/// What went wrong with a query, machine-readable: the `error` of every
+/// `reply_err` (serialised as the snake_case strings below).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorKind {
+    /// The request is malformed or a field is out of range; `detail` names it.
+    BadRequest,
+    /// Well-formed, but the rig policy forbids it.
+    Refused,
+    /// The bench itself refused (its own safety rules).
+    BenchRefused,
+    /// The bench is not connected.
+    Disconnected,
+    /// A fault is latched: re-arm first.
+    Latched,
+    /// The serial link failed while the request ran.
+    Link,
+    /// The service is shutting down.
+    Stopping,
+    /// No answer in time.
+    Timeout,
+    /// Cut short by an e-stop or a vent.
+    Vented,
+    /// Something the request names does not exist (a file, a camera, a channel).
+    NotFound,
+    /// Another job holds what the request needs (e.g. a campaign is running).
+    Busy,
+    /// What the request needs is not there (no data loaded, a service absent).
+    Unavailable,
+    /// A bug or an I/O failure inside the service.
+    Internal,
+}
+
+impl ErrorKind {
+    /// The wire string, e.g. `bad_request`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::BadRequest => "bad_request",
+            Self::Refused => "refused",
+            Self::BenchRefused => "bench_refused",
+            Self::Disconnected => "disconnected",
+            Self::Latched => "latched",
+            Self::Link => "link",
+            Self::Stopping => "stopping",
+            Self::Timeout => "timeout",
+            Self::Vented => "vented",
+            Self::NotFound => "not_found",
+            Self::Busy => "busy",
+            Self::Unavailable => "unavailable",
+            Self::Internal => "internal",
+        }
+    }
+}
+
+impl std::fmt::Display for ErrorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The body of every `reply_err`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ErrorReply {
-    /// A short machine-readable kind, e.g. `bad_request`, `refused`, `busy`.
-    pub error: String,
+    /// What kind of failure.
+    pub error: ErrorKind,
     /// A human sentence naming the field and the fix.
     pub detail: String,
 }
 
 impl ErrorReply {
-    pub fn new(error: impl Into<String>, detail: impl Into<String>) -> Self {
+    pub fn new(error: ErrorKind, detail: impl Into<String>) -> Self {
         Self {
-            error: error.into(),
+            error,
             detail: detail.into(),
         }
     }
+
+    /// A malformed request; `detail` names the field and the fix.
+    pub fn bad_request(detail: impl Into<String>) -> Self {
+        Self::new(ErrorKind::BadRequest, detail)
+    }
 }
+
+impl std::fmt::Display for ErrorReply {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.error, self.detail)
+    }
+}
+
+impl std::error::Error for ErrorReply {}
 
 /// `<ns>/<service>/info`: what a running service is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -575,7 +773,13 @@ mod tests {
             r#"{"ok":true,"state":{"stamp_ns":12,"connected":true,"latched_fault":"heartbeat lost",
             "channels":[{"mode":"inflate","fill_ms":120.0,"budget_left_ms":880.0},
                         {"mode":"hold","fill_ms":0.0,"budget_left_ms":1000.0},
-                        {"mode":"exhaust","fill_ms":50.0,"budget_left_ms":950.0}]}}"#,
+                        {"mode":"exhaust","fill_ms":50.0,"budget_left_ms":950.0}],
+            "times_ms":[120.0,0.0,0.0],"port":"/dev/paul-bench","problem":"handshaking",
+            "faults":["heartbeat lost"],
+            "bench":{"uptime_ms":5000,"queued":1,"estop_input":false,"rx_corrupt":2,"rx_dropped":0,"tx_dropped":0},
+            "link":{"resends":3,"rx_corrupt":1,"inferred_completions":0,"handshakes":1,"reconnects":0}},
+            "steps":[{"channel":0,"mode":"inflate","ms":120,"actual_ms":120},
+                     {"channel":2,"mode":"exhaust","ms":73,"actual_ms":72,"inferred":true}]}"#,
             ValveReply {
                 ok: true,
                 state: ValveState {
@@ -599,7 +803,42 @@ mod tests {
                             budget_left_ms: 950.0,
                         },
                     ],
+                    times_ms: vec![120.0, 0.0, 0.0],
+                    port: "/dev/paul-bench".into(),
+                    problem: Some("handshaking".into()),
+                    faults: vec!["heartbeat lost".into()],
+                    bench: Some(BenchCounters {
+                        uptime_ms: 5000,
+                        queued: 1,
+                        estop_input: false,
+                        rx_corrupt: 2,
+                        rx_dropped: 0,
+                        tx_dropped: 0,
+                    }),
+                    link: LinkCounters {
+                        resends: 3,
+                        rx_corrupt: 1,
+                        inferred_completions: 0,
+                        handshakes: 1,
+                        reconnects: 0,
+                    },
                 },
+                steps: vec![
+                    ValveStep {
+                        channel: 0,
+                        mode: ChannelMode::Inflate,
+                        ms: 120,
+                        actual_ms: 120,
+                        inferred: false,
+                    },
+                    ValveStep {
+                        channel: 2,
+                        mode: ChannelMode::Exhaust,
+                        ms: 73,
+                        actual_ms: 72,
+                        inferred: true,
+                    },
+                ],
             },
         );
     }
@@ -645,7 +884,7 @@ mod tests {
             r#"{"op":"occlude","camera":"cam0","sphere":"red"}"#,
             SimControl::Occlude {
                 camera: "cam0".into(),
-                sphere: "red".into(),
+                sphere: Sphere::Red,
             },
         );
         round_trip(
@@ -660,7 +899,7 @@ mod tests {
                 leaking: vec![(2, 0.01)],
                 occluded: vec![Occlusion {
                     camera: "cam1".into(),
-                    sphere: "blue".into(),
+                    sphere: Sphere::Blue,
                 }],
                 payload_g: 0.0,
             },
@@ -671,7 +910,10 @@ mod tests {
     fn error_reply() {
         round_trip(
             r#"{"error":"bad_request","detail":"field `channel`: 12 is out of range 0..9"}"#,
-            ErrorReply::new("bad_request", "field `channel`: 12 is out of range 0..9"),
+            ErrorReply::new(
+                ErrorKind::BadRequest,
+                "field `channel`: 12 is out of range 0..9",
+            ),
         );
     }
 

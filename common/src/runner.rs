@@ -128,9 +128,15 @@ pub fn init_logging() {
     }
 }
 
-/// Prints a start-up error as one line and returns exit status 2.
-pub fn usage_error(service: &str, err: impl std::fmt::Display) -> ExitCode {
-    eprintln!("paul-{service}: error: {err}");
+/// The program name a service's messages are signed with: `paul-<service>`.
+pub fn program_name(service: &str) -> String {
+    format!("paul-{service}")
+}
+
+/// Prints a start-up error as one line, signed `program`, and returns exit
+/// status 2.
+pub fn usage_error(program: &str, err: impl std::fmt::Display) -> ExitCode {
+    eprintln!("{program}: error: {err}");
     ExitCode::from(EXIT_USAGE)
 }
 
@@ -171,21 +177,24 @@ pub fn default_instance() -> String {
 ///
 /// `summary` picks what `<ns>/<service>/info` reports of the config. The body
 /// gets a [`Context`] and must return when `ctx.shutdown` resolves.
-pub fn run_service<S, F, Fut>(
+pub fn run_service<S, T, F, Fut, E>(
     service: &'static str,
     args: ServiceArgs,
     summary: S,
     body: F,
 ) -> ExitCode
 where
-    S: FnOnce(&LoadedConfig) -> serde_json::Value,
+    S: FnOnce(&LoadedConfig) -> T,
+    T: serde::Serialize,
     F: FnOnce(Context) -> Fut,
-    Fut: Future<Output = Result<(), BoxError>>,
+    Fut: Future<Output = Result<(), E>>,
+    E: Into<BoxError>,
 {
     init_logging();
+    let program = program_name(service);
     let config = match load_config(&args.config) {
         Ok(c) => c,
-        Err(e) => return usage_error(service, e),
+        Err(e) => return usage_error(&program, e),
     };
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -193,13 +202,15 @@ where
         .build()
     {
         Ok(rt) => rt,
-        Err(e) => return usage_error(service, format!("cannot start the async runtime: {e}")),
+        Err(e) => return usage_error(&program, format!("cannot start the async runtime: {e}")),
     };
     rt.block_on(async move {
-        let session = match session::open(&config, service, &args.zenoh).await {
-            Ok(s) => s,
-            Err(e) => return usage_error(service, e),
-        };
+        let session =
+            match session::open(&config, session::Participant::Service(service), &args.zenoh).await
+            {
+                Ok(s) => s,
+                Err(e) => return usage_error(&program, e),
+            };
         let keys = Keys::new(config.rig.rig.namespace.clone());
         let instance = args.instance.clone().unwrap_or_else(default_instance);
         let token = match session
@@ -208,7 +219,7 @@ where
             .await
         {
             Ok(t) => t,
-            Err(e) => return usage_error(service, format!("cannot declare liveliness: {e}")),
+            Err(e) => return usage_error(&program, format!("cannot declare liveliness: {e}")),
         };
         let info = ServiceInfo {
             service: service.to_string(),
@@ -216,11 +227,11 @@ where
             version: env!("CARGO_PKG_VERSION").to_string(),
             namespace: keys.namespace().to_string(),
             rig: config.rig.rig.id.clone(),
-            config: summary(&config),
+            config: serde_json::to_value(summary(&config)).unwrap_or_default(),
         };
         let info_queryable = match serve_info(&session, &keys, info).await {
             Ok(q) => q,
-            Err(e) => return usage_error(service, format!("cannot declare info queryable: {e}")),
+            Err(e) => return usage_error(&program, format!("cannot declare info queryable: {e}")),
         };
 
         let shutdown = signal_shutdown();
@@ -241,7 +252,7 @@ where
             session: session.clone(),
             shutdown,
         };
-        let result = body(ctx).await;
+        let result = body(ctx).await.map_err(Into::into);
         let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
         if let Some(w) = watchdog {
             w.abort();
@@ -254,7 +265,7 @@ where
                 tracing::info!(service, "paul-{service} stopped");
                 ExitCode::SUCCESS
             }
-            Err(e) if e.downcast_ref::<UsageError>().is_some() => usage_error(service, e),
+            Err(e) if e.downcast_ref::<UsageError>().is_some() => usage_error(&program, e),
             Err(e) => {
                 tracing::error!(service, "paul-{service} failed: {e}");
                 eprintln!("paul-{service}: error: {e}");

@@ -11,14 +11,14 @@
 use std::net::{SocketAddr, TcpListener};
 use std::path::PathBuf;
 
-use crate::config::LoadedConfig;
+use crate::config::{LoadedConfig, ZenohMode};
 
 /// zenoh's command-line conventions, flattened into every binary.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// zenoh mode: peer, client or router (overrides `[zenoh] mode`).
-    #[arg(short = 'm', long = "mode", value_parser = ["peer", "client", "router"], global = true)]
-    pub mode: Option<String>,
+    #[arg(short = 'm', long = "mode", value_enum, global = true)]
+    pub mode: Option<ZenohMode>,
     /// Endpoint to connect to, e.g. tcp/192.0.2.10:7447 (repeatable; replaces the rig file's).
     #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", global = true)]
     pub connect: Vec<String>,
@@ -49,7 +49,7 @@ pub enum SessionError {
 /// The endpoints a service ends up with.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Endpoints {
-    pub mode: String,
+    pub mode: ZenohMode,
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast_scouting: bool,
@@ -57,10 +57,25 @@ pub struct Endpoints {
     pub listen_field: String,
 }
 
-/// Works out mode and endpoints for `service` (plain, no zenoh involved).
-pub fn endpoints(cfg: &LoadedConfig, service: &str, args: &ZenohArgs) -> Endpoints {
+/// Who joins the rig's zenoh network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Participant<'a> {
+    /// A long-running service: listens on `zenoh.listen.<name>` and, in
+    /// client mode, waits for its router (boot order, a router restart).
+    Service(&'a str),
+    /// A command-line tool or a test: listens on nothing of its own, connects
+    /// to every service, and fails fast when there is no router.
+    Tool,
+}
+
+/// Works out mode and endpoints for `who` (plain, no zenoh involved).
+pub fn endpoints(cfg: &LoadedConfig, who: Participant<'_>, args: &ZenohArgs) -> Endpoints {
+    let service = match who {
+        Participant::Service(name) => name,
+        Participant::Tool => "",
+    };
     let z = &cfg.rig.zenoh;
-    let mode = args.mode.clone().unwrap_or_else(|| z.mode.clone());
+    let mode = args.mode.unwrap_or(z.mode);
     let (listen, listen_field) = if !args.listen.is_empty() {
         (args.listen.clone(), "--listen".to_string())
     } else {
@@ -90,10 +105,10 @@ pub fn endpoints(cfg: &LoadedConfig, service: &str, args: &ZenohArgs) -> Endpoin
     }
 }
 
-/// Builds the zenoh config for `service`.
+/// Builds the zenoh config for `who`.
 pub fn zenoh_config(
     cfg: &LoadedConfig,
-    service: &str,
+    who: Participant<'_>,
     args: &ZenohArgs,
 ) -> Result<(zenoh::Config, Endpoints), SessionError> {
     let file = args
@@ -107,7 +122,7 @@ pub fn zenoh_config(
         })?,
         None => zenoh::Config::default(),
     };
-    let ep = endpoints(cfg, service, args);
+    let ep = endpoints(cfg, who, args);
     let set = |zc: &mut zenoh::Config, key: &str, value: String| {
         zc.insert_json5(key, &value)
             .map_err(|e| SessionError::Setting {
@@ -130,8 +145,8 @@ pub fn zenoh_config(
         json(&ep.multicast_scouting),
     )?;
     // A service started before its router (boot order, a router restart)
-    // waits for it instead of exiting; the command line (`ctl`) fails fast.
-    if ep.mode == "client" && service != "ctl" && file.is_none() {
+    // waits for it instead of exiting; a tool fails fast.
+    if ep.mode == ZenohMode::Client && matches!(who, Participant::Service(_)) && file.is_none() {
         set(&mut zc, "connect/timeout_ms", "-1".into())?;
     }
     Ok((zc, ep))
@@ -167,21 +182,17 @@ pub fn check_listen_ports(ep: &Endpoints) -> Result<(), SessionError> {
     Ok(())
 }
 
-/// Opens the zenoh session for `service`.
+/// Opens the zenoh session for `who`.
 pub async fn open(
     cfg: &LoadedConfig,
-    service: &str,
+    who: Participant<'_>,
     args: &ZenohArgs,
 ) -> Result<zenoh::Session, SessionError> {
-    let (zc, ep) = zenoh_config(cfg, service, args)?;
+    let (zc, ep) = zenoh_config(cfg, who, args)?;
     check_listen_ports(&ep)?;
     zenoh::open(zc)
         .await
-        .map_err(|e| SessionError::Open(one_line(&e.to_string())))
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
+        .map_err(|e| SessionError::Open(crate::one_line(&e.to_string())))
 }
 
 #[cfg(test)]
@@ -208,8 +219,12 @@ multicast_scouting = false
 
     #[test]
     fn a_service_listens_on_its_own_endpoint_and_connects_to_the_others() {
-        let ep = endpoints(&loaded(MESH), "sim", &ZenohArgs::default());
-        assert_eq!(ep.mode, "peer");
+        let ep = endpoints(
+            &loaded(MESH),
+            Participant::Service("sim"),
+            &ZenohArgs::default(),
+        );
+        assert_eq!(ep.mode, ZenohMode::Peer);
         assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
         assert_eq!(ep.connect, vec!["tcp/127.0.0.1:7451", "tcp/127.0.0.1:7447"]);
         assert!(!ep.multicast_scouting);
@@ -217,7 +232,7 @@ multicast_scouting = false
 
     #[test]
     fn a_service_without_a_listen_endpoint_only_connects() {
-        let ep = endpoints(&loaded(MESH), "ctl", &ZenohArgs::default());
+        let ep = endpoints(&loaded(MESH), Participant::Tool, &ZenohArgs::default());
         assert!(ep.listen.is_empty());
         assert_eq!(ep.connect.len(), 3);
     }
@@ -225,21 +240,26 @@ multicast_scouting = false
     #[test]
     fn command_line_overrides_the_rig_file() {
         let args = ZenohArgs {
-            mode: Some("client".into()),
+            mode: Some(ZenohMode::Client),
             connect: vec!["tcp/192.0.2.1:7447".into()],
             listen: vec![],
             no_multicast_scouting: true,
             zenoh_config: None,
         };
-        let ep = endpoints(&loaded(MESH), "sim", &args);
-        assert_eq!(ep.mode, "client");
+        let ep = endpoints(&loaded(MESH), Participant::Service("sim"), &args);
+        assert_eq!(ep.mode, ZenohMode::Client);
         assert_eq!(ep.connect, vec!["tcp/192.0.2.1:7447"]);
         assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
     }
 
     #[test]
     fn zenoh_accepts_the_built_config() {
-        let (zc, _) = zenoh_config(&loaded(MESH), "valves", &ZenohArgs::default()).unwrap();
+        let (zc, _) = zenoh_config(
+            &loaded(MESH),
+            Participant::Service("valves"),
+            &ZenohArgs::default(),
+        )
+        .unwrap();
         let listen = zc.get_json("listen/endpoints").unwrap();
         assert!(listen.contains("7451"), "{listen}");
         assert_eq!(zc.get_json("scouting/multicast/enabled").unwrap(), "false");
@@ -250,7 +270,7 @@ multicast_scouting = false
         let held = TcpListener::bind("127.0.0.1:0").unwrap();
         let port = held.local_addr().unwrap().port();
         let ep = Endpoints {
-            mode: "peer".into(),
+            mode: ZenohMode::Peer,
             listen: vec![format!("tcp/127.0.0.1:{port}")],
             connect: vec![],
             multicast_scouting: false,

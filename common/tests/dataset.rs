@@ -431,6 +431,7 @@ fn a_recording_of_poses_images_and_valves_opens_in_other_readers() {
             fill_ms: 0.0,
             budget_left_ms: 1000.0,
         }],
+        ..Default::default()
     };
     rec.write_at(valves, T0 + 5, &state).unwrap();
     rec.write(samples, &sample(0)).unwrap();

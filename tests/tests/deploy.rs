@@ -14,10 +14,10 @@ fn systemd_units_verify() {
     else {
         panic!("cannot run sh");
     };
-    if !which.status.success() {
-        eprintln!("NOTICE: systemd-analyze is not installed; unit verification skipped");
-        return;
-    }
+    assert!(
+        which.status.success(),
+        "systemd-analyze is not installed: run scripts/setup.sh (it installs the `systemd` package)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let units = root().join("deploy/systemd");
     let mut files = Vec::new();

@@ -24,6 +24,26 @@ fn json(out: &std::process::Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {out:?}"))
 }
 
+/// `paulctl sim truth`: one ground-truth sample.
+fn truth(cfg: &Path) -> serde_json::Value {
+    json(&paulctl(cfg, &["sim", "truth"]))
+}
+
+fn sim_time_s(truth: &serde_json::Value) -> f64 {
+    truth["sim_time_s"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no sim_time_s: {truth}"))
+}
+
+/// The first `paulctl sim truth` that satisfies `pred`, looking every
+/// 100 ms (each look is a `paulctl` run: a tighter loop would load the
+/// machine the sim runs on) for up to 30 s of real time.
+fn truth_when(cfg: &Path, pred: impl Fn(&serde_json::Value) -> bool) -> Option<serde_json::Value> {
+    wait_for(Duration::from_secs(30), Duration::from_millis(100), || {
+        Some(truth(cfg)).filter(&pred)
+    })
+}
+
 fn start(cfg: &Path, service: &str, log: &Path) -> Guard {
     let log = std::fs::File::create(log).unwrap();
     Guard(
@@ -74,16 +94,12 @@ fn drive_the_arm(time_scale: f64) {
         std::thread::sleep(Duration::from_millis(200));
     }
 
-    let rest = json(&paulctl(&cfg, &["sim", "truth"]));
+    let rest = truth(&cfg);
     let v = json(&paulctl(&cfg, &["valves", "inflate", "0", "600", "--json"]));
     assert_eq!(v["ok"], true, "{v}");
     let fill = v["state"]["channels"][0]["fill_ms"].as_f64().unwrap();
     assert!((fill - 600.0).abs() < 1.0, "gateway's fill estimate {fill}");
 
-    // Let the swing die down (2 s of simulated time), then look at the arm.
-    std::thread::sleep(Duration::from_secs_f64(2.0 / time_scale + 0.3));
-    let bent = json(&paulctl(&cfg, &["sim", "truth"]));
-    let fills: Vec<f64> = serde_json::from_value(bent["fills_ms"].clone()).unwrap();
     let logs = || {
         format!(
             "sim:\n{}\nvalves:\n{}",
@@ -91,6 +107,16 @@ fn drive_the_arm(time_scale: f64) {
             std::fs::read_to_string(dir.path().join("valves.log")).unwrap_or_default()
         )
     };
+
+    // Let the swing die down (2 s of simulated time), then look at the arm.
+    let settled_at = sim_time_s(&truth(&cfg)) + 2.0;
+    let bent = truth_when(&cfg, |t| sim_time_s(t) >= settled_at).unwrap_or_else(|| {
+        panic!(
+            "the sim's clock never reached {settled_at:.2} s (2 s after the inflation):\n{}",
+            logs()
+        )
+    });
+    let fills: Vec<f64> = serde_json::from_value(bent["fills_ms"].clone()).unwrap();
     assert!(
         fills[0] > 400.0 && fills[0] < 620.0,
         "bladder 0 holds air: {fills:?}\n{bent}\n{}",
@@ -116,7 +142,7 @@ fn drive_the_arm(time_scale: f64) {
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("channel"), "{err}");
-    let after = json(&paulctl(&cfg, &["sim", "truth"]));
+    let after = truth(&cfg);
     let fills: Vec<f64> = serde_json::from_value(after["fills_ms"].clone()).unwrap();
     assert!(fills[2] < 1.0, "no air into bladder 2: {fills:?}");
 
@@ -128,8 +154,18 @@ fn drive_the_arm(time_scale: f64) {
         ],
     ));
     assert_eq!(v["ok"], true, "{v}");
-    std::thread::sleep(Duration::from_secs_f64(0.5 / time_scale + 0.2));
-    let empty = json(&paulctl(&cfg, &["sim", "truth"]));
+    // Empty within 0.5 s of simulated time, plus 0.2 s of real time for slack.
+    let vent_by = sim_time_s(&truth(&cfg)) + 0.5 + 0.2 * time_scale;
+    let empty = truth_when(&cfg, |t| {
+        let fills: Vec<f64> = serde_json::from_value(t["fills_ms"].clone()).unwrap();
+        fills.iter().all(|f| *f < 30.0) || sim_time_s(t) >= vent_by
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "neither vented nor the sim's clock at {vent_by:.2} s:\n{}",
+            logs()
+        )
+    });
     let fills: Vec<f64> = serde_json::from_value(empty["fills_ms"].clone()).unwrap();
     assert!(fills.iter().all(|f| *f < 30.0), "vented back: {fills:?}");
 

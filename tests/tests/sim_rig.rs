@@ -48,7 +48,7 @@ fn sim_publishes_truth_and_takes_faults() {
     let common = paul_common::RigConfig::load(&cfg).unwrap();
     let rt = tokio_rt();
     let (count, gaps, first, last) = rt.block_on(async {
-        let session = paul_common::session::open(&common, "test", &Default::default())
+        let session = paul_common::session::open(&common, paul_common::session::Participant::Tool, &Default::default())
             .await
             .unwrap();
         let keys = paul_common::Keys::new("paul");

@@ -3,6 +3,7 @@
 //! `paulctl status` reaches both through the router alone, whichever
 //! started first.
 
+use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -26,11 +27,19 @@ fn services_meet_through_a_router_given_on_the_command_line() {
         )
     };
     // The client first: a service started before its router waits for it.
+    // Until the recorder knocks, a bare listener stands where the router
+    // will be; the router starts once the client is trying to reach it.
+    let stand_in = TcpListener::bind(router.trim_start_matches("tcp/")).unwrap();
+    stand_in.set_nonblocking(true).unwrap();
     let _recorder = spawn(
         "recorder",
         &["-m", "client", "-e", &router, "--instance", "lab-b"],
     );
-    std::thread::sleep(Duration::from_millis(700));
+    assert!(
+        wait_until(Duration::from_secs(20), || stand_in.accept().is_ok()),
+        "the recorder (client) never tried to reach its router at {router}"
+    );
+    drop(stand_in);
     let _solver = spawn(
         "solver",
         &["-m", "router", "-l", &router, "--no-multicast-scouting"],

@@ -158,6 +158,20 @@ pub struct SafetySection {
     pub heartbeat_timeout_ms: u32,
 }
 
+impl SafetySection {
+    /// The limits the bench enforces by itself, from this section: the one
+    /// place they are built (the gateway sends them, the simulated bench
+    /// boots with them). The budget rounds down, so the bench is never
+    /// looser than the file. [`RigConfig::validate`] has checked each field
+    /// against the protocol's ranges, so the result always validates.
+    pub fn bench_limits(&self) -> paul_protocol::Limits {
+        let mut limits = paul_protocol::Limits::uniform(self.budget_ms.floor() as u16);
+        limits.heartbeat_timeout_ms = self.heartbeat_timeout_ms as u16;
+        limits.deflation_milli = (self.deflation_factor * 1000.0).round() as u16;
+        limits
+    }
+}
+
 impl Default for SafetySection {
     fn default() -> Self {
         Self {
@@ -170,12 +184,25 @@ impl Default for SafetySection {
     }
 }
 
+/// How a process joins zenoh (`[zenoh] mode`, `-m/--mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum ZenohMode {
+    /// Talks to the other peers directly (the default on one machine).
+    Peer,
+    /// Talks through a router (`zenohd`), for a rig on several machines.
+    Client,
+    /// Is a router itself.
+    Router,
+}
+
 /// `[zenoh]`: how each process joins the rig's zenoh network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ZenohSection {
     /// `peer`, `client` or `router`.
-    pub mode: String,
+    pub mode: ZenohMode,
     /// Endpoint each service listens on, by service name (`sim`, `valves`, …);
     /// a service without one listens nowhere (it only connects).
     pub listen: BTreeMap<String, String>,
@@ -190,7 +217,7 @@ pub struct ZenohSection {
 impl Default for ZenohSection {
     fn default() -> Self {
         Self {
-            mode: "peer".into(),
+            mode: ZenohMode::Peer,
             listen: BTreeMap::new(),
             connect: Vec::new(),
             multicast_scouting: false,
@@ -206,8 +233,8 @@ pub struct ValvesSection {
     /// Serial device (a stable name: udev symlink, `/dev/serial/by-id/…`, or the
     /// simulated bench's pty symlink).
     pub port: PathBuf,
-    /// Baud rate; 1200 is refused (it erases a Due).
-    pub baud: u32,
+    /// Baud rate; 1200 is refused as it is parsed (it erases a Due).
+    pub baud: paul_protocol::Baud,
     /// Period of the gateway's heartbeat to the bench, ms.
     pub heartbeat_ms: u32,
     /// Period of `<ns>/valves/state`, ms.
@@ -218,9 +245,32 @@ impl Default for ValvesSection {
     fn default() -> Self {
         Self {
             port: PathBuf::from("/dev/paul-bench"),
-            baud: 115_200,
+            baud: paul_protocol::Baud::DEFAULT,
             heartbeat_ms: 50,
             state_period_ms: 100,
+        }
+    }
+}
+
+/// Where a camera's frames come from (`source` of `[[cameras]]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraSource {
+    /// A V4L2 device through OpenCV's `VideoCapture` (`device`).
+    V4l2,
+    /// A video file or a folder of images (`device`), to re-run footage.
+    File,
+    /// Rendered from `<ns>/sim/truth` by the virtual camera.
+    Sim,
+}
+
+impl CameraSource {
+    /// The rig-file spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::V4l2 => "v4l2",
+            Self::File => "file",
+            Self::Sim => "sim",
         }
     }
 }
@@ -231,8 +281,8 @@ impl Default for ValvesSection {
 pub struct CameraSection {
     /// Camera name, used in keys (`<ns>/camera/<name>/…`).
     pub name: String,
-    /// `v4l2`, `file` or `sim`.
-    pub source: String,
+    /// Where frames come from.
+    pub source: CameraSource,
     /// `/dev/video0` for v4l2, a video or folder for file; unused for sim.
     #[serde(default)]
     pub device: Option<PathBuf>,
@@ -242,6 +292,10 @@ pub struct CameraSection {
     pub height: u32,
     #[serde(default = "default_fps")]
     pub fps: f64,
+    /// Rate of the JPEG frames on `<ns>/camera/<name>/image`, frames per
+    /// second (0: none); the blobs go out for every frame regardless.
+    #[serde(default = "default_image_fps")]
+    pub image_fps: f64,
 }
 
 fn default_width() -> u32 {
@@ -252,6 +306,9 @@ fn default_height() -> u32 {
 }
 fn default_fps() -> f64 {
     30.0
+}
+fn default_image_fps() -> f64 {
+    2.0
 }
 
 /// `[calibration]`: where camera intrinsics and extrinsics live.
@@ -352,7 +409,7 @@ impl RigConfig {
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let rig: RigConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             file: PathBuf::new(),
-            message: one_line(&e.to_string()),
+            message: crate::one_line(&e.to_string()),
         })?;
         rig.validate().map_err(|e| ConfigError::Invalid {
             file: PathBuf::new(),
@@ -399,18 +456,24 @@ impl RigConfig {
                 format!("expected 1 to 4, got {}", a.bladders_per_segment),
             ));
         }
-        if a.channels() > 12 {
+        if a.channels() > paul_protocol::MAX_CHANNELS {
             return Err(FieldError::new(
                 "arm",
                 format!(
-                    "expected at most 12 channels (the bench has 12), got {}",
+                    "at most {} channels (what a bench drives), got {}",
+                    paul_protocol::MAX_CHANNELS,
                     a.channels()
                 ),
             ));
         }
 
         let s = &self.safety;
-        check_range("safety.budget_ms", s.budget_ms, 1.0, 1500.0)?;
+        check_range(
+            "safety.budget_ms",
+            s.budget_ms,
+            1.0,
+            f64::from(paul_protocol::HARD_BUDGET_CAP_MS),
+        )?;
         if s.max_inflated_per_segment == 0 || s.max_inflated_per_segment > a.bladders_per_segment {
             return Err(FieldError::new(
                 "safety.max_inflated_per_segment",
@@ -425,20 +488,11 @@ impl RigConfig {
         check_range(
             "safety.heartbeat_timeout_ms",
             s.heartbeat_timeout_ms as f64,
-            50.0,
-            5000.0,
+            f64::from(paul_protocol::MIN_HEARTBEAT_TIMEOUT_MS),
+            f64::from(paul_protocol::MAX_HEARTBEAT_TIMEOUT_MS),
         )?;
 
         let z = &self.zenoh;
-        if !matches!(z.mode.as_str(), "peer" | "client" | "router") {
-            return Err(FieldError::new(
-                "zenoh.mode",
-                format!(
-                    "expected \"peer\", \"client\" or \"router\", got {:?}",
-                    z.mode
-                ),
-            ));
-        }
         for (name, ep) in &z.listen {
             check_endpoint(&format!("zenoh.listen.{name}"), ep)?;
         }
@@ -447,19 +501,13 @@ impl RigConfig {
         }
 
         let v = &self.valves;
-        if v.baud == 1200 {
-            return Err(FieldError::new(
-                "valves.baud",
-                "1200 baud is refused: opening a Due at 1200 baud erases its flash; use 115200",
-            ));
-        }
         if !matches!(
-            v.baud,
+            v.baud.get(),
             9600 | 19200 | 38400 | 57600 | 115_200 | 230_400 | 460_800
         ) {
             return Err(FieldError::new(
                 "valves.baud",
-                format!("expected a standard rate such as 115200, got {}", v.baud),
+                format!("a standard rate such as 115200, got {}", v.baud.get()),
             ));
         }
         check_range("valves.heartbeat_ms", v.heartbeat_ms as f64, 5.0, 1000.0)?;
@@ -499,21 +547,16 @@ impl RigConfig {
                     format!("camera {:?} is listed twice", c.name),
                 ));
             }
-            if !matches!(c.source.as_str(), "v4l2" | "file" | "sim") {
-                return Err(FieldError::new(
-                    f("source"),
-                    format!("expected \"v4l2\", \"file\" or \"sim\", got {:?}", c.source),
-                ));
-            }
-            if c.source != "sim" && c.device.is_none() {
+            if c.source != CameraSource::Sim && c.device.is_none() {
                 return Err(FieldError::new(
                     f("device"),
-                    format!("a {} camera needs a device", c.source),
+                    format!("a {} camera needs a device", c.source.as_str()),
                 ));
             }
             check_range(&f("width"), c.width as f64, 64.0, 8192.0)?;
             check_range(&f("height"), c.height as f64, 48.0, 8192.0)?;
             check_range(&f("fps"), c.fps, 0.1, 240.0)?;
+            check_range(&f("image_fps"), c.image_fps, 0.0, 60.0)?;
         }
 
         for (i, name) in self.launch.services.iter().enumerate() {
@@ -549,10 +592,6 @@ fn check_endpoint(field: &str, ep: &str) -> Result<(), FieldError> {
             format!("expected a zenoh endpoint such as \"tcp/127.0.0.1:7447\", got {ep:?}"),
         ))
     }
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 impl ConfigError {

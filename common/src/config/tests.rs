@@ -16,7 +16,7 @@ fn minimal_file_gets_the_papers_defaults() {
     assert_eq!(c.safety.deflation_factor, 1.45);
     assert_eq!(c.safety.transition_factor, 1.2);
     assert_eq!(c.safety.budget_ms, 1000.0);
-    assert_eq!(c.zenoh.mode, "peer");
+    assert_eq!(c.zenoh.mode, ZenohMode::Peer);
     assert!(!c.zenoh.multicast_scouting);
 }
 
@@ -47,7 +47,11 @@ fn due_erasing_baud_is_refused() {
     let err =
         RigConfig::from_toml("[rig]\nid = \"x\"\n[valves]\nport = \"/dev/x\"\nbaud = 1200\nheartbeat_ms = 50\nstate_period_ms = 100\n")
             .unwrap_err();
-    assert!(err.to_string().contains("valves.baud"), "{err}");
+    let err = err.to_string();
+    assert!(
+        err.contains("baud = 1200") && err.contains("erases its flash"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -61,7 +65,10 @@ fn bad_endpoint_and_mode_are_refused() {
         "[rig]\nid = \"x\"\n[zenoh]\nmode = \"bridge\"\nlisten = {}\nconnect = []\nmulticast_scouting = false\n",
     )
     .unwrap_err();
-    assert!(err.to_string().contains("zenoh.mode"), "{err}");
+    assert!(
+        err.to_string().contains("mode") && err.to_string().contains("bridge"),
+        "{err}"
+    );
 }
 
 #[test]

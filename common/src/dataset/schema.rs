@@ -124,6 +124,33 @@ impl JsonMessage for ValveState {
                         },
                         "required": ["mode", "fill_ms", "budget_left_ms"]
                     }
+                },
+                "times_ms": { "type": "array", "items": number("inflation time the arm is at, ms") },
+                "port": { "type": "string", "description": "the serial port the gateway drives" },
+                "problem": { "type": "string", "description": "why the link is not ready" },
+                "faults": { "type": "array", "items": { "type": "string" }, "description": "recent bench faults, newest last" },
+                "bench": {
+                    "type": "object",
+                    "description": "the bench's own counters",
+                    "properties": {
+                        "uptime_ms": number("bench uptime, ms"),
+                        "queued": number("timed commands waiting on the bench"),
+                        "estop_input": { "type": "boolean", "description": "the e-stop input is asserted" },
+                        "rx_corrupt": number("corrupt frames the bench received"),
+                        "rx_dropped": number("frames the bench dropped"),
+                        "tx_dropped": number("frames the bench could not send")
+                    }
+                },
+                "link": {
+                    "type": "object",
+                    "description": "the gateway's link counters",
+                    "properties": {
+                        "resends": number("frames resent"),
+                        "rx_corrupt": number("corrupt frames received"),
+                        "inferred_completions": number("completions inferred from a state"),
+                        "handshakes": number("handshakes completed"),
+                        "reconnects": number("times the port was re-opened")
+                    }
                 }
             },
             "required": ["stamp_ns", "connected", "channels"]
@@ -269,6 +296,7 @@ mod tests {
                 fill_ms: 50.0,
                 budget_left_ms: 950.0,
             }],
+            ..Default::default()
         };
         let schema = ValveState::json_schema();
         assert_eq!(schema["title"], VALVE_STATE_SCHEMA);

@@ -68,10 +68,10 @@ pub use frame::{
 };
 pub use host::HostMsg;
 pub use types::{
-    ChannelMode, ChannelState, Counters, FaultCode, Fill, Limits, LimitsError, NakReason, Outcome,
-    Version, DEFAULT_BUDGET_MS, DEFAULT_DEFLATION_MILLI, DEFAULT_HEARTBEAT_TIMEOUT_MS,
-    HARD_BUDGET_CAP_MS, MAX_DEFLATION_MILLI, MAX_HEARTBEAT_TIMEOUT_MS, MIN_DEFLATION_MILLI,
-    MIN_HEARTBEAT_TIMEOUT_MS,
+    Baud, BaudError, ChannelMode, ChannelState, Counters, FaultCode, Fill, Limits, LimitsError,
+    NakReason, Outcome, Version, DEFAULT_BUDGET_MS, DEFAULT_DEFLATION_MILLI,
+    DEFAULT_HEARTBEAT_TIMEOUT_MS, HARD_BUDGET_CAP_MS, MAX_DEFLATION_MILLI,
+    MAX_HEARTBEAT_TIMEOUT_MS, MIN_DEFLATION_MILLI, MIN_HEARTBEAT_TIMEOUT_MS,
 };
 pub use wire::{Reader, Writer};
 
@@ -79,6 +79,10 @@ pub use wire::{Reader, Writer};
 pub const PROTOCOL_VERSION: u16 = 1;
 /// Most channels a bench can drive (PAUL uses 9).
 pub const MAX_CHANNELS: usize = 12;
+/// The baud rate a host must never open the bench's port at: opening and
+/// closing an Arduino Due's programming port at 1200 baud erases its flash.
+/// [`Baud`] cannot hold it.
+pub const ERASE_BAUD: u32 = 1200;
 /// Largest payload of any message kind, bytes.
 pub const MAX_PAYLOAD_LEN: usize = 64;
 /// Largest frame before COBS: header (3) + payload + CRC (4).

@@ -295,3 +295,13 @@ fn payload_sizes_match_the_documented_table() {
         assert_eq!(payload_len(&m), n, "{m:?}");
     }
 }
+
+#[test]
+fn the_erase_baud_cannot_be_made() {
+    use crate::{Baud, BaudError};
+    assert_eq!(Baud::new(1200), Err(BaudError::Erase));
+    assert_eq!("1200".parse::<Baud>(), Err(BaudError::Erase));
+    assert_eq!(Baud::new(115_200).map(Baud::get), Ok(115_200));
+    assert!(Baud::new(0).is_err());
+    assert_eq!("fast".parse::<Baud>(), Err(BaudError::NotANumber));
+}

@@ -1,11 +1,16 @@
 //! Plain value types shared by host and bench messages: valve modes, fill
 //! estimates, limits, fault codes, refusal reasons and command outcomes.
 
-use crate::MAX_CHANNELS;
+use crate::{ERASE_BAUD, MAX_CHANNELS};
 
 /// What one channel's valve pair does. Each channel is a 2/2 valve (air in)
 /// in series with a 3/2 valve (to the bladder or to atmosphere).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum ChannelMode {
     /// Both valves closed: the bladder keeps its air. The state after a
     /// timed command ends.
@@ -24,6 +29,15 @@ impl ChannelMode {
             ChannelMode::Hold => 0,
             ChannelMode::Inflate => 1,
             ChannelMode::Exhaust => 2,
+        }
+    }
+
+    /// The JSON spelling: `hold`, `inflate`, `exhaust`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            ChannelMode::Hold => "hold",
+            ChannelMode::Inflate => "inflate",
+            ChannelMode::Exhaust => "exhaust",
         }
     }
 
@@ -282,4 +296,65 @@ pub struct Counters {
     pub rx_dropped: u32,
     /// Outgoing frames dropped because the transmit queue was full.
     pub tx_dropped: u32,
+}
+
+/// A baud rate a host may open the bench's port at: never [`ERASE_BAUD`]
+/// (that erases a Due), never 0. The one place that ban is checked: the rig
+/// file's `valves.baud` and the gateway's `--baud` both parse into this.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "u32", into = "u32")
+)]
+pub struct Baud(u32);
+
+/// Why a number is not a [`Baud`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum BaudError {
+    #[error("1200 baud is refused: opening a Due at 1200 baud erases its flash; use 115200")]
+    Erase,
+    #[error("{0} is not a baud rate; use 115200")]
+    Invalid(u32),
+    #[error("not a number; use 115200")]
+    NotANumber,
+}
+
+impl Baud {
+    /// The bench's rate.
+    pub const DEFAULT: Baud = Baud(115_200);
+
+    pub const fn new(baud: u32) -> Result<Baud, BaudError> {
+        if baud == ERASE_BAUD {
+            Err(BaudError::Erase)
+        } else if baud == 0 {
+            Err(BaudError::Invalid(baud))
+        } else {
+            Ok(Baud(baud))
+        }
+    }
+
+    pub const fn get(self) -> u32 {
+        self.0
+    }
+}
+
+impl TryFrom<u32> for Baud {
+    type Error = BaudError;
+    fn try_from(baud: u32) -> Result<Self, BaudError> {
+        Baud::new(baud)
+    }
+}
+
+impl From<Baud> for u32 {
+    fn from(b: Baud) -> u32 {
+        b.0
+    }
+}
+
+impl core::str::FromStr for Baud {
+    type Err = BaudError;
+    fn from_str(s: &str) -> Result<Self, BaudError> {
+        Baud::new(s.trim().parse().map_err(|_| BaudError::NotANumber)?)
+    }
 }

@@ -1,19 +1,59 @@
-//! Camera capture: grabs frames (v4l2, file or simulated), detects the beacon's LED spheres and publishes `<ns>/camera/<cam>/blobs` and throttled images.
+//! Camera capture: grabs frames (v4l2, file or simulated), detects the
+//! beacon's LED spheres and publishes `<ns>/camera/<cam>/blobs` for every
+//! frame and JPEG frames on `<ns>/camera/<cam>/image` at a lower rate.
+//! One process per camera (`paul-camera --camera cam0`).
 //!
-//! Status: this crate only joins the rig so far. Through the shared runner it
-//! reads its config sections, joins zenoh, declares its liveliness token and
-//! answers `<ns>/camera/info`; its own job comes with its issue.
+//! - [`detect`]: the per-frame beacon detector (DESIGN §7), plain and
+//!   synchronous;
+//! - [`source`]: V4L2, video file, image folder and simulated sources, and
+//!   the capture loop that reopens a failed one with back-off;
+//! - [`service`]: the process: capture and detector threads, publishers,
+//!   drops, `<ns>/camera/<cam>/info`;
+//! - [`rig`]: what a camera takes from the rig file.
 
-use paul_common::runner::{BoxError, Context};
+pub mod detect;
+pub mod rig;
+pub mod service;
+pub mod source;
+
+pub use service::{run, CameraError};
+
+use paul_common::config::CameraSource;
 use paul_common::LoadedConfig;
+use serde::Serialize;
 
-/// What `<ns>/camera/info` reports of the config.
-pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
-    serde_json::json!({ "cameras": cfg.rig.cameras.iter().map(|c| serde_json::json!({"name": c.name, "source": c.source, "width": c.width, "height": c.height, "fps": c.fps})).collect::<Vec<_>>() })
+/// What `<ns>/camera/info` reports of the config: the rig's cameras.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub cameras: Vec<CameraSummary>,
 }
 
-/// Runs the service until `ctx.shutdown` resolves.
-pub async fn run(ctx: Context) -> Result<(), BoxError> {
-    ctx.shutdown.wait().await;
-    Ok(())
+/// One `[[cameras]]` entry in [`Summary`].
+#[derive(Debug, Clone, Serialize)]
+pub struct CameraSummary {
+    pub name: String,
+    pub source: CameraSource,
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    pub image_fps: f64,
+}
+
+/// The config summary of `<ns>/camera/info`.
+pub fn summary(cfg: &LoadedConfig) -> Summary {
+    Summary {
+        cameras: cfg
+            .rig
+            .cameras
+            .iter()
+            .map(|c| CameraSummary {
+                name: c.name.clone(),
+                source: c.source,
+                width: c.width,
+                height: c.height,
+                fps: c.fps,
+                image_fps: c.image_fps,
+            })
+            .collect(),
+    }
 }

@@ -20,6 +20,10 @@ pub enum DatasetCmd {
     /// camera-measured.
     Generate(GenerateArgs),
     /// Summarise one or more dataset MCAP files (samples, source, extents).
+    /// Join dataset sessions into one file, keeping each sample's dataset id.
+    Merge(crate::export::MergeArgs),
+    /// Write samples as CSV (pandas, a spreadsheet).
+    Export(crate::export::ExportArgs),
     Info {
         /// Dataset MCAP files.
         #[arg(required = true)]
@@ -64,6 +68,10 @@ pub fn run(cmd: DatasetCmd, cfg: &LoadedConfig) -> anyhow::Result<()> {
     match cmd {
         DatasetCmd::Generate(a) => generate(&a, cfg),
         DatasetCmd::Info { files, json } => info(&files, json),
+        DatasetCmd::Merge(a) => {
+            crate::export::merge(&a, &Keys::new(cfg.rig.rig.namespace.clone()).dataset_sample())
+        }
+        DatasetCmd::Export(a) => crate::export::export(&a),
     }
 }
 

@@ -1,17 +1,30 @@
 //! `paulctl`, the command line of the PAUL rig, as a library.
 //!
+//! - [`alive`]: who is alive, from a liveliness subscriber; waits for
+//!   services and refuses early when one a command needs is absent;
+//! - [`up`]: `paulctl up`, the launcher plus liveliness and supervision;
 //! - [`launcher`]: starts the rig's services as child processes, prefixes their
 //!   logs, stops them together (`paulctl up`);
 //! - [`status`]: which services are alive, per instance, from liveliness
 //!   (`paulctl status`);
 //! - [`sim`]: fault injection on the simulated rig (`paulctl sim`);
 //! - [`dataset`]: generated datasets and dataset summaries (`paulctl dataset`);
+//! - [`kinematics`]: `paulctl fk|ik|eval`, kinematics queries and validation;
 //! - [`query`]: one JSON query to a service, errors made readable;
-//! - [`valves`]: drive the valve bench by hand (`paulctl valves`).
+//! - [`valves`]: drive the valve bench by hand (`paulctl valves`);
+//! - [`record`], [`campaign`], [`replay`]: recordings, campaigns and replay
+//!   through the recorder; [`export`]: `paulctl dataset merge|export`.
 
+pub mod alive;
+pub mod campaign;
 pub mod dataset;
+pub mod export;
+pub mod kinematics;
 pub mod launcher;
 pub mod query;
+pub mod record;
+pub mod replay;
 pub mod sim;
 pub mod status;
+pub mod up;
 pub mod valves;

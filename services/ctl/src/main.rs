@@ -1,16 +1,16 @@
 //! `paulctl`: the command line of the PAUL rig.
 
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use paul_common::runner::{self, ServiceArgs};
 use paul_common::{Keys, LoadedConfig};
 use paul_ctl::dataset::{self, DatasetCmd};
-use paul_ctl::launcher::{self, LaunchError, LaunchPlan};
 use paul_ctl::sim::{self, SimCmd};
 use paul_ctl::status::{self, Status};
+use paul_ctl::up::{up, UpOptions};
 use paul_ctl::valves::{self, ValvesCmd};
 
 /// Drive and inspect a PAUL soft-arm rig (real or simulated).
@@ -38,6 +38,18 @@ enum Cmd {
     Dataset(DatasetArgs),
     /// Drive the valve bench by hand: inflate, exhaust, set, vent, e-stop, rearm, LED, state.
     Valves(ValvesArgs),
+    /// Forward kinematics: nine times -> pose (the solver, or --dataset in-process).
+    Fk(paul_ctl::kinematics::FkArgs),
+    /// Inverse kinematics: position (and orientation) -> nine times.
+    Ik(paul_ctl::kinematics::IkArgs),
+    /// The paper's validation of both methods on held-out samples.
+    Eval(paul_ctl::kinematics::EvalArgs),
+    /// Record zenoh keys to MCAP with the recorder: start, stop, status.
+    Record(paul_ctl::record::RecordArgs),
+    /// Sampling campaigns run by the recorder: start, status, stop, resume.
+    Campaign(paul_ctl::campaign::CampaignArgs),
+    /// Republish a recording's messages with their recorded timing.
+    Replay(paul_ctl::replay::ReplayArgs),
 }
 
 #[derive(clap::Args)]
@@ -105,14 +117,27 @@ fn main() -> ExitCode {
         Cmd::Sim(a) => &a.service.config,
         Cmd::Dataset(a) => &a.service.config,
         Cmd::Valves(a) => &a.service.config,
+        Cmd::Fk(a) => &a.service.config,
+        Cmd::Ik(a) => &a.service.config,
+        Cmd::Eval(a) => &a.service.config,
+        Cmd::Record(a) => &a.service.config,
+        Cmd::Campaign(a) => &a.service.config,
+        Cmd::Replay(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
         Ok(c) => c,
-        Err(e) => return runner::usage_error("ctl", e),
+        Err(e) => return runner::usage_error("paulctl", e),
     };
     let result = rt.block_on(async move {
         match cli.cmd {
-            Cmd::Up(a) => up(a, loaded).await,
+            Cmd::Up(a) => {
+                let opts = UpOptions {
+                    bin_dir: a.bin_dir,
+                    alive_timeout: Duration::from_secs(a.alive_timeout),
+                    grace: Duration::from_secs(a.grace),
+                };
+                up(opts, loaded, &a.service.zenoh, runner::signal_shutdown()).await
+            }
             Cmd::Status(a) => status_cmd(a, loaded).await,
             Cmd::Sim(a) => {
                 let session = open_session(&a.service, &loaded).await?;
@@ -129,6 +154,12 @@ fn main() -> ExitCode {
                 let _ = session.close().await;
                 r.map(|()| ExitCode::SUCCESS)
             }
+            Cmd::Fk(a) => paul_ctl::kinematics::fk(a, &loaded).await.map(|()| ExitCode::SUCCESS),
+            Cmd::Ik(a) => paul_ctl::kinematics::ik(a, &loaded).await.map(|()| ExitCode::SUCCESS),
+            Cmd::Eval(a) => paul_ctl::kinematics::eval(a, &loaded).await.map(|()| ExitCode::SUCCESS),
+            Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,
+            Cmd::Campaign(a) => paul_ctl::campaign::run(a, &loaded).await,
+            Cmd::Replay(a) => paul_ctl::replay::run(a, &loaded).await,
         }
     });
     match result {
@@ -141,7 +172,7 @@ fn main() -> ExitCode {
 }
 
 async fn open_session(args: &ServiceArgs, cfg: &LoadedConfig) -> anyhow::Result<zenoh::Session> {
-    paul_common::session::open(cfg, "ctl", &args.zenoh)
+    paul_common::session::open(cfg, paul_common::session::Participant::Tool, &args.zenoh)
         .await
         .context("joining the rig's zenoh network")
 }
@@ -160,103 +191,4 @@ async fn status_cmd(a: StatusArgs, cfg: LoadedConfig) -> anyhow::Result<ExitCode
     }
     let _ = session.close().await;
     Ok(ExitCode::SUCCESS)
-}
-
-async fn up(a: UpArgs, cfg: LoadedConfig) -> anyhow::Result<ExitCode> {
-    let bin_dir = match a.bin_dir {
-        Some(d) => d,
-        None => std::env::current_exe()
-            .context("locating paulctl")?
-            .parent()
-            .context("paulctl has no folder")?
-            .to_path_buf(),
-    };
-    let config = std::path::absolute(&cfg.path).unwrap_or(cfg.path.clone());
-    let plan = LaunchPlan {
-        config,
-        bin_dir,
-        services: cfg.rig.launch.services.clone(),
-        extra_args: vec![],
-        grace: Duration::from_secs(a.grace),
-    };
-    let shutdown = runner::signal_shutdown();
-    let mut rig = match launcher::start(&plan).await {
-        Ok(rig) => rig,
-        Err(e) => return Ok(failed(e)),
-    };
-    let keys = Keys::new(cfg.rig.rig.namespace.clone());
-    let session = open_session(&a.service, &cfg).await?;
-
-    // Wait for every service's liveliness, unless one dies or we are stopped first.
-    let started = Instant::now();
-    let timeout = Duration::from_secs(a.alive_timeout);
-    let waited = tokio::select! {
-        r = wait_alive(&session, &keys, &plan.services, timeout) => r,
-        r = rig.supervise(shutdown.clone().wait()) => r.map(|()| None),
-    };
-    match waited {
-        Ok(Some(st)) => {
-            println!(
-                "rig {} up in {:.1} s:\n{}",
-                cfg.rig.rig.id,
-                started.elapsed().as_secs_f64(),
-                st.table()
-            );
-            let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
-        }
-        Ok(None) => {} // stopped before it was up
-        Err(e) => {
-            rig.stop(plan.grace).await;
-            return Ok(failed(e));
-        }
-    }
-    let result = if shutdown.is_requested() {
-        Ok(())
-    } else {
-        rig.supervise(shutdown.clone().wait()).await
-    };
-    let _ = session.close().await;
-    let unclean = rig.stop(plan.grace).await;
-    if let Err(e) = result {
-        return Ok(failed(e));
-    }
-    if let Some((service, why)) = unclean.first() {
-        eprintln!("paulctl: service {service} did not stop cleanly: {why}");
-        return Ok(ExitCode::FAILURE);
-    }
-    println!("rig {} stopped", cfg.rig.rig.id);
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Polls liveliness until every expected service is alive; a timeout is an
-/// error naming the first missing one.
-async fn wait_alive(
-    session: &zenoh::Session,
-    keys: &Keys,
-    expected: &[String],
-    timeout: Duration,
-) -> Result<Option<Status>, LaunchError> {
-    let deadline = Instant::now() + timeout;
-    loop {
-        let live = status::live_services(session, keys, Duration::from_millis(500))
-            .await
-            .unwrap_or_default();
-        let st = Status::new(keys.namespace(), &live, expected);
-        let missing = st.missing().first().map(|s| s.to_string());
-        match missing {
-            None => return Ok(Some(st)),
-            Some(service) if Instant::now() >= deadline => {
-                return Err(LaunchError::NotAlive {
-                    service,
-                    secs: timeout.as_secs(),
-                })
-            }
-            Some(_) => tokio::time::sleep(Duration::from_millis(250)).await,
-        }
-    }
-}
-
-fn failed(e: LaunchError) -> ExitCode {
-    eprintln!("paulctl: {e}");
-    ExitCode::FAILURE
 }

@@ -3,10 +3,11 @@
 
 use std::time::Duration;
 
-use paul_common::msg::{SimControl, SimTruth};
+use paul_common::msg::{SimControl, SimFaults, SimTruth, Sphere};
 use paul_common::Keys;
 
-use crate::query::query_json;
+use crate::alive::require_alive;
+use crate::query::query;
 
 /// What to do to the simulated rig.
 #[derive(Debug, Clone, clap::Subcommand)]
@@ -28,10 +29,10 @@ pub enum SimCmd {
         /// Camera name, e.g. cam0.
         camera: String,
         /// green, red or blue.
-        sphere: String,
+        sphere: Sphere,
     },
     /// Show a hidden sphere again.
-    Reveal { camera: String, sphere: String },
+    Reveal { camera: String, sphere: Sphere },
     /// Hang a payload at the tip, grams (0 removes it).
     Payload { grams: f64 },
     /// List the faults in force.
@@ -58,9 +59,14 @@ impl SimCmd {
 pub async fn run(cmd: SimCmd, session: &zenoh::Session, keys: &Keys) -> anyhow::Result<()> {
     match cmd.control() {
         Some(control) => {
-            let body = serde_json::to_value(&control)?;
-            let reply =
-                query_json(session, &keys.sim_control(), &body, Duration::from_secs(5)).await?;
+            require_alive(session, keys, "sim").await?;
+            let reply: SimFaults = query(
+                session,
+                &keys.sim_control(),
+                &control,
+                Duration::from_secs(5),
+            )
+            .await?;
             println!("{}", serde_json::to_string_pretty(&reply)?);
         }
         None => {

@@ -7,10 +7,11 @@
 
 use std::time::Duration;
 
+use paul_common::msg::{ValveCommand, ValveReply, ValveState, ValveStep};
 use paul_common::Keys;
-use serde_json::{json, Value};
 
-use crate::query::query_json;
+use crate::alive::require_alive;
+use crate::query::query;
 
 /// How long a command may take (a `set` runs its steps one after another;
 /// the gateway itself gives up after 60 s).
@@ -76,19 +77,23 @@ pub enum ValvesCmd {
 }
 
 impl ValvesCmd {
-    /// The `<ns>/valves/command` body, for the commands that send one.
-    pub fn request(&self) -> Option<Value> {
+    /// The `<ns>/valves/command` request, for the commands that send one.
+    pub fn request(&self) -> Option<ValveCommand> {
         Some(match self {
-            ValvesCmd::Inflate { channel, ms, .. } => {
-                json!({"op": "inflate", "channel": channel, "ms": ms})
-            }
-            ValvesCmd::Exhaust { channel, ms, .. } => {
-                json!({"op": "exhaust", "channel": channel, "ms": ms})
-            }
-            ValvesCmd::Set { times_ms, .. } => json!({"op": "set", "times_ms": times_ms}),
-            ValvesCmd::Vent { .. } => json!({"op": "vent_all"}),
-            ValvesCmd::Rearm { .. } => json!({"op": "rearm"}),
-            ValvesCmd::Led { r, g, b, .. } => json!({"op": "led", "rgb": [r, g, b]}),
+            ValvesCmd::Inflate { channel, ms, .. } => ValveCommand::Inflate {
+                channel: *channel,
+                ms: *ms,
+            },
+            ValvesCmd::Exhaust { channel, ms, .. } => ValveCommand::Exhaust {
+                channel: *channel,
+                ms: *ms,
+            },
+            ValvesCmd::Set { times_ms, .. } => ValveCommand::Set {
+                times_ms: times_ms.clone(),
+            },
+            ValvesCmd::Vent { .. } => ValveCommand::VentAll,
+            ValvesCmd::Rearm { .. } => ValveCommand::Rearm,
+            ValvesCmd::Led { r, g, b, .. } => ValveCommand::Led { rgb: [*r, *g, *b] },
             ValvesCmd::Estop | ValvesCmd::State { .. } => return None,
         })
     }
@@ -110,13 +115,17 @@ impl ValvesCmd {
 /// Runs one `paulctl valves` command.
 pub async fn run(cmd: ValvesCmd, session: &zenoh::Session, keys: &Keys) -> anyhow::Result<()> {
     let as_json = cmd.wants_json();
+    if !matches!(cmd, ValvesCmd::Estop) {
+        require_alive(session, keys, "valves").await?;
+    }
     if let Some(body) = cmd.request() {
-        let reply = query_json(session, &keys.valves_command(), &body, COMMAND_TIMEOUT).await?;
+        let reply: ValveReply =
+            query(session, &keys.valves_command(), &body, COMMAND_TIMEOUT).await?;
         if as_json {
             println!("{}", serde_json::to_string_pretty(&reply)?);
         } else {
-            print!("{}", format_steps(&reply["steps"]));
-            print!("{}", format_state(&reply["state"]));
+            print!("{}", format_steps(&reply.steps));
+            print!("{}", format_state(&reply.state));
         }
         return Ok(());
     }
@@ -149,7 +158,7 @@ pub async fn run(cmd: ValvesCmd, session: &zenoh::Session, keys: &Keys) -> anyho
                         anyhow::anyhow!("no state on {key} within 5 s: is paul-valves running?")
                     })?
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
-                let state: Value = serde_json::from_slice(&sample.payload().to_bytes())?;
+                let state: ValveState = serde_json::from_slice(&sample.payload().to_bytes())?;
                 if as_json {
                     println!("{}", serde_json::to_string(&state)?);
                 } else {
@@ -166,69 +175,58 @@ pub async fn run(cmd: ValvesCmd, session: &zenoh::Session, keys: &Keys) -> anyho
 }
 
 /// The steps a command ran, one line each.
-pub fn format_steps(steps: &Value) -> String {
+pub fn format_steps(steps: &[ValveStep]) -> String {
     let mut out = String::new();
-    for s in steps.as_array().into_iter().flatten() {
+    for s in steps {
         out.push_str(&format!(
             "  ran: channel {} {} {} ms (bench: {} ms{})\n",
-            s["channel"],
-            s["mode"].as_str().unwrap_or("?"),
-            s["ms"],
-            s["actual_ms"],
-            if s["inferred"] == true {
-                ", inferred"
-            } else {
-                ""
-            }
+            s.channel,
+            s.mode.as_str(),
+            s.ms,
+            s.actual_ms,
+            if s.inferred { ", inferred" } else { "" }
         ));
     }
     out
 }
 
 /// A valve state as a small table for a person at the rig.
-pub fn format_state(state: &Value) -> String {
+pub fn format_state(state: &ValveState) -> String {
     let mut out = String::new();
-    let connected = state["connected"] == true;
     out.push_str(&format!(
         "bench {} ({}){}\n",
-        if connected {
+        if state.connected {
             "connected"
         } else {
             "NOT CONNECTED"
         },
-        state["port"].as_str().unwrap_or("?"),
-        match state["latched_fault"].as_str() {
+        state.port,
+        match &state.latched_fault {
             Some(f) => format!(", LATCHED: {f} (paulctl valves rearm)"),
             None => String::new(),
         }
     ));
-    if let Some(p) = state["problem"].as_str() {
+    if let Some(p) = &state.problem {
         out.push_str(&format!("  problem: {p}\n"));
     }
     out.push_str("  ch seg  mode     fill ms  budget left  at ms\n");
-    let times = state["times_ms"].as_array();
-    for (c, ch) in state["channels"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .enumerate()
-    {
-        let at = times
-            .and_then(|t| t.get(c))
-            .and_then(Value::as_f64)
+    let per_segment = paul_common::config::ArmSection::default().bladders_per_segment;
+    for (c, ch) in state.channels.iter().enumerate() {
+        let at = state
+            .times_ms
+            .get(c)
             .map(|t| format!("{t:.0}"))
             .unwrap_or_default();
         out.push_str(&format!(
             "  {c:>2} {:>3}  {:<7} {:>8.1} {:>12.1}  {at:>5}\n",
-            c / 3,
-            ch["mode"].as_str().unwrap_or("?"),
-            ch["fill_ms"].as_f64().unwrap_or(0.0),
-            ch["budget_left_ms"].as_f64().unwrap_or(0.0),
+            c / per_segment,
+            ch.mode.as_str(),
+            ch.fill_ms,
+            ch.budget_left_ms,
         ));
     }
-    if let Some(f) = state["faults"].as_array().filter(|f| !f.is_empty()) {
-        let list: Vec<&str> = f.iter().filter_map(Value::as_str).collect();
-        out.push_str(&format!("  recent faults: {}\n", list.join("; ")));
+    if !state.faults.is_empty() {
+        out.push_str(&format!("  recent faults: {}\n", state.faults.join("; ")));
     }
     out
 }
@@ -252,23 +250,24 @@ mod tests {
 
     #[test]
     fn commands_become_the_gateways_requests() {
+        let wire = |args: &[&str]| serde_json::to_string(&parse(args).request()).unwrap();
         assert_eq!(
-            parse(&["inflate", "4", "250"]).request(),
-            Some(json!({"op":"inflate","channel":4,"ms":250.0}))
+            wire(&["inflate", "4", "250"]),
+            r#"{"op":"inflate","channel":4,"ms":250.0}"#
         );
         assert_eq!(
-            parse(&["exhaust", "0", "10.5"]).request(),
-            Some(json!({"op":"exhaust","channel":0,"ms":10.5}))
+            wire(&["exhaust", "0", "10.5"]),
+            r#"{"op":"exhaust","channel":0,"ms":10.5}"#
         );
         assert_eq!(
-            parse(&["set", "100", "0", "-1"]).request(),
-            Some(json!({"op":"set","times_ms":[100.0,0.0,-1.0]}))
+            wire(&["set", "100", "0", "-1"]),
+            r#"{"op":"set","times_ms":[100.0,0.0,-1.0]}"#
         );
-        assert_eq!(parse(&["vent"]).request(), Some(json!({"op":"vent_all"})));
-        assert_eq!(parse(&["rearm"]).request(), Some(json!({"op":"rearm"})));
+        assert_eq!(wire(&["vent"]), r#"{"op":"vent_all"}"#);
+        assert_eq!(wire(&["rearm"]), r#"{"op":"rearm"}"#);
         assert_eq!(
-            parse(&["led", "255", "0", "9"]).request(),
-            Some(json!({"op":"led","rgb":[255,0,9]}))
+            wire(&["led", "255", "0", "9"]),
+            r#"{"op":"led","rgb":[255,0,9]}"#
         );
         assert_eq!(parse(&["state", "--watch"]).request(), None);
         assert_eq!(parse(&["estop"]).request(), None);
@@ -277,13 +276,16 @@ mod tests {
 
     #[test]
     fn state_table_shows_what_a_person_needs() {
-        let s = json!({
+        let s: ValveState = serde_json::from_str(
+            r#"{
             "stamp_ns": 1, "connected": false, "latched_fault": "heartbeat lost",
             "port": "/dev/paul-bench", "problem": "end of file: the bench was unplugged",
             "channels": [{"mode":"inflate","fill_ms":120.0,"budget_left_ms":880.0},
                          {"mode":"hold","fill_ms":0.0,"budget_left_ms":1000.0}],
             "times_ms": [120.0, 0.0], "faults": ["heartbeat lost"]
-        });
+        }"#,
+        )
+        .unwrap();
         let t = format_state(&s);
         assert!(
             t.contains("NOT CONNECTED") && t.contains("LATCHED: heartbeat lost"),
@@ -294,7 +296,10 @@ mod tests {
             t.contains("inflate") && t.contains("120.0") && t.contains("880.0"),
             "{t}"
         );
-        let steps = format_steps(&json!([{"channel":2,"mode":"exhaust","ms":145,"actual_ms":145}]));
+        let steps: Vec<ValveStep> =
+            serde_json::from_str(r#"[{"channel":2,"mode":"exhaust","ms":145,"actual_ms":145}]"#)
+                .unwrap();
+        let steps = format_steps(&steps);
         assert!(steps.contains("channel 2 exhaust 145 ms"), "{steps}");
     }
 }

@@ -65,7 +65,7 @@ fn render_naive(
         let p = c.centre(&scene.spheres);
         if let Some((uv, r)) = disc(p, scene.sphere_radius_mm) {
             let lit = c.brightness(scene.led_rgb) as f64 / 255.0;
-            let col = c.bgr().map(|h| 255.0 * h as f64 * lit);
+            let col = paul_sim::render::sphere_bgr(c).map(|h| 255.0 * h as f64 * lit);
             prims.push((d(p), uv, uv, r, r, col, lit > 0.0));
         }
     }

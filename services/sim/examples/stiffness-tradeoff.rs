@@ -12,16 +12,16 @@ use std::time::Duration;
 
 use paul_common::config::SimParams;
 use paul_sim::generator::{Generator, GeneratorConfig};
-use paul_sim::physics::{Arm, ValveMode};
+use paul_sim::physics::{Arm, ChannelMode};
 
 /// Bend of the top segment of an `segments`-segment arm after 1000 ms on
 /// bladder 0, settled, degrees.
 fn top_bend(p: &SimParams, segments: usize) -> Result<f64, Box<dyn std::error::Error>> {
     let mut arm = Arm::new(p, segments)?;
     arm.set_quasi_static(true);
-    arm.set_valve(0, ValveMode::Inflate)?;
+    arm.set_valve(0, ChannelMode::Inflate)?;
     arm.advance(Duration::from_millis(1000));
-    arm.set_valve(0, ValveMode::Hold)?;
+    arm.set_valve(0, ChannelMode::Hold)?;
     arm.relax();
     Ok(arm.segment_states()[0].bend_deg)
 }

@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::physics::arm::BLADDERS_PER_SEGMENT;
-use crate::physics::{Arm, ValveMode};
+use crate::physics::{Arm, ChannelMode};
 
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,9 +108,9 @@ impl Generator {
         self.arm.set_quasi_static(quasi);
         for (c, &t) in times.iter().enumerate() {
             if t > 0.0 {
-                let _ = self.arm.set_valve(c, ValveMode::Inflate);
+                let _ = self.arm.set_valve(c, ChannelMode::Inflate);
                 self.arm.advance(Duration::from_secs_f64(t * 1e-3));
-                let _ = self.arm.set_valve(c, ValveMode::Hold);
+                let _ = self.arm.set_valve(c, ChannelMode::Hold);
             }
         }
         let settle_ms = if quasi { 0.0 } else { self.settle() };
@@ -143,9 +143,9 @@ impl Generator {
         let p = self.arm.params();
         let t = self.cfg.t_max_ms * p.deflation_factor * 1.2 + 10.0 * p.valve_flow_rise_ms;
         self.arm.set_quasi_static(true);
-        let _ = self.arm.set_valves(&vec![ValveMode::Exhaust; n]);
+        let _ = self.arm.set_valves(&vec![ChannelMode::Exhaust; n]);
         self.arm.advance(Duration::from_secs_f64(t * 1e-3));
-        let _ = self.arm.set_valves(&vec![ValveMode::Hold; n]);
+        let _ = self.arm.set_valves(&vec![ChannelMode::Hold; n]);
     }
 
     fn sample(&mut self, times: &[f64], truth: Spheres, settle_ms: f64) -> DatasetSample {

@@ -11,8 +11,15 @@
 //!   serial), marked as generated;
 //! - [`service`]: the `paul-sim` process: the emulated bench behind a
 //!   pseudo-terminal driving the physics, `<ns>/sim/truth`, fault injection.
+//!
+//! `render` and `service` (with the emulator and zenoh) come with the default
+//! feature `rig`; a tool that only generates datasets (`paulctl`) depends on
+//! this crate with `default-features = false` and gets the physics and the
+//! generator alone.
 
 pub mod generator;
 pub mod physics;
+#[cfg(feature = "rig")]
 pub mod render;
+#[cfg(feature = "rig")]
 pub mod service;

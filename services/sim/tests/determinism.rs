@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use paul_common::config::SimParams;
 use paul_sim::generator::{Generator, GeneratorConfig};
-use paul_sim::physics::{Arm, ValveMode};
+use paul_sim::physics::{Arm, ChannelMode};
 
 fn run(seed: u64) -> (Vec<f64>, [f64; 3]) {
     let params = SimParams {
@@ -16,12 +16,12 @@ fn run(seed: u64) -> (Vec<f64>, [f64; 3]) {
     };
     let mut a = Arm::new(&params, 3).unwrap();
     for (c, ms) in [(0, 400), (4, 250), (8, 600), (0, 120)] {
-        a.set_valve(c, ValveMode::Inflate).unwrap();
+        a.set_valve(c, ChannelMode::Inflate).unwrap();
         a.advance(Duration::from_millis(ms));
-        a.set_valve(c, ValveMode::Hold).unwrap();
+        a.set_valve(c, ChannelMode::Hold).unwrap();
         a.advance(Duration::from_millis(300));
     }
-    a.set_valve(4, ValveMode::Exhaust).unwrap();
+    a.set_valve(4, ChannelMode::Exhaust).unwrap();
     a.advance(Duration::from_millis(200));
     (a.fills_ms(), a.tip_mm())
 }

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use paul_common::config::SimParams;
-use paul_sim::physics::{Arm, Fault, ValveMode};
+use paul_sim::physics::{Arm, Fault, ChannelMode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -23,9 +23,9 @@ fn arm(segments: usize) -> Arm {
 
 /// Inflates one channel for `t` ms, then holds it.
 fn inflate(a: &mut Arm, channel: usize, t: f64) {
-    a.set_valve(channel, ValveMode::Inflate).unwrap();
+    a.set_valve(channel, ChannelMode::Inflate).unwrap();
     a.advance(ms(t));
-    a.set_valve(channel, ValveMode::Hold).unwrap();
+    a.set_valve(channel, ChannelMode::Hold).unwrap();
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -54,9 +54,9 @@ fn workspace(a: &mut Arm, samples: usize, seed: u64) -> Vec<[f64; 3]> {
         }
         a.relax();
         tips.push(a.tip_mm());
-        a.set_valves(&vec![ValveMode::Exhaust; n]).unwrap();
+        a.set_valves(&vec![ChannelMode::Exhaust; n]).unwrap();
         a.advance(ms(T_MAX_MS * a.params().deflation_factor + 200.0));
-        a.set_valves(&vec![ValveMode::Hold; n]).unwrap();
+        a.set_valves(&vec![ChannelMode::Hold; n]).unwrap();
     }
     tips
 }
@@ -187,13 +187,13 @@ fn exhaust_is_slower_by_the_deflation_factor() {
     let mut a = arm(1);
     for t_in in [200.0, 600.0, 1000.0] {
         inflate(&mut a, 0, t_in);
-        a.set_valve(0, ValveMode::Exhaust).unwrap();
+        a.set_valve(0, ChannelMode::Exhaust).unwrap();
         let mut t_ex = 0.0;
         while a.fills_ms()[0] > 0.0 {
             a.advance(ms(1.0));
             t_ex += 1.0;
         }
-        a.set_valve(0, ValveMode::Hold).unwrap();
+        a.set_valve(0, ChannelMode::Hold).unwrap();
         let ratio = t_ex / t_in;
         println!("inflate {t_in} ms, exhaust back to empty {t_ex} ms: ratio {ratio:.3} (paper 1.45 at 1.2 bar)");
         assert!((1.4..=1.5).contains(&ratio), "{ratio}");
@@ -233,7 +233,7 @@ fn parallel_inflation_fills_each_less() {
     let mut alone = arm(1);
     inflate(&mut alone, 0, 500.0);
     let mut both = arm(1);
-    both.set_valves(&[ValveMode::Inflate, ValveMode::Inflate, ValveMode::Hold])
+    both.set_valves(&[ChannelMode::Inflate, ChannelMode::Inflate, ChannelMode::Hold])
         .unwrap();
     both.advance(ms(500.0));
     let (f_alone, f) = (alone.fills_ms()[0], both.fills_ms());

@@ -141,6 +141,12 @@ impl Gp {
         )
     }
 
+    /// The mean standard deviation of the position outputs, mm (the scale
+    /// of the standardised variance).
+    pub fn position_std(&self) -> f64 {
+        (self.y_std[0] + self.y_std[1] + self.y_std[2]) / 3.0
+    }
+
     /// The hyper-parameters in use.
     pub fn params(&self) -> &GpParams {
         &self.params

@@ -13,7 +13,9 @@
 //!    model (the GP, analytic Jacobian), with that zero bladder of each
 //!    segment held at zero (at most two inflated per segment) and every time
 //!    inside `0..=t_max`;
-//! 4. of the solutions within `prefer_within_mm` of the best, the one nearest
+//! 4. each solution is scored by its predicted error plus the model's
+//!    predictive standard deviation there; of those within
+//!    `prefer_within_mm` of the best score, the one nearest
 //!    `current_times_ms` wins (or the best if no current state is given).
 //!
 //! Orientation targets add the quaternion difference to the residual,
@@ -38,6 +40,9 @@ pub struct IkOptions {
     pub starts: usize,
     /// Levenberg–Marquardt iterations per start.
     pub iterations: usize,
+    /// Weight of the model's predictive standard deviation in the choice
+    /// between solutions (mm per mm).
+    pub uncertainty_weight: f64,
     /// Solutions within this of the best count as equally good, mm.
     pub prefer_within_mm: f64,
     /// A predicted position error above this is unreachable, mm.
@@ -52,6 +57,7 @@ impl Default for IkOptions {
             candidates: 32,
             starts: 6,
             iterations: 25,
+            uncertainty_weight: 1.0,
             prefer_within_mm: 1.0,
             reach_tolerance_mm: 3.0,
             reach_tolerance_deg: 3.0,
@@ -156,7 +162,7 @@ impl Problem<'_> {
                 break;
             };
             let g = jf.transpose() * r;
-            let mut a = jf.transpose() * jf;
+            let a = jf.transpose() * jf;
             // bounds: a variable held at a bound the gradient pushes past stays there
             let mut active = [false; FREE];
             for k in 0..FREE {
@@ -200,8 +206,6 @@ impl Problem<'_> {
             if !accepted || cost < 1e-6 {
                 break;
             }
-            a = SMatrix::zeros();
-            let _ = a;
         }
         (x, cost)
     }
@@ -264,17 +268,23 @@ pub fn solve(
         seeds.push(seed);
         starts.push(start);
     }
+    // Score: predicted error plus the model's own uncertainty there (its
+    // predictive standard deviation, mm), so a solution where the model
+    // extrapolates does not win on a flattering prediction.
+    let scale = gp.position_std();
     let sols: Vec<(Times, f64)> = starts
         .iter()
-        .map(|s| p.refine(s, opts.iterations))
+        .map(|s| {
+            let (t, cost) = p.refine(s, opts.iterations);
+            let var = crate::suggest::local_variance(gp, &gp.scaled(&t));
+            (
+                t,
+                cost.sqrt() + opts.uncertainty_weight * var.sqrt() * scale,
+            )
+        })
         .collect();
-    let best = sols
-        .iter()
-        .map(|s| s.1.sqrt())
-        .fold(f64::INFINITY, f64::min);
-    let good = sols
-        .iter()
-        .filter(|s| s.1.sqrt() <= best + opts.prefer_within_mm);
+    let best = sols.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+    let good = sols.iter().filter(|s| s.1 <= best + opts.prefer_within_mm);
     let chosen = match current {
         Some(cur) => good.min_by(|a, b| dist(&a.0, cur).total_cmp(&dist(&b.0, cur))),
         None => good.min_by(|a, b| a.1.total_cmp(&b.1)),

@@ -37,7 +37,7 @@ pub fn draw(rng: &mut impl Rng, t_max: f64) -> Times {
 }
 
 /// Predictive variance of the model at `u` (scaled) from its nearest samples.
-fn local_variance(gp: &Gp, u: &Times) -> f64 {
+pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
     let p = gp.params();
     let xs = gp.scaled_inputs();
     let mut d: Vec<(usize, f64)> = xs.iter().enumerate().map(|(i, x)| (i, sq(x, u))).collect();

@@ -11,6 +11,7 @@
 //! without zenoh.
 
 pub mod calib;
+pub mod calibrate;
 pub mod kabsch;
 pub mod matcher;
 pub mod pose;

@@ -15,6 +15,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use paul_common::msg::ValveCommand;
+pub use paul_protocol::Baud;
 use serialport::{ClearBuffer, SerialPort, TTYPort};
 use tokio::sync::{oneshot, watch};
 
@@ -22,36 +23,9 @@ use crate::exec::{Executor, JobId, JobResult};
 use crate::link::{BenchView, Link, LinkConfig};
 use crate::policy::Policy;
 
-/// The baud rate that erases an Arduino Due.
-pub const ERASE_BAUD: u32 = 1200;
-
-/// A baud rate the gateway may open the port at: never 1200.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Baud(u32);
-
-impl Baud {
-    pub fn new(baud: u32) -> Result<Baud, PortError> {
-        if baud == ERASE_BAUD {
-            return Err(PortError::EraseBaud);
-        }
-        if baud == 0 {
-            return Err(PortError::BadBaud(baud));
-        }
-        Ok(Baud(baud))
-    }
-
-    pub fn get(self) -> u32 {
-        self.0
-    }
-}
-
 /// Why the port could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum PortError {
-    #[error("valves.baud: 1200 baud is refused: opening a Due at 1200 baud erases its flash; use 115200")]
-    EraseBaud,
-    #[error("valves.baud: {0} is not a baud rate; use 115200")]
-    BadBaud(u32),
     #[error("cannot open {port}: {source}")]
     Open {
         port: PathBuf,
@@ -362,8 +336,8 @@ impl Loop {
             nominal: self.exec.nominal().to_vec(),
             port: self.cfg.port.clone(),
             reconnects: self.reconnects,
-            budget_ms: self.cfg.policy.budget_ms,
-            channels: self.cfg.policy.channels,
+            budget_ms: self.cfg.policy.safety.budget_ms,
+            channels: self.cfg.policy.channels(),
         };
         self.state.send_if_modified(|old| {
             if *old == snap {
@@ -405,21 +379,5 @@ impl Loop {
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => self.close(&format!("read failed ({e}): the bench was unplugged?")),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_erase_baud_cannot_be_made() {
-        assert!(matches!(Baud::new(1200), Err(PortError::EraseBaud)));
-        assert!(Baud::new(1200)
-            .unwrap_err()
-            .to_string()
-            .contains("valves.baud"));
-        assert_eq!(Baud::new(115_200).unwrap().get(), 115_200);
-        assert!(Baud::new(0).is_err());
     }
 }

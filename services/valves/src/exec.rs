@@ -6,33 +6,17 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use paul_common::msg::{ErrorReply, ValveCommand};
-use paul_protocol::{ChannelMode, HostMsg, NakReason, Outcome};
-use serde::Serialize;
+use paul_common::msg::{ErrorKind, ErrorReply, ValveCommand, ValveStep};
+use paul_protocol::{HostMsg, NakReason, Outcome};
 
 use crate::link::{fault_text, Link, LinkEvent, Token};
-use crate::policy::{Action, ChannelView, Plan, Policy, Step, INFLATED_EPS_MS};
+use crate::policy::{ChannelView, Plan, Policy, Step, INFLATED_EPS_MS};
 
 /// Identifies a request.
 pub type JobId = u64;
 
-/// One timed step of a finished request, as the bench reported it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct StepReport {
-    pub channel: u8,
-    /// `inflate` or `exhaust`.
-    pub mode: &'static str,
-    /// Valve time sent, ms (factors applied).
-    pub ms: u16,
-    /// Valve time the bench ran, ms.
-    pub actual_ms: u16,
-    /// The bench's completion was lost on the line and inferred from a state.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
-    pub inferred: bool,
-}
-
 /// How a request ended.
-pub type JobResult = Result<Vec<StepReport>, ErrorReply>;
+pub type JobResult = Result<Vec<ValveStep>, ErrorReply>;
 
 enum Active {
     Plan {
@@ -40,7 +24,7 @@ enum Active {
         plan: Plan,
         waiting: BTreeMap<Token, Step>,
         next_inflation: usize,
-        reports: Vec<StepReport>,
+        reports: Vec<ValveStep>,
     },
 }
 
@@ -59,7 +43,7 @@ pub struct Executor {
 impl Executor {
     /// `port` names the serial device in error messages.
     pub fn new(policy: Policy, port: impl Into<String>) -> Self {
-        let n = policy.channels;
+        let n = policy.channels();
         Executor {
             policy,
             nominal: vec![0.0; n],
@@ -137,7 +121,7 @@ impl Executor {
     fn vent(&mut self, id: Option<JobId>, estop: bool, link: &mut Link, now: u64) {
         let what = if estop { "an e-stop" } else { "vent_all" };
         let cut = ErrorReply::new(
-            "vented",
+            ErrorKind::Vented,
             format!("cut short by {what}: every channel is exhausting"),
         );
         if let Some(Active::Plan { id, .. }) = self.active.take() {
@@ -175,7 +159,7 @@ impl Executor {
             .clone()
             .unwrap_or_else(|| "not connected".into());
         ErrorReply::new(
-            "disconnected",
+            ErrorKind::Disconnected,
             format!(
                 "the bench on {} is not connected ({why}); nothing was sent. The gateway \
                  reconnects by itself: check the cable and retry",
@@ -186,7 +170,7 @@ impl Executor {
 
     /// What the policy sees.
     pub fn views(&self, link: &Link) -> Vec<ChannelView> {
-        (0..self.policy.channels)
+        (0..self.policy.channels())
             .map(|c| ChannelView {
                 fill_ms: link.view().fill_ms(c),
                 nominal_ms: self.nominal[c],
@@ -207,7 +191,7 @@ impl Executor {
                 self.finished.push((
                     id,
                     Err(ErrorReply::new(
-                        "latched",
+                        ErrorKind::Latched,
                         format!(
                             "the bench has latched a fault ({}) and is venting; nothing was \
                              sent: send {{\"op\":\"rearm\"}} first",
@@ -303,7 +287,7 @@ impl Executor {
                     }
                 }
                 LinkEvent::Refused(t, reason) => {
-                    let err = ErrorReply::new("bench_refused", nak_text(reason));
+                    let err = ErrorReply::new(ErrorKind::BenchRefused, nak_text(reason));
                     if let Some(id) = self.frames.remove(&t) {
                         self.finished.push((id, Err(err)));
                     } else if self.owns(t) {
@@ -312,10 +296,10 @@ impl Executor {
                 }
                 LinkEvent::Lost(t, why) => {
                     let err = ErrorReply::new(
-                        "link",
+                        ErrorKind::Link,
                         format!(
-                            "{why}; the outcome is unknown, check {{\"op\":\"state\"}} on \
-                             <ns>/valves/state before retrying"
+                            "{why}; the outcome is unknown: read <ns>/valves/state \
+                             (`paulctl valves state`) before retrying"
                         ),
                     );
                     if let Some(id) = self.frames.remove(&t) {
@@ -341,7 +325,7 @@ impl Executor {
                         };
                         self.nominal.iter_mut().for_each(|n| *n = 0.0);
                         self.abort(ErrorReply::new(
-                            "vented",
+                            ErrorKind::Vented,
                             format!("{why} during the command: every channel is exhausting"),
                         ));
                         continue;
@@ -351,12 +335,9 @@ impl Executor {
                     }) = &mut self.active
                     {
                         if let Some(s) = waiting.remove(&t) {
-                            reports.push(StepReport {
+                            reports.push(ValveStep {
                                 channel: s.channel,
-                                mode: match s.action {
-                                    Action::Inflate => "inflate",
-                                    Action::Exhaust => "exhaust",
-                                },
+                                mode: s.action,
                                 ms: s.ms,
                                 actual_ms: c.actual_ms,
                                 inferred,
@@ -401,10 +382,7 @@ impl Executor {
 fn timed(s: &Step) -> HostMsg {
     HostMsg::TimedCommand {
         channel: s.channel,
-        mode: match s.action {
-            Action::Inflate => ChannelMode::Inflate,
-            Action::Exhaust => ChannelMode::Exhaust,
-        },
+        mode: s.action,
         duration_ms: s.ms,
     }
 }

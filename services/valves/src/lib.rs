@@ -20,4 +20,4 @@ pub mod request;
 pub mod service;
 pub mod state;
 
-pub use service::{run, GatewayError, Overrides};
+pub use service::{run, summary, GatewayError, Overrides, Summary};

@@ -15,7 +15,10 @@
 //! inflation time is sent as asked, the exhaust time times the deflation
 //! factor. `set` moves the arm between states and applies both factors.
 
+use paul_common::config::{ArmSection, SafetySection};
+use paul_common::msg::ErrorKind;
 use paul_common::RigConfig;
+use paul_protocol::ChannelMode;
 
 /// A bladder with at least this much air (ms-eq) counts as inflated.
 pub const INFLATED_EPS_MS: f64 = 0.5;
@@ -47,10 +50,10 @@ impl PolicyError {
         }
     }
     /// The `error` kind of the reply.
-    pub fn kind(&self) -> &'static str {
+    pub fn kind(&self) -> ErrorKind {
         match self {
-            PolicyError::BadField { .. } => "bad_request",
-            PolicyError::Refused { .. } => "refused",
+            PolicyError::BadField { .. } => ErrorKind::BadRequest,
+            PolicyError::Refused { .. } => ErrorKind::Refused,
         }
     }
 }
@@ -72,18 +75,12 @@ impl ChannelView {
     }
 }
 
-/// Valve action of one step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Action {
-    Inflate,
-    Exhaust,
-}
-
 /// One timed command for the bench.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Step {
     pub channel: u8,
-    pub action: Action,
+    /// `Inflate` or `Exhaust` (a step never holds).
+    pub action: ChannelMode,
     /// Valve time on the wire, ms (factors already applied).
     pub ms: u16,
 }
@@ -111,64 +108,58 @@ impl Plan {
     }
 }
 
-/// The rig policy's numbers, from `[arm]` and `[safety]`.
+/// The rig policy's numbers: the rig file's `[arm]` and `[safety]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Policy {
-    pub channels: usize,
-    pub bladders_per_segment: usize,
-    pub max_inflated_per_segment: usize,
-    pub budget_ms: f64,
-    pub deflation_factor: f64,
-    pub transition_factor: f64,
+    pub arm: ArmSection,
+    pub safety: SafetySection,
 }
 
 impl Policy {
     /// The paper's rig: 9 channels in 3 segments, 2 inflated per segment,
-    /// a 1000 ms-eq budget, deflation 1.45, transition 1.2 (for tests).
+    /// a 1000 ms-eq budget, deflation 1.45, transition 1.2 (the rig file's
+    /// defaults; for tests).
     #[cfg(test)]
     pub(crate) fn paper() -> Self {
         Policy {
-            channels: 9,
-            bladders_per_segment: 3,
-            max_inflated_per_segment: 2,
-            budget_ms: 1000.0,
-            deflation_factor: 1.45,
-            transition_factor: 1.2,
+            arm: ArmSection::default(),
+            safety: SafetySection::default(),
         }
     }
 
     pub fn from_config(rig: &RigConfig) -> Self {
         Policy {
-            channels: rig.arm.channels(),
-            bladders_per_segment: rig.arm.bladders_per_segment,
-            max_inflated_per_segment: rig.safety.max_inflated_per_segment,
-            budget_ms: rig.safety.budget_ms,
-            deflation_factor: rig.safety.deflation_factor,
-            transition_factor: rig.safety.transition_factor,
+            arm: rig.arm.clone(),
+            safety: rig.safety.clone(),
         }
     }
 
+    /// How many channels the rig has.
+    pub fn channels(&self) -> usize {
+        self.arm.channels()
+    }
+
     fn segment(&self, channel: usize) -> usize {
-        channel / self.bladders_per_segment
+        self.arm.segment_of(channel)
     }
 
     fn check_channel(&self, channel: usize) -> Result<u8, PolicyError> {
-        if channel < self.channels {
+        if channel < self.channels() {
             Ok(channel as u8)
         } else {
             Err(PolicyError::bad(
                 "channel",
                 format!(
                     "{channel} is out of range: this rig has channels 0 to {} (c = {} * segment + bladder)",
-                    self.channels - 1,
-                    self.bladders_per_segment
+                    self.channels() - 1,
+                    self.arm.bladders_per_segment
                 ),
             ))
         }
     }
 
     fn check_views(&self, views: &[ChannelView]) {
-        debug_assert_eq!(views.len(), self.channels, "one view per channel");
+        debug_assert_eq!(views.len(), self.channels(), "one view per channel");
     }
 
     /// Inflate one channel for `ms` more milliseconds.
@@ -180,18 +171,23 @@ impl Policy {
     ) -> Result<Plan, PolicyError> {
         self.check_views(views);
         let ch = self.check_channel(channel)?;
-        let wire = duration("ms", ms, self.budget_ms, "the budget (safety.budget_ms)")?;
+        let wire = duration(
+            "ms",
+            ms,
+            self.safety.budget_ms,
+            "the budget (safety.budget_ms)",
+        )?;
         let v = views[channel];
         let after = v.fill_ms + f64::from(wire);
-        if after > self.budget_ms + 1e-9 {
+        if after > self.safety.budget_ms + 1e-9 {
             return Err(PolicyError::refused(
                 "ms",
                 format!(
                     "inflating channel {channel} for {wire} ms would put {after:.1} ms-eq of air in it, \
                      past its budget of {} ms-eq ({:.1} ms left): ask for at most {:.0} ms",
-                    self.budget_ms,
-                    (self.budget_ms - v.fill_ms).max(0.0),
-                    (self.budget_ms - v.fill_ms).max(0.0).floor()
+                    self.safety.budget_ms,
+                    (self.safety.budget_ms - v.fill_ms).max(0.0),
+                    (self.safety.budget_ms - v.fill_ms).max(0.0).floor()
                 ),
             ));
         }
@@ -201,7 +197,7 @@ impl Policy {
         let mut plan = self.unchanged(views);
         plan.inflations.push(Step {
             channel: ch,
-            action: Action::Inflate,
+            action: ChannelMode::Inflate,
             ms: wire,
         });
         plan.nominal_after[channel] = v.nominal_ms + f64::from(wire);
@@ -219,18 +215,19 @@ impl Policy {
     ) -> Result<Plan, PolicyError> {
         self.check_views(views);
         let ch = self.check_channel(channel)?;
-        let max = (MAX_STEP_MS / self.deflation_factor).floor();
+        let max = (MAX_STEP_MS / self.safety.deflation_factor).floor();
         duration("ms", ms, max, "the longest exhaust step")?;
-        let wire = to_wire("ms", ms * self.deflation_factor)?;
+        let wire = to_wire("ms", ms * self.safety.deflation_factor)?;
         let v = views[channel];
         let mut plan = self.unchanged(views);
         plan.exhausts.push(Step {
             channel: ch,
-            action: Action::Exhaust,
+            action: ChannelMode::Exhaust,
             ms: wire,
         });
         plan.nominal_after[channel] = (v.nominal_ms - ms).max(0.0);
-        plan.fill_after[channel] = (v.fill_ms - f64::from(wire) / self.deflation_factor).max(0.0);
+        plan.fill_after[channel] =
+            (v.fill_ms - f64::from(wire) / self.safety.deflation_factor).max(0.0);
         Ok(plan)
     }
 
@@ -239,12 +236,12 @@ impl Policy {
     /// deflation and transition factors applied.
     pub fn set(&self, views: &[ChannelView], times_ms: &[f64]) -> Result<Plan, PolicyError> {
         self.check_views(views);
-        if times_ms.len() != self.channels {
+        if times_ms.len() != self.channels() {
             return Err(PolicyError::bad(
                 "times_ms",
                 format!(
                     "expected {} values (one per channel), got {}",
-                    self.channels,
+                    self.channels(),
                     times_ms.len()
                 ),
             ));
@@ -255,32 +252,32 @@ impl Policy {
                     format!("times_ms[{i}]"),
                     format!(
                         "expected a time from 0 to {} ms, got {}",
-                        self.budget_ms,
+                        self.safety.budget_ms,
                         show(t)
                     ),
                 ));
             }
-            if t > self.budget_ms {
+            if t > self.safety.budget_ms {
                 return Err(PolicyError::refused(
                     format!("times_ms[{i}]"),
                     format!(
                         "{} ms is past the budget of {} ms-eq per bladder (safety.budget_ms)",
                         show(t),
-                        self.budget_ms
+                        self.safety.budget_ms
                     ),
                 ));
             }
         }
-        let targets: Vec<usize> = (0..self.channels)
+        let targets: Vec<usize> = (0..self.channels())
             .filter(|&c| times_ms[c] >= INFLATED_EPS_MS)
             .collect();
-        for seg in 0..self.channels.div_ceil(self.bladders_per_segment) {
+        for seg in 0..self.channels().div_ceil(self.arm.bladders_per_segment) {
             let inflated: Vec<usize> = targets
                 .iter()
                 .copied()
                 .filter(|&c| self.segment(c) == seg)
                 .collect();
-            if inflated.len() > self.max_inflated_per_segment {
+            if inflated.len() > self.safety.max_inflated_per_segment {
                 return Err(PolicyError::refused(
                     "times_ms",
                     format!(
@@ -288,13 +285,13 @@ impl Policy {
                          segment (safety.max_inflated_per_segment): set one of them to 0",
                         inflated.len(),
                         list(&inflated),
-                        self.max_inflated_per_segment
+                        self.safety.max_inflated_per_segment
                     ),
                 ));
             }
         }
 
-        let (df, tf) = (self.deflation_factor, self.transition_factor);
+        let (df, tf) = (self.safety.deflation_factor, self.safety.transition_factor);
         let mut plan = self.unchanged(views);
         for (c, (&target, v)) in times_ms.iter().zip(views).enumerate() {
             let field = || format!("times_ms[{c}]");
@@ -307,17 +304,17 @@ impl Policy {
             let step = if target == 0.0 {
                 // Back to zero: exhaust all the air there is.
                 let air = fill.max(cur);
-                (air >= INFLATED_EPS_MS).then_some((Action::Exhaust, air * df))
+                (air >= INFLATED_EPS_MS).then_some((ChannelMode::Exhaust, air * df))
             } else if cur <= 0.0 && fill < INFLATED_EPS_MS {
-                Some((Action::Inflate, target))
+                Some((ChannelMode::Inflate, target))
             } else {
                 let d = target - cur;
                 if d.abs() * tf < INFLATED_EPS_MS {
                     None
                 } else if d > 0.0 {
-                    Some((Action::Inflate, d * tf))
+                    Some((ChannelMode::Inflate, d * tf))
                 } else {
-                    Some((Action::Exhaust, -d * tf * df))
+                    Some((ChannelMode::Exhaust, -d * tf * df))
                 }
             };
             let Some((action, ms)) = step else {
@@ -327,9 +324,9 @@ impl Policy {
             let wire = to_wire(&field(), ms)?;
             let ch = c as u8;
             match action {
-                Action::Inflate => {
+                ChannelMode::Inflate => {
                     let after = fill + f64::from(wire);
-                    if after > self.budget_ms + 1e-9 {
+                    if after > self.safety.budget_ms + 1e-9 {
                         return Err(PolicyError::refused(
                             field(),
                             format!(
@@ -337,7 +334,7 @@ impl Policy {
                                  (transition factor {tf}), which would put {after:.1} ms-eq of air \
                                  in channel {c}, past its budget of {} ms-eq: go through 0 or \
                                  ask for less",
-                                self.budget_ms
+                                self.safety.budget_ms
                             ),
                         ));
                     }
@@ -348,7 +345,7 @@ impl Policy {
                         ms: wire,
                     });
                 }
-                Action::Exhaust => {
+                ChannelMode::Exhaust | ChannelMode::Hold => {
                     plan.fill_after[c] = (fill - f64::from(wire) / df).max(0.0);
                     plan.exhausts.push(Step {
                         channel: ch,
@@ -372,10 +369,10 @@ impl Policy {
     ) -> Result<(), PolicyError> {
         for &c in new {
             let seg = self.segment(c);
-            let held: Vec<usize> = (0..self.channels)
+            let held: Vec<usize> = (0..self.channels())
                 .filter(|&o| o != c && self.segment(o) == seg && views[o].inflated())
                 .collect();
-            if held.len() >= self.max_inflated_per_segment {
+            if held.len() >= self.safety.max_inflated_per_segment {
                 return Err(PolicyError::refused(
                     field,
                     format!(
@@ -384,7 +381,7 @@ impl Policy {
                          exhaust one of them first",
                         held.len() + 1,
                         list(&held),
-                        self.max_inflated_per_segment
+                        self.safety.max_inflated_per_segment
                     ),
                 ));
             }

@@ -7,23 +7,28 @@
 
 use std::future::Future;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
-use paul_common::msg::ErrorReply;
+use paul_common::config::SafetySection;
+use paul_common::msg::{ErrorKind, ErrorReply};
+use paul_common::query::reply;
 use paul_common::{Keys, LoadedConfig};
-use paul_protocol::{Limits, MAX_CHANNELS, MAX_HEARTBEAT_TIMEOUT_MS};
+use paul_protocol::MAX_HEARTBEAT_TIMEOUT_MS;
+use tokio::sync::Semaphore;
+use tokio::task::JoinSet;
 use zenoh::bytes::Encoding;
 
 use crate::driver::{Baud, Driver, DriverConfig, PortError, Request};
 use crate::link::LinkConfig;
 use crate::policy::Policy;
-use crate::state::{reply_json, state_json};
+use crate::state::{valve_reply, valve_state};
 
 /// Command-line overrides of `[valves]`.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
     pub port: Option<PathBuf>,
-    pub baud: Option<u32>,
+    pub baud: Option<Baud>,
 }
 
 /// Why the gateway could not start or run.
@@ -39,6 +44,28 @@ pub enum GatewayError {
     Thread(std::io::Error),
 }
 
+/// What `<ns>/valves/info` reports of the config.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    pub port: PathBuf,
+    pub baud: Baud,
+    pub heartbeat_ms: u32,
+    pub state_period_ms: u32,
+    pub safety: SafetySection,
+}
+
+/// The config summary, overrides applied.
+pub fn summary(cfg: &LoadedConfig, o: &Overrides) -> Summary {
+    let v = &cfg.rig.valves;
+    Summary {
+        port: o.port.clone().unwrap_or_else(|| cfg.resolve(&v.port)),
+        baud: o.baud.unwrap_or(v.baud),
+        heartbeat_ms: v.heartbeat_ms,
+        state_period_ms: v.state_period_ms,
+        safety: cfg.rig.safety.clone(),
+    }
+}
+
 /// Longest a request may take before the gateway answers with an error.
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -46,34 +73,18 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(60);
 pub fn driver_config(cfg: &LoadedConfig, o: &Overrides) -> Result<DriverConfig, GatewayError> {
     let rig = &cfg.rig;
     let v = &rig.valves;
-    let baud = Baud::new(o.baud.unwrap_or(v.baud))?;
+    let baud = o.baud.unwrap_or(v.baud);
     let port = o.port.clone().unwrap_or_else(|| cfg.resolve(&v.port));
     let policy = Policy::from_config(rig);
-    if policy.channels > MAX_CHANNELS {
-        return Err(GatewayError::Config {
-            field: "arm",
-            detail: format!("at most {MAX_CHANNELS} channels, got {}", policy.channels),
-        });
-    }
-    let s = &rig.safety;
-    let timeout = u16::try_from(s.heartbeat_timeout_ms).map_err(|_| GatewayError::Config {
-        field: "safety.heartbeat_timeout_ms",
-        detail: "at most 1000 ms".into(),
-    })?;
     // A simulated bench faster than real time counts its heartbeat timeout in
     // simulated ms: beat that much faster, and give it as much simulated
     // slack as the protocol allows, so a busy test machine does not starve it.
     let time_scale = rig.sim.as_ref().map_or(1.0, |sim| sim.time_scale.max(1.0));
-    let timeout = ((f64::from(timeout) * time_scale) as u16).min(MAX_HEARTBEAT_TIMEOUT_MS);
-    let mut limits = Limits::uniform(s.budget_ms.floor() as u16);
-    limits.heartbeat_timeout_ms = timeout;
-    limits.deflation_milli = (s.deflation_factor * 1000.0).round() as u16;
-    limits.validate().map_err(|e| GatewayError::Config {
-        field: "safety",
-        detail: e.to_string(),
-    })?;
+    let mut limits = rig.safety.bench_limits();
+    limits.heartbeat_timeout_ms = ((f64::from(limits.heartbeat_timeout_ms) * time_scale) as u16)
+        .min(MAX_HEARTBEAT_TIMEOUT_MS);
     let heartbeat_ms = ((f64::from(v.heartbeat_ms) / time_scale).floor() as u64).max(1);
-    let link = LinkConfig::new(policy.channels as u8, limits, heartbeat_ms);
+    let link = LinkConfig::new(policy.channels() as u8, limits, heartbeat_ms);
     Ok(DriverConfig {
         port,
         baud,
@@ -82,21 +93,24 @@ pub fn driver_config(cfg: &LoadedConfig, o: &Overrides) -> Result<DriverConfig, 
     })
 }
 
+/// Most valve requests answered at once; more wait for a slot (the bench
+/// runs them one after another anyway).
+pub const MAX_PENDING_REQUESTS: usize = 64;
+
 /// Runs the gateway until `shutdown` resolves; vents the bench on the way out.
 pub async fn run(
-    session: zenoh::Session,
-    keys: Keys,
     config: LoadedConfig,
+    session: zenoh::Session,
     overrides: Overrides,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), GatewayError> {
+    let keys = Keys::new(config.rig.rig.namespace.clone());
     let dcfg = driver_config(&config, &overrides)?;
     let zerr = |e: zenoh::Error| GatewayError::Zenoh(e.to_string());
     tracing::info!(port = %dcfg.port.display(), baud = dcfg.baud.get(), "valve gateway starting");
-    let driver = std::sync::Arc::new(Driver::spawn(dcfg).map_err(GatewayError::Thread)?);
-    let command_key = keys.valves_command();
+    let driver = Arc::new(Driver::spawn(dcfg).map_err(GatewayError::Thread)?);
     let queryable = session
-        .declare_queryable(command_key.clone())
+        .declare_queryable(keys.valves_command())
         .await
         .map_err(zerr)?;
     let estop = session
@@ -112,16 +126,22 @@ pub async fn run(
     let mut tick = tokio::time::interval(period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let state = driver.state();
+    let slots = Arc::new(Semaphore::new(MAX_PENDING_REQUESTS));
+    let mut pending = JoinSet::new();
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
             q = queryable.recv_async() => {
                 let Ok(query) = q else { break };
+                let Ok(slot) = slots.clone().acquire_owned().await else { break };
                 let driver = driver.clone();
-                let key = command_key.clone();
-                tokio::spawn(async move { answer(query, &key, &driver).await });
+                pending.spawn(async move {
+                    answer(query, &driver).await;
+                    drop(slot);
+                });
             }
+            Some(_) = pending.join_next(), if !pending.is_empty() => {}
             s = estop.recv_async() => {
                 if s.is_ok() {
                     tracing::warn!("e-stop received: venting every channel and latching");
@@ -129,8 +149,8 @@ pub async fn run(
                 }
             }
             _ = tick.tick() => {
-                let body = state_json(&state.borrow());
-                if let Err(e) = publisher.put(body.to_string()).await {
+                let body = serde_json::to_vec(&valve_state(&state.borrow())).unwrap_or_default();
+                if let Err(e) = publisher.put(body).await {
                     tracing::warn!("cannot publish the valve state: {e}");
                 }
             }
@@ -139,29 +159,30 @@ pub async fn run(
     drop(queryable);
     // Vent and stop; requests still waiting get a `stopping` error.
     driver.send(Request::Shutdown);
-    if let Ok(d) = std::sync::Arc::try_unwrap(driver) {
+    while pending.join_next().await.is_some() {}
+    if let Ok(d) = Arc::try_unwrap(driver) {
         let _ = tokio::task::spawn_blocking(move || d.shutdown()).await;
     }
     Ok(())
 }
 
 /// Answers one `<ns>/valves/command` query.
-async fn answer(query: zenoh::query::Query, key: &str, driver: &Driver) {
+async fn answer(query: zenoh::query::Query, driver: &Driver) {
     let payload = query
         .payload()
         .map(|p| p.to_bytes().into_owned())
         .unwrap_or_default();
     let result = match crate::request::parse(&payload) {
-        Err(e) => Err(ErrorReply::new("bad_request", e.to_string())),
+        Err(e) => Err(ErrorReply::bad_request(e.to_string())),
         Ok(cmd) => match tokio::time::timeout(REQUEST_TIMEOUT, driver.command(cmd)).await {
-            Ok(Some(Ok(steps))) => Ok(reply_json(&driver.state().borrow(), &steps)),
+            Ok(Some(Ok(steps))) => Ok(valve_reply(&driver.state().borrow(), steps)),
             Ok(Some(Err(e))) => Err(e),
             Ok(None) => Err(ErrorReply::new(
-                "stopping",
+                ErrorKind::Stopping,
                 "the gateway is stopping; retry when it is back",
             )),
             Err(_) => Err(ErrorReply::new(
-                "timeout",
+                ErrorKind::Timeout,
                 format!(
                     "the bench did not finish within {} s; check <ns>/valves/state",
                     REQUEST_TIMEOUT.as_secs()
@@ -169,22 +190,5 @@ async fn answer(query: zenoh::query::Query, key: &str, driver: &Driver) {
             )),
         },
     };
-    let sent = match result {
-        Ok(body) => {
-            query
-                .reply(key, body.to_string())
-                .encoding(Encoding::APPLICATION_JSON)
-                .await
-        }
-        Err(e) => {
-            tracing::info!("valve request refused: {}: {}", e.error, e.detail);
-            query
-                .reply_err(serde_json::to_string(&e).expect("error serialises"))
-                .encoding(Encoding::APPLICATION_JSON)
-                .await
-        }
-    };
-    if let Err(e) = sent {
-        tracing::warn!("cannot answer a valve request: {e}");
-    }
+    reply(&query, result).await;
 }

@@ -1,16 +1,15 @@
 //! `<ns>/valves/state` and the command replies, built from the driver's
-//! [`Snapshot`]: the [`ValveState`] of DESIGN §11, plus extra fields (the
-//! nominal times, recent faults, link counters) that clients may ignore.
+//! [`Snapshot`]: the [`ValveState`] of DESIGN §11 with its extra fields (the
+//! nominal times, recent faults, bench and link counters).
 
-use paul_common::msg::{ChannelMode, ChannelState, ValveState};
-use paul_protocol::ChannelMode as WireMode;
-use serde_json::{json, Value};
+use paul_common::msg::{
+    BenchCounters, ChannelState, LinkCounters, ValveReply, ValveState, ValveStep,
+};
 
 use crate::driver::Snapshot;
-use crate::exec::StepReport;
 use crate::link::fault_text;
 
-/// The public valve state.
+/// The valve state as published.
 pub fn valve_state(s: &Snapshot) -> ValveState {
     let bench = s.view.state;
     let budget = |c: usize| {
@@ -23,14 +22,10 @@ pub fn valve_state(s: &Snapshot) -> ValveState {
         .map(|c| {
             let (mode, fill) = match bench {
                 Some(b) => (
-                    match b.channels[c].mode {
-                        WireMode::Hold => ChannelMode::Hold,
-                        WireMode::Inflate => ChannelMode::Inflate,
-                        WireMode::Exhaust => ChannelMode::Exhaust,
-                    },
+                    b.channels[c].mode,
                     f64::from(b.channels[c].fill.as_ms_f32()),
                 ),
-                None => (ChannelMode::Hold, 0.0),
+                None => (Default::default(), 0.0),
             };
             ChannelState {
                 mode,
@@ -46,41 +41,33 @@ pub fn valve_state(s: &Snapshot) -> ValveState {
             .and_then(|b| b.latched)
             .map(|f| fault_text(f).to_string()),
         channels,
+        times_ms: s.nominal.clone(),
+        port: s.port.display().to_string(),
+        problem: s.view.problem.clone(),
+        faults: s.view.faults.iter().cloned().collect(),
+        bench: bench.map(|b| BenchCounters {
+            uptime_ms: b.uptime_ms,
+            queued: b.queued,
+            estop_input: b.estop_input,
+            rx_corrupt: b.counters.rx_corrupt,
+            rx_dropped: b.counters.rx_dropped,
+            tx_dropped: b.counters.tx_dropped,
+        }),
+        link: LinkCounters {
+            resends: s.view.resends,
+            rx_corrupt: s.view.rx_corrupt,
+            inferred_completions: s.view.inferred_completions,
+            handshakes: s.view.handshakes,
+            reconnects: s.reconnects,
+        },
     }
 }
 
-/// The state as published: [`ValveState`] and the extra fields.
-pub fn state_json(s: &Snapshot) -> Value {
-    let mut v = serde_json::to_value(valve_state(s)).expect("state serialises");
-    let b = s.view.state;
-    let extra = json!({
-        "times_ms": s.nominal,
-        "port": s.port.display().to_string(),
-        "problem": s.view.problem,
-        "faults": s.view.faults,
-        "bench": {
-            "uptime_ms": b.map(|b| b.uptime_ms),
-            "queued": b.map(|b| b.queued),
-            "estop_input": b.map(|b| b.estop_input),
-            "rx_corrupt": b.map(|b| b.counters.rx_corrupt),
-            "rx_dropped": b.map(|b| b.counters.rx_dropped),
-            "tx_dropped": b.map(|b| b.counters.tx_dropped),
-        },
-        "link": {
-            "resends": s.view.resends,
-            "rx_corrupt": s.view.rx_corrupt,
-            "inferred_completions": s.view.inferred_completions,
-            "handshakes": s.view.handshakes,
-            "reconnects": s.reconnects,
-        },
-    });
-    if let (Value::Object(m), Value::Object(e)) = (&mut v, extra) {
-        m.extend(e);
+/// A success reply: the state after the request and the steps it ran.
+pub fn valve_reply(s: &Snapshot, steps: Vec<ValveStep>) -> ValveReply {
+    ValveReply {
+        ok: true,
+        state: valve_state(s),
+        steps,
     }
-    v
-}
-
-/// A success reply: `{"ok":true,"state":…,"steps":[…]}`.
-pub fn reply_json(s: &Snapshot, steps: &[StepReport]) -> Value {
-    json!({ "ok": true, "state": state_json(s), "steps": steps })
 }

@@ -46,7 +46,7 @@ async fn killing_the_gateway_mid_inflation_vents_within_400_ms() {
             .spawn()
             .expect("the paul-valves binary starts"),
     );
-    let client = session::open(&config, "ctl", &ZenohArgs::default())
+    let client = session::open(&config, session::Participant::Tool, &ZenohArgs::default())
         .await
         .unwrap();
     let sub = client

@@ -22,7 +22,7 @@ use super::bladder::{parallel_share, Bladder};
 use super::chamber::Chamber;
 use super::dynamics::{chain, Body, Chain, Mechanics, MAX_SEGMENTS};
 use super::kinematics::{arc, axis_angle_deg, curvature_from_lengths, V3};
-use super::ValveMode;
+use super::ChannelMode;
 
 /// Bladders per segment of the simulated arm.
 pub const BLADDERS_PER_SEGMENT: usize = 3;
@@ -127,7 +127,7 @@ impl Arm {
     }
 
     /// Sets every channel's valve mode.
-    pub fn set_valves(&mut self, modes: &[ValveMode]) -> Result<(), ArmError> {
+    pub fn set_valves(&mut self, modes: &[ChannelMode]) -> Result<(), ArmError> {
         if modes.len() != self.channels() {
             return Err(ArmError::ValveCount {
                 expected: self.channels(),
@@ -141,14 +141,14 @@ impl Arm {
     }
 
     /// Sets one channel's valve mode.
-    pub fn set_valve(&mut self, channel: usize, mode: ValveMode) -> Result<(), ArmError> {
+    pub fn set_valve(&mut self, channel: usize, mode: ChannelMode) -> Result<(), ArmError> {
         self.check(channel)?;
         self.bladders[channel].set_mode(mode, &self.p, &mut self.rng);
         Ok(())
     }
 
     /// Every channel's valve mode.
-    pub fn valves(&self) -> Vec<ValveMode> {
+    pub fn valves(&self) -> Vec<ChannelMode> {
         self.bladders.iter().map(Bladder::mode).collect()
     }
 
@@ -223,7 +223,7 @@ impl Arm {
         let inflating = self
             .bladders
             .iter()
-            .filter(|b| b.mode() == ValveMode::Inflate)
+            .filter(|b| b.mode() == ChannelMode::Inflate)
             .count();
         let share = parallel_share(inflating, self.p.parallel_conductance_ratio);
         let mut changed = [false; MAX_SEGMENTS];

@@ -13,7 +13,7 @@ use paul_common::config::SimParams;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::ValveMode;
+use super::ChannelMode;
 
 /// Fraction of a lone bladder's flow each of `n` bladders gets when inflated
 /// together: the shared supply line (conductance `1/ρ` of a valve's) in series
@@ -40,7 +40,7 @@ pub fn rise(t_ms: f64, tau_ms: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub struct Bladder {
     fill_ms: f64,
-    mode: ValveMode,
+    mode: ChannelMode,
     /// Time since the valve last changed mode, ms.
     open_ms: f64,
     /// Flow multiplier of the current valve opening (repeatability noise).
@@ -54,7 +54,7 @@ impl Default for Bladder {
     fn default() -> Self {
         Self {
             fill_ms: 0.0,
-            mode: ValveMode::Hold,
+            mode: ChannelMode::Hold,
             open_ms: 0.0,
             flow_factor: 1.0,
             ruptured: false,
@@ -81,7 +81,7 @@ impl Bladder {
     }
 
     /// Current valve mode.
-    pub fn mode(&self) -> ValveMode {
+    pub fn mode(&self) -> ChannelMode {
         self.mode
     }
 
@@ -96,13 +96,13 @@ impl Bladder {
     }
 
     /// Sets the valve mode; a new opening draws its flow noise.
-    pub fn set_mode<R: Rng>(&mut self, mode: ValveMode, p: &SimParams, rng: &mut R) {
+    pub fn set_mode<R: Rng>(&mut self, mode: ChannelMode, p: &SimParams, rng: &mut R) {
         if mode == self.mode {
             return;
         }
         self.mode = mode;
         self.open_ms = 0.0;
-        self.flow_factor = if mode == ValveMode::Hold || p.flow_noise == 0.0 {
+        self.flow_factor = if mode == ChannelMode::Hold || p.flow_noise == 0.0 {
             1.0
         } else {
             let n = Normal::new(1.0, p.flow_noise).expect("flow_noise validated finite");
@@ -115,16 +115,16 @@ impl Bladder {
     pub fn step(&mut self, dt_ms: f64, share: f64, p: &SimParams) {
         let mid = self.open_ms + 0.5 * dt_ms;
         match self.mode {
-            ValveMode::Inflate => {
+            ChannelMode::Inflate => {
                 self.fill_ms += dt_ms * share * rise(mid, p.valve_flow_rise_ms) * self.flow_factor;
             }
-            ValveMode::Exhaust if self.fill_ms > 0.0 => {
+            ChannelMode::Exhaust if self.fill_ms > 0.0 => {
                 let out =
                     dt_ms * rise(mid, p.valve_flow_rise_ms * p.deflation_factor) * self.flow_factor
                         / p.deflation_factor;
                 self.fill_ms = (self.fill_ms - out).max(0.0);
             }
-            ValveMode::Exhaust | ValveMode::Hold => {}
+            ChannelMode::Exhaust | ChannelMode::Hold => {}
         }
         self.open_ms += dt_ms;
         let leak = if self.is_punctured() {
@@ -154,7 +154,7 @@ mod tests {
         }
     }
 
-    fn run(b: &mut Bladder, mode: ValveMode, ms: usize, share: f64, p: &SimParams) {
+    fn run(b: &mut Bladder, mode: ChannelMode, ms: usize, share: f64, p: &SimParams) {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         b.set_mode(mode, p, &mut rng);
         for _ in 0..ms {
@@ -166,7 +166,7 @@ mod tests {
     fn an_opening_loses_the_valve_rise_then_fills_at_one_per_ms() {
         let p = quiet();
         let mut b = Bladder::default();
-        run(&mut b, ValveMode::Inflate, 500, 1.0, &p);
+        run(&mut b, ChannelMode::Inflate, 500, 1.0, &p);
         let f500 = b.fill_ms();
         assert!(
             (f500 - (500.0 - p.valve_flow_rise_ms)).abs() < 1.0,
@@ -185,16 +185,16 @@ mod tests {
     fn exhaust_is_slower_and_stops_at_zero() {
         let p = quiet();
         let mut b = Bladder::default();
-        run(&mut b, ValveMode::Inflate, 300, 1.0, &p);
+        run(&mut b, ChannelMode::Inflate, 300, 1.0, &p);
         let f = b.fill_ms();
-        run(&mut b, ValveMode::Exhaust, 400, 1.0, &p);
+        run(&mut b, ChannelMode::Exhaust, 400, 1.0, &p);
         let out = (400.0 - p.valve_flow_rise_ms * p.deflation_factor) / p.deflation_factor;
         assert!(
             (f - b.fill_ms() - out).abs() < 0.5,
             "{} {out}",
             f - b.fill_ms()
         );
-        run(&mut b, ValveMode::Exhaust, 1000, 1.0, &p);
+        run(&mut b, ChannelMode::Exhaust, 1000, 1.0, &p);
         assert_eq!(b.fill_ms(), 0.0);
     }
 
@@ -202,10 +202,10 @@ mod tests {
     fn slow_leak_loses_air_while_holding() {
         let p = quiet();
         let mut b = Bladder::default();
-        run(&mut b, ValveMode::Inflate, 400, 1.0, &p);
+        run(&mut b, ChannelMode::Inflate, 400, 1.0, &p);
         let f = b.fill_ms();
         b.set_slow_leak(0.1);
-        run(&mut b, ValveMode::Hold, 1000, 1.0, &p);
+        run(&mut b, ChannelMode::Hold, 1000, 1.0, &p);
         assert!((b.fill_ms() - f * (-0.1f64).exp()).abs() < 1e-6);
         assert!(!b.is_punctured());
     }

@@ -15,6 +15,6 @@ pub mod dynamics;
 pub mod kinematics;
 
 pub use arm::{Arm, ArmError, Fault, SegmentState};
-/// What one valve channel does: inflate, hold or exhaust (the wire type of
-/// `<ns>/valves/state`, reused so there is one such enum in the project).
-pub use paul_common::msg::ChannelMode as ValveMode;
+/// What one valve channel does: inflate, hold or exhaust (the bench
+/// protocol's type, the one such enum in the project).
+pub use paul_common::msg::ChannelMode;

@@ -5,7 +5,7 @@
 
 use super::camera::{Camera, FIELD_MARGIN};
 use super::draw::{Bgr, Canvas, Cut};
-use super::scene::{Scene, SphereColor};
+use super::scene::{sphere_bgr, Scene, SphereColor};
 
 /// Longest piece of backbone drawn as one capsule, mm. Short pieces follow
 /// the lens distortion and keep the depth order right.
@@ -142,7 +142,7 @@ impl DrawList {
             let prim = Prim::Sphere {
                 c,
                 r,
-                hue: colour.bgr(),
+                hue: sphere_bgr(colour),
                 lit,
             };
             self.items.push((d, prim));

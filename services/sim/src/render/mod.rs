@@ -48,7 +48,7 @@ pub use presets::{
     default_camera, default_cameras, AIM_POINT, CUBE_MM, DEFAULT_HEIGHT, DEFAULT_WIDTH,
 };
 pub use renderer::{CameraRenderer, RenderParams};
-pub use scene::{Scene, SphereColor, BODY_RADIUS_MM, SPHERE_RADIUS_MM};
+pub use scene::{occluded_for, sphere_bgr, Scene, SphereColor, BODY_RADIUS_MM, SPHERE_RADIUS_MM};
 
 /// What can go wrong building a camera or rendering.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -11,70 +11,28 @@ pub const SPHERE_RADIUS_MM: f64 = 10.0;
 /// Radius of the arm body, mm (segments are 100 mm × 45 mm).
 pub const BODY_RADIUS_MM: f64 = 22.5;
 
-/// One of the beacon's spheres.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum SphereColor {
-    Green,
-    Red,
-    Blue,
+/// One of the beacon's spheres (the contract's [`Sphere`]).
+pub use paul_common::msg::Sphere as SphereColor;
+
+/// The spheres `occlusions` hide from camera `camera`, for [`Scene::occluded`].
+pub fn occluded_for(camera: &str, occlusions: &[Occlusion]) -> Vec<SphereColor> {
+    let mut out: Vec<SphereColor> = occlusions
+        .iter()
+        .filter(|o| o.camera == camera)
+        .map(|o| o.sphere)
+        .collect();
+    out.sort();
+    out.dedup();
+    out
 }
 
-impl SphereColor {
-    /// All three, in the order of [`SphereColor::key`]'s DESIGN §11 listing.
-    pub const ALL: [SphereColor; 3] = [SphereColor::Green, SphereColor::Red, SphereColor::Blue];
-
-    /// `green`, `red` or `blue`, as in the public JSON shapes.
-    pub fn key(self) -> &'static str {
-        match self {
-            SphereColor::Green => "green",
-            SphereColor::Red => "red",
-            SphereColor::Blue => "blue",
-        }
-    }
-
-    /// The colour of a key (`green`, `red`, `blue`).
-    pub fn from_key(key: &str) -> Option<SphereColor> {
-        SphereColor::ALL.into_iter().find(|c| c.key() == key)
-    }
-
-    /// The spheres `occlusions` hide from camera `camera` (unknown sphere
-    /// keys are ignored), for [`Scene::occluded`].
-    pub fn occluded_for(camera: &str, occlusions: &[Occlusion]) -> Vec<SphereColor> {
-        let mut out: Vec<SphereColor> = occlusions
-            .iter()
-            .filter(|o| o.camera == camera)
-            .filter_map(|o| SphereColor::from_key(&o.sphere))
-            .collect();
-        out.dedup();
-        out
-    }
-
-    /// The sphere's centre in `spheres`.
-    pub fn centre(self, spheres: &Spheres) -> [f64; 3] {
-        match self {
-            SphereColor::Green => spheres.green,
-            SphereColor::Red => spheres.red,
-            SphereColor::Blue => spheres.blue,
-        }
-    }
-
-    /// Its LED's brightness in an `[r, g, b]` LED command.
-    pub fn brightness(self, led_rgb: [u8; 3]) -> u8 {
-        match self {
-            SphereColor::Red => led_rgb[0],
-            SphereColor::Green => led_rgb[1],
-            SphereColor::Blue => led_rgb[2],
-        }
-    }
-
-    /// The LED's emitted colour, unit-scale B G R (not perfectly pure, like
-    /// a real LED seen by a Bayer sensor).
-    pub fn bgr(self) -> Bgr {
-        match self {
-            SphereColor::Green => [0.15, 1.0, 0.05],
-            SphereColor::Red => [0.05, 0.08, 1.0],
-            SphereColor::Blue => [1.0, 0.2, 0.0],
-        }
+/// A sphere LED's emitted colour, unit-scale B G R (not perfectly pure,
+/// like a real LED seen by a Bayer sensor).
+pub fn sphere_bgr(sphere: SphereColor) -> Bgr {
+    match sphere {
+        SphereColor::Green => [0.15, 1.0, 0.05],
+        SphereColor::Red => [0.05, 0.08, 1.0],
+        SphereColor::Blue => [1.0, 0.2, 0.0],
     }
 }
 

@@ -1,13 +1,10 @@
 //! Applying a `<ns>/sim/control` request to the running simulation: plain
 //! code, no zenoh, so every fault injection is unit-tested.
 
-use paul_common::msg::{ErrorReply, Occlusion, SimControl, SimFaults};
+use paul_common::msg::{ErrorKind, ErrorReply, Occlusion, SimControl, SimFaults};
 
 use super::plant::{ArmPlant, Faults};
 use crate::physics::Fault;
-
-/// The spheres a camera can lose.
-pub const SPHERES: [&str; 3] = ["green", "red", "blue"];
 
 /// A JSON error as a sentence for the reply.
 pub fn parse_error(e: &serde_json::Error) -> String {
@@ -18,7 +15,7 @@ pub fn parse_error(e: &serde_json::Error) -> String {
 }
 
 fn bad(detail: String) -> ErrorReply {
-    ErrorReply::new("bad_request", detail)
+    ErrorReply::new(ErrorKind::BadRequest, detail)
 }
 
 /// Applies `req`; returns the faults now in force, or an error naming the field.
@@ -35,15 +32,6 @@ pub fn apply(
             Err(bad(format!(
                 "field `channel`: channel {c} does not exist; the arm has channels 0 to {}",
                 channels - 1
-            )))
-        }
-    };
-    let check_sphere = |s: &str| {
-        if SPHERES.contains(&s) {
-            Ok(())
-        } else {
-            Err(bad(format!(
-                "field `sphere`: expected \"green\", \"red\" or \"blue\", got {s:?}"
             )))
         }
     };
@@ -79,7 +67,6 @@ pub fn apply(
             }
         }
         SimControl::Occlude { camera, sphere } | SimControl::Reveal { camera, sphere } => {
-            check_sphere(sphere)?;
             if camera.is_empty() {
                 return Err(bad(
                     "field `camera`: expected a camera name such as \"cam0\"".into(),
@@ -87,7 +74,7 @@ pub fn apply(
             }
             let o = Occlusion {
                 camera: camera.clone(),
-                sphere: sphere.clone(),
+                sphere: *sphere,
             };
             if matches!(req, SimControl::Occlude { .. }) {
                 faults.occluded.insert(o);
@@ -118,6 +105,7 @@ pub fn apply(
 mod tests {
     use super::*;
     use paul_common::config::SimParams;
+    use paul_common::msg::Sphere;
 
     fn plant() -> ArmPlant {
         ArmPlant::new(crate::physics::Arm::new(&SimParams::default(), 3).unwrap())
@@ -153,26 +141,23 @@ mod tests {
     }
 
     #[test]
-    fn occlusion_comes_and_goes_and_names_bad_spheres() {
+    fn occlusion_comes_and_goes_and_bad_spheres_are_named() {
         let (mut p, mut f) = (plant(), Faults::default());
         let occ = SimControl::Occlude {
             camera: "cam0".into(),
-            sphere: "red".into(),
+            sphere: Sphere::Red,
         };
         apply(&occ, &mut p, &mut f).unwrap();
         assert_eq!(p.truth(0, &f).occluded.len(), 1);
         let rev = SimControl::Reveal {
             camera: "cam0".into(),
-            sphere: "red".into(),
+            sphere: Sphere::Red,
         };
         apply(&rev, &mut p, &mut f).unwrap();
         assert!(p.truth(0, &f).occluded.is_empty());
-        let bad = SimControl::Occlude {
-            camera: "cam0".into(),
-            sphere: "purple".into(),
-        };
-        let e = apply(&bad, &mut p, &mut f).unwrap_err();
-        assert!(e.detail.contains("`sphere`"), "{e:?}");
+        let bad = r#"{"op":"occlude","camera":"cam0","sphere":"purple"}"#;
+        let e = serde_json::from_str::<SimControl>(bad).unwrap_err();
+        assert!(parse_error(&e).contains("purple"), "{e:?}");
     }
 
     #[test]

@@ -17,11 +17,11 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use paul_common::config::SimParams;
-use paul_common::msg::{ErrorReply, SimControl};
+use paul_common::msg::{ErrorKind, ErrorReply, SimControl};
 use paul_common::runner::{BoxError, Context};
 use paul_common::{now_ns, LoadedConfig, RigConfig};
 use paul_emulator::{BenchOptions, ControllerConfig, EmulatedBench};
-use paul_protocol::Limits;
+
 use zenoh::bytes::Encoding;
 use zenoh::Wait;
 
@@ -90,10 +90,7 @@ pub fn params(cfg: &LoadedConfig, o: &SimOverrides) -> Result<SimParams, SimErro
 
 /// The bench controller's configuration from the rig's safety limits.
 pub fn controller_config(rig: &RigConfig) -> ControllerConfig {
-    let s = &rig.safety;
-    let mut limits = Limits::uniform(s.budget_ms.round() as u16);
-    limits.heartbeat_timeout_ms = s.heartbeat_timeout_ms.min(u16::MAX as u32) as u16;
-    limits.deflation_milli = (s.deflation_factor * 1000.0).round() as u16;
+    let limits = rig.safety.bench_limits();
     let defaults = BenchOptions::default().controller;
     ControllerConfig {
         channels: rig.arm.channels() as u8,
@@ -153,7 +150,7 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
                 .map(|p| p.to_bytes().into_owned())
                 .unwrap_or_default();
             let result = serde_json::from_slice::<SimControl>(&body)
-                .map_err(|e| ErrorReply::new("bad_request", control::parse_error(&e)))
+                .map_err(|e| ErrorReply::new(ErrorKind::BadRequest, control::parse_error(&e)))
                 .and_then(|req| {
                     let mut plant = bench_c.plant();
                     let mut f = faults_c.lock().expect("faults lock");

@@ -5,9 +5,8 @@
 
 use std::collections::BTreeSet;
 
-use paul_common::msg::{ChannelMode as ValveMode, Occlusion, SimTruth};
+use paul_common::msg::{ChannelMode, Occlusion, SimTruth};
 use paul_emulator::{Outputs, Plant};
-use paul_protocol::ChannelMode;
 
 use crate::physics::Arm;
 
@@ -23,12 +22,12 @@ pub struct Faults {
 pub struct ArmPlant {
     pub arm: Arm,
     pub led: [u8; 3],
-    modes: Vec<ValveMode>,
+    modes: Vec<ChannelMode>,
 }
 
 impl ArmPlant {
     pub fn new(arm: Arm) -> Self {
-        let modes = vec![ValveMode::Hold; arm.channels()];
+        let modes = vec![ChannelMode::Hold; arm.channels()];
         Self {
             arm,
             led: [0, 0, 0],
@@ -45,22 +44,13 @@ impl ArmPlant {
     }
 }
 
-fn mode(m: ChannelMode) -> ValveMode {
-    match m {
-        ChannelMode::Inflate => ValveMode::Inflate,
-        ChannelMode::Exhaust => ValveMode::Exhaust,
-        ChannelMode::Hold => ValveMode::Hold,
-    }
-}
-
 impl Plant for ArmPlant {
     fn apply(&mut self, _now_ms: u64, outputs: &Outputs) {
         self.led = outputs.led;
         let mut changed = false;
         for (slot, m) in self.modes.iter_mut().zip(outputs.modes()) {
-            let m = mode(*m);
-            changed |= *slot != m;
-            *slot = m;
+            changed |= slot != m;
+            *slot = *m;
         }
         if changed {
             // Lengths match by construction (one mode per arm channel).

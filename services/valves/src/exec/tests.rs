@@ -3,7 +3,7 @@
 use super::*;
 use crate::link::LinkConfig;
 use paul_logic::{Config, Controller};
-use paul_protocol::{Limits, MAX_ENCODED_LEN};
+use paul_protocol::{ChannelMode, Limits, MAX_ENCODED_LEN};
 
 struct Rig {
     link: Link,
@@ -101,7 +101,11 @@ fn set_exhausts_first_then_inflates_one_after_another() {
     let got: Vec<_> = steps.iter().map(|s| (s.channel, s.mode, s.ms)).collect();
     assert_eq!(
         got,
-        vec![(1, "exhaust", 435), (0, "inflate", 60), (2, "inflate", 100)]
+        vec![
+            (1, ChannelMode::Exhaust, 435),
+            (0, ChannelMode::Inflate, 60),
+            (2, ChannelMode::Inflate, 100)
+        ]
     );
     // Channel 2 never inflated while channel 1 still exhausted, and never
     // two inflating at once.
@@ -135,7 +139,7 @@ fn vent_all_cuts_a_running_plan_short() {
     r.run(100);
     r.submit(2, ValveCommand::VentAll);
     r.run(50);
-    assert_eq!(r.result(1).as_ref().unwrap_err().error, "vented");
+    assert_eq!(r.result(1).as_ref().unwrap_err().error, ErrorKind::Vented);
     assert!(r.result(2).is_ok());
     assert!(r.bench.outputs()[..9]
         .iter()
@@ -157,7 +161,7 @@ fn latched_and_disconnected_refuse_without_sending() {
         },
     );
     r.run(5);
-    assert_eq!(r.result(3).as_ref().unwrap_err().error, "latched");
+    assert_eq!(r.result(3).as_ref().unwrap_err().error, ErrorKind::Latched);
     r.link.closed("unplugged");
     r.submit(
         4,
@@ -167,7 +171,7 @@ fn latched_and_disconnected_refuse_without_sending() {
         },
     );
     let e = r.result(4).as_ref().unwrap_err();
-    assert_eq!(e.error, "disconnected");
+    assert_eq!(e.error, ErrorKind::Disconnected);
     assert!(
         e.detail.contains("/dev/test") && e.detail.contains("unplugged"),
         "{e:?}"

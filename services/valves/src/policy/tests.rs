@@ -22,7 +22,7 @@ fn after(plan: &Plan) -> Vec<ChannelView> {
         .collect()
 }
 
-fn step(channel: u8, action: Action, ms: u16) -> Step {
+fn step(channel: u8, action: ChannelMode, ms: u16) -> Step {
     Step {
         channel,
         action,
@@ -39,7 +39,7 @@ fn field_of(e: &PolicyError) -> &str {
 #[test]
 fn inflate_from_empty_is_one_step_of_the_asked_time() {
     let plan = policy().inflate(&empty(), 4, 250.0).unwrap();
-    assert_eq!(plan.inflations, vec![step(4, Action::Inflate, 250)]);
+    assert_eq!(plan.inflations, vec![step(4, ChannelMode::Inflate, 250)]);
     assert!(plan.exhausts.is_empty());
     assert_eq!(plan.nominal_after[4], 250.0);
     assert_eq!(plan.fill_after[4], 250.0);
@@ -53,7 +53,7 @@ fn exhaust_time_is_multiplied_by_the_deflation_factor() {
         nominal_ms: 200.0,
     };
     let plan = policy().exhaust(&v, 2, 100.0).unwrap();
-    assert_eq!(plan.exhausts, vec![step(2, Action::Exhaust, 145)]);
+    assert_eq!(plan.exhausts, vec![step(2, ChannelMode::Exhaust, 145)]);
     assert!((plan.fill_after[2] - 100.0).abs() < 1e-9);
     assert_eq!(plan.nominal_after[2], 100.0);
 }
@@ -64,7 +64,7 @@ fn a_third_bladder_in_one_segment_is_refused() {
     let v = after(&p.inflate(&empty(), 0, 100.0).unwrap());
     let v = after(&p.inflate(&v, 1, 100.0).unwrap());
     let err = p.inflate(&v, 2, 100.0).unwrap_err();
-    assert_eq!(err.kind(), "refused");
+    assert_eq!(err.kind(), ErrorKind::Refused);
     assert_eq!(field_of(&err), "channel");
     let text = err.to_string();
     assert!(
@@ -81,7 +81,7 @@ fn past_the_budget_is_refused_and_names_ms() {
     let p = policy();
     let v = after(&p.inflate(&empty(), 5, 900.0).unwrap());
     let err = p.inflate(&v, 5, 150.0).unwrap_err();
-    assert_eq!(err.kind(), "refused");
+    assert_eq!(err.kind(), ErrorKind::Refused);
     assert_eq!(field_of(&err), "ms");
     assert!(err.to_string().contains("100 ms"), "{err}");
     p.inflate(&v, 5, 100.0).unwrap();
@@ -94,7 +94,7 @@ fn bad_values_name_their_field() {
     let p = policy();
     for ms in [-1.0, f64::NAN, f64::INFINITY, 0.0, 0.2] {
         let err = p.inflate(&empty(), 0, ms).unwrap_err();
-        assert_eq!(err.kind(), "bad_request", "{ms}");
+        assert_eq!(err.kind(), ErrorKind::BadRequest, "{ms}");
         assert_eq!(field_of(&err), "ms", "{ms}");
         let err = p.exhaust(&empty(), 0, ms).unwrap_err();
         assert_eq!(field_of(&err), "ms", "{ms}");
@@ -104,7 +104,10 @@ fn bad_values_name_their_field() {
     let err = p.exhaust(&empty(), 0, 1e300).unwrap_err();
     assert_eq!(field_of(&err), "ms");
     let err = p.inflate(&empty(), 9, 10.0).unwrap_err();
-    assert_eq!((err.kind(), field_of(&err)), ("bad_request", "channel"));
+    assert_eq!(
+        (err.kind(), field_of(&err)),
+        (ErrorKind::BadRequest, "channel")
+    );
     assert!(err.to_string().contains("0 to 8"), "{err}");
     let err = p.set(&empty(), &[0.0; 8]).unwrap_err();
     assert_eq!(field_of(&err), "times_ms");
@@ -115,7 +118,10 @@ fn bad_values_name_their_field() {
     assert_eq!(field_of(&p.set(&empty(), &t).unwrap_err()), "times_ms[7]");
     t[7] = 1500.0;
     let err = p.set(&empty(), &t).unwrap_err();
-    assert_eq!((err.kind(), field_of(&err)), ("refused", "times_ms[7]"));
+    assert_eq!(
+        (err.kind(), field_of(&err)),
+        (ErrorKind::Refused, "times_ms[7]")
+    );
 }
 
 #[test]
@@ -126,10 +132,10 @@ fn set_from_zero_inflates_one_after_another_without_factors() {
     assert_eq!(
         plan.inflations,
         vec![
-            step(0, Action::Inflate, 100),
-            step(2, Action::Inflate, 300),
-            step(6, Action::Inflate, 50),
-            step(7, Action::Inflate, 60),
+            step(0, ChannelMode::Inflate, 100),
+            step(2, ChannelMode::Inflate, 300),
+            step(6, ChannelMode::Inflate, 50),
+            step(7, ChannelMode::Inflate, 60),
         ]
     );
     assert_eq!(plan.nominal_after, t.to_vec());
@@ -139,7 +145,10 @@ fn set_from_zero_inflates_one_after_another_without_factors() {
 fn set_refuses_three_bladders_in_a_segment() {
     let t = [0.0, 0.0, 0.0, 10.0, 10.0, 10.0, 0.0, 0.0, 0.0];
     let err = policy().set(&empty(), &t).unwrap_err();
-    assert_eq!((err.kind(), field_of(&err)), ("refused", "times_ms"));
+    assert_eq!(
+        (err.kind(), field_of(&err)),
+        (ErrorKind::Refused, "times_ms")
+    );
     assert!(err.to_string().contains("segment 1"), "{err}");
 }
 
@@ -154,8 +163,8 @@ fn set_between_non_zero_states_uses_the_transition_factor() {
     let plan = p
         .set(&v, &[300.0, 300.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         .unwrap();
-    assert_eq!(plan.inflations, vec![step(0, Action::Inflate, 120)]);
-    assert_eq!(plan.exhausts, vec![step(1, Action::Exhaust, 174)]);
+    assert_eq!(plan.inflations, vec![step(0, ChannelMode::Inflate, 120)]);
+    assert_eq!(plan.exhausts, vec![step(1, ChannelMode::Exhaust, 174)]);
     assert_eq!(plan.nominal_after[0], 300.0);
     assert!((plan.fill_after[0] - 320.0).abs() < 1e-9);
 }
@@ -171,8 +180,8 @@ fn set_to_zero_exhausts_all_the_air_first_then_inflates() {
     let plan = p
         .set(&v, &[200.0, 0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         .unwrap();
-    assert_eq!(plan.exhausts, vec![step(1, Action::Exhaust, 580)]);
-    assert_eq!(plan.inflations, vec![step(2, Action::Inflate, 100)]);
+    assert_eq!(plan.exhausts, vec![step(1, ChannelMode::Exhaust, 580)]);
+    assert_eq!(plan.inflations, vec![step(2, ChannelMode::Inflate, 100)]);
     assert_eq!(plan.fill_after[1], 0.0);
     // The same target again moves nothing.
     assert!(p
@@ -192,7 +201,10 @@ fn set_past_the_budget_through_transitions_is_refused() {
     let err = p
         .set(&v, &[1000.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         .unwrap_err();
-    assert_eq!((err.kind(), field_of(&err)), ("refused", "times_ms[0]"));
+    assert_eq!(
+        (err.kind(), field_of(&err)),
+        (ErrorKind::Refused, "times_ms[0]")
+    );
 }
 
 /// Property over many random sequences of `set`: the plan never puts a

@@ -77,7 +77,7 @@ impl Rig {
         let port = free_port();
         let config = rig_config_with(dir.path(), &link, port, heartbeat_ms);
         let keys = Keys::new(config.rig.rig.namespace.clone());
-        let client = session::open(&config, "ctl", &ZenohArgs::default())
+        let client = session::open(&config, session::Participant::Tool, &ZenohArgs::default())
             .await
             .unwrap();
         Rig {
@@ -93,17 +93,19 @@ impl Rig {
 
     /// Starts the gateway library in this process.
     pub async fn start_gateway(&mut self) {
-        let session = session::open(&self.config, "valves", &ZenohArgs::default())
-            .await
-            .unwrap();
+        let session = session::open(
+            &self.config,
+            session::Participant::Service("valves"),
+            &ZenohArgs::default(),
+        )
+        .await
+        .unwrap();
         let (trigger, shutdown) = Shutdown::new();
-        let keys = self.keys.clone();
         let config = self.config.clone();
         let task = tokio::spawn(async move {
             paul_valves::run(
-                session.clone(),
-                keys,
                 config,
+                session.clone(),
                 paul_valves::Overrides::default(),
                 shutdown.wait(),
             )

@@ -5,7 +5,8 @@ use paul_common::msg::Spheres;
 
 use super::{blob, coloured_pixels};
 use crate::render::{
-    default_cameras, demo_arm, CameraRenderer, Frame, RenderError, RenderParams, Scene, SphereColor,
+    default_cameras, demo_arm, occluded_for, CameraRenderer, Frame, RenderError, RenderParams, Scene,
+    SphereColor,
 };
 
 fn renderers() -> Vec<CameraRenderer> {
@@ -246,24 +247,24 @@ fn a_bent_body_is_drawn_without_gaps_and_cut_flat_at_its_ends() {
 #[test]
 fn occlusions_from_the_truth_message_select_spheres_per_camera() {
     use paul_common::msg::Occlusion;
-    let o = |camera: &str, sphere: &str| Occlusion {
+    let o = |camera: &str, sphere: SphereColor| Occlusion {
         camera: camera.into(),
-        sphere: sphere.into(),
+        sphere,
     };
     let list = [
-        o("cam0", "red"),
-        o("cam1", "green"),
-        o("cam0", "blue"),
-        o("cam0", "purple"),
+        o("cam0", SphereColor::Red),
+        o("cam1", SphereColor::Green),
+        o("cam0", SphereColor::Blue),
+        o("cam0", SphereColor::Red),
     ];
     assert_eq!(
-        SphereColor::occluded_for("cam0", &list),
+        occluded_for("cam0", &list),
         vec![SphereColor::Red, SphereColor::Blue]
     );
     assert_eq!(
-        SphereColor::occluded_for("cam1", &list),
+        occluded_for("cam1", &list),
         vec![SphereColor::Green]
     );
-    assert!(SphereColor::occluded_for("cam2", &list).is_empty());
+    assert!(occluded_for("cam2", &list).is_empty());
     assert_eq!(SphereColor::from_key("green"), Some(SphereColor::Green));
 }

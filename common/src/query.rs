@@ -1,0 +1,146 @@
+//! Typed zenoh queries, both ends: a client sends a request type and gets a
+//! reply type back ([`query`]); a queryable parses its request
+//! ([`parse_request`]) and answers with a type or an [`ErrorReply`]
+//! ([`reply`]). Every JSON query of the rig goes through here, so the error
+//! body of DESIGN §3 (`{"error","detail"}`) is built and read in one place.
+
+use std::time::Duration;
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use zenoh::bytes::Encoding;
+use zenoh::query::Query;
+
+use crate::msg::{ErrorKind, ErrorReply};
+
+/// Why a query got no good answer.
+#[derive(Debug, thiserror::Error)]
+pub enum QueryError {
+    #[error("no answer on {key} within {secs:.1} s: is the service running? (`paulctl status`)")]
+    NoAnswer { key: String, secs: f64 },
+    #[error("{key} refused: {}: {}", reply.error, reply.detail)]
+    Refused { key: String, reply: ErrorReply },
+    #[error("{key}: {message}")]
+    Zenoh { key: String, message: String },
+    #[error("{key} answered something this version cannot read: {message}")]
+    BadReply { key: String, message: String },
+}
+
+impl QueryError {
+    /// The service's error reply, when it answered with one.
+    pub fn reply(&self) -> Option<&ErrorReply> {
+        match self {
+            QueryError::Refused { reply, .. } => Some(reply),
+            _ => None,
+        }
+    }
+}
+
+/// Sends `body` as JSON to the queryable at `key` and reads its one reply as `R`.
+pub async fn query<R: DeserializeOwned>(
+    session: &zenoh::Session,
+    key: &str,
+    body: &impl Serialize,
+    timeout: Duration,
+) -> Result<R, QueryError> {
+    let payload = serde_json::to_vec(body).map_err(|e| QueryError::Zenoh {
+        key: key.to_string(),
+        message: format!("cannot encode the request: {e}"),
+    })?;
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .encoding(Encoding::APPLICATION_JSON)
+        .timeout(timeout)
+        .await
+        .map_err(|e| QueryError::Zenoh {
+            key: key.to_string(),
+            message: e.to_string(),
+        })?;
+    let Ok(reply) = replies.recv_async().await else {
+        return Err(QueryError::NoAnswer {
+            key: key.to_string(),
+            secs: timeout.as_secs_f64(),
+        });
+    };
+    match reply.result() {
+        Ok(sample) => {
+            serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| QueryError::BadReply {
+                key: key.to_string(),
+                message: e.to_string(),
+            })
+        }
+        Err(err) => {
+            let bytes = err.payload().to_bytes();
+            let reply = serde_json::from_slice::<ErrorReply>(&bytes).unwrap_or_else(|_| {
+                ErrorReply::new(
+                    ErrorKind::Internal,
+                    String::from_utf8_lossy(&bytes).into_owned(),
+                )
+            });
+            Err(QueryError::Refused {
+                key: key.to_string(),
+                reply,
+            })
+        }
+    }
+}
+
+/// Parses a query's JSON payload as `T`; an absent payload parses as `{}`.
+/// The error names the field serde stopped at.
+pub fn parse_request<T: DeserializeOwned>(query: &Query) -> Result<T, ErrorReply> {
+    let bytes = query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default();
+    parse_json(if bytes.is_empty() { b"{}" } else { &bytes })
+}
+
+/// Parses `bytes` as `T`, with an error reply a person can act on.
+pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ErrorReply> {
+    serde_json::from_slice(bytes).map_err(|e| {
+        ErrorReply::bad_request(format!(
+            "the request is not a valid {}: {e}",
+            short_type_name::<T>()
+        ))
+    })
+}
+
+fn short_type_name<T>() -> &'static str {
+    let full = std::any::type_name::<T>();
+    full.rsplit("::").next().unwrap_or(full)
+}
+
+/// Answers `query` with `result`: the value as JSON, or the error as a
+/// `reply_err`. A failure to send is logged, never fatal.
+pub async fn reply<T: Serialize>(query: &Query, result: Result<T, ErrorReply>) {
+    let sent = match result {
+        Ok(value) => match serde_json::to_vec(&value) {
+            Ok(body) => {
+                query
+                    .reply(query.key_expr().clone(), body)
+                    .encoding(Encoding::APPLICATION_JSON)
+                    .await
+            }
+            Err(e) => {
+                let err = ErrorReply::new(ErrorKind::Internal, format!("cannot encode: {e}"));
+                send_error(query, &err).await
+            }
+        },
+        Err(err) => {
+            tracing::info!(key = %query.key_expr(), "request refused: {err}");
+            send_error(query, &err).await
+        }
+    };
+    if let Err(e) = sent {
+        tracing::warn!(key = %query.key_expr(), "cannot answer a query: {e}");
+    }
+}
+
+async fn send_error(query: &Query, err: &ErrorReply) -> zenoh::Result<()> {
+    let body = serde_json::to_vec(err).unwrap_or_default();
+    query
+        .reply_err(body)
+        .encoding(Encoding::APPLICATION_JSON)
+        .await
+}

@@ -1,0 +1,187 @@
+//! The simulated rig's camera: at the configured frame rate it takes the
+//! latest `<ns>/sim/truth`, builds the scene (spheres, the arm body from the
+//! segments' bends, LEDs, this camera's occlusions) and renders it with the
+//! virtual camera. The frame carries the truth's `stamp_ns`.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use paul_common::config::SimParams;
+use paul_common::msg::{SegmentTruth, SimTruth};
+use paul_sim::physics::dynamics::{chain, Body};
+use paul_sim::physics::kinematics::arc;
+use paul_sim::render::{occluded_for, CameraRenderer, Frame, Scene};
+
+use super::video::Pacer;
+use super::{Captured, Image, Source, SourceError};
+
+/// No truth for this long: the simulator is gone (the source fails and is
+/// reopened with back-off).
+pub const TRUTH_SILENCE: Duration = Duration::from_secs(1);
+
+/// The latest truth and when it arrived, filled by the zenoh subscriber.
+#[derive(Default)]
+pub struct TruthSlot(Mutex<Option<(SimTruth, Instant)>>);
+
+impl TruthSlot {
+    pub fn put(&self, truth: SimTruth) {
+        *self.0.lock().unwrap_or_else(|e| e.into_inner()) = Some((truth, Instant::now()));
+    }
+
+    fn latest(&self) -> Option<(SimTruth, Instant)> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+}
+
+/// Renders the truth through one virtual camera.
+pub struct SimSource {
+    cam: String,
+    renderer: Arc<CameraRenderer>,
+    body: Body,
+    truth: Arc<TruthSlot>,
+    pace: Pacer,
+    opened: Instant,
+    last_stamp: Option<u64>,
+    seq: u64,
+}
+
+impl SimSource {
+    pub fn new(
+        cam: &str,
+        renderer: Arc<CameraRenderer>,
+        params: &SimParams,
+        truth: Arc<TruthSlot>,
+        fps: f64,
+    ) -> SimSource {
+        SimSource {
+            cam: cam.to_string(),
+            renderer,
+            body: Body::new(params),
+            truth,
+            pace: Pacer::new(fps),
+            opened: Instant::now(),
+            last_stamp: None,
+            seq: 0,
+        }
+    }
+}
+
+impl Source for SimSource {
+    fn next(
+        &mut self,
+        stop: &AtomicBool,
+        recycled: Option<Image>,
+    ) -> Result<Option<Captured>, SourceError> {
+        let mut frame = match recycled {
+            Some(Image::Bgr(f)) => f,
+            _ => Frame::new(0, 0),
+        };
+        loop {
+            self.pace.wait(stop);
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(None);
+            }
+            let latest = self.truth.latest();
+            let since = latest.as_ref().map_or(self.opened, |(_, at)| *at);
+            if since.elapsed() > TRUTH_SILENCE {
+                return Err(SourceError::Lost {
+                    what: format!("simulated camera {}", self.cam),
+                    why: format!(
+                        "no simulator truth for {:.1} s (is paul-sim running?)",
+                        since.elapsed().as_secs_f64()
+                    ),
+                });
+            }
+            let Some((truth, _)) = latest else { continue };
+            if self.last_stamp == Some(truth.stamp_ns) {
+                continue; // the simulator has not moved on: no new frame
+            }
+            self.last_stamp = Some(truth.stamp_ns);
+            self.seq += 1;
+            render(&self.renderer, &self.body, &self.cam, &truth, self.seq, &mut frame).map_err(|e| {
+                SourceError::Lost {
+                    what: format!("simulated camera {}", self.cam),
+                    why: e.to_string(),
+                }
+            })?;
+            return Ok(Some(Captured {
+                seq: self.seq,
+                stamp_ns: truth.stamp_ns,
+                fresh: false,
+                image: Image::Bgr(frame),
+            }));
+        }
+    }
+}
+
+/// Renders `truth` as camera `cam` sees it, frame `seq`'s noise.
+pub fn render(
+    renderer: &CameraRenderer,
+    body: &Body,
+    cam: &str,
+    truth: &SimTruth,
+    seq: u64,
+    out: &mut Frame,
+) -> Result<(), paul_sim::render::RenderError> {
+    let backbone = backbone(body, &truth.segments, 6);
+    let occluded = occluded_for(cam, &truth.occluded);
+    let mut scene = Scene::new(truth.spheres_mm, truth.led_rgb, &backbone);
+    scene.occluded = &occluded;
+    renderer.render_into(&scene, seq, out)
+}
+
+/// The arm body's centre line from the segments' bends (as the simulator's
+/// `Arm::backbone` draws it): `per_segment` points along each arc, then the
+/// end of its connector.
+pub fn backbone(body: &Body, segments: &[SegmentTruth], per_segment: usize) -> Vec<[f64; 3]> {
+    // The truth's azimuth is seen in the rig frame; the segment's local
+    // frame has y flipped (local φ = −azimuth) and k = κ (−sin φ, cos φ).
+    let k: Vec<[f64; 2]> = segments
+        .iter()
+        .map(|s| {
+            let phi = -s.bend_azimuth_deg.to_radians();
+            [-phi.sin() * s.curvature_per_mm, phi.cos() * s.curvature_per_mm]
+        })
+        .collect();
+    let len: Vec<f64> = segments.iter().map(|s| s.length_mm).collect();
+    let c = chain(body, &k, &len);
+    let n = per_segment.max(2);
+    let mut out = Vec::with_capacity(segments.len() * (n + 1));
+    for (j, seg) in segments.iter().enumerate() {
+        for i in 0..n {
+            let s = seg.length_mm * i as f64 / (n - 1) as f64;
+            out.push(c.seg_base[j].point(&arc(k[j], s).pos));
+        }
+        out.push(c.seg_end[j].point(&[0.0, 0.0, body.connector_mm]));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use paul_sim::physics::Arm;
+
+    #[test]
+    fn the_body_from_the_truth_is_the_simulators_body() {
+        let params = SimParams::default();
+        let mut arm = Arm::new(&params, 3).unwrap();
+        arm.set_valve(0, paul_common::msg::ChannelMode::Inflate).unwrap();
+        arm.set_valve(4, paul_common::msg::ChannelMode::Inflate).unwrap();
+        arm.advance(Duration::from_millis(600));
+        let truth = arm.truth(0);
+        let ours = backbone(&Body::new(&params), &truth.segments, 6);
+        let theirs = arm.backbone(6);
+        assert_eq!(ours.len(), theirs.len());
+        for (a, b) in ours.iter().zip(&theirs) {
+            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            assert!(d < 1e-6, "{a:?} vs {b:?}");
+        }
+        // The green sphere is beyond the body's end, along the rod.
+        let end = theirs.last().unwrap();
+        let g = truth.spheres_mm.green;
+        let rod = ((g[0] - end[0]).powi(2) + (g[1] - end[1]).powi(2) + (g[2] - end[2]).powi(2)).sqrt();
+        assert!((rod - params.rod_length_mm).abs() < 1e-6, "{rod}");
+    }
+}

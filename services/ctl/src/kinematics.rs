@@ -1,0 +1,313 @@
+//! `paulctl fk`, `paulctl ik`, `paulctl eval`: kinematics queries to the
+//! solver service, or in-process on dataset files (`--dataset F`), and the
+//! paper's validation of both methods in one run.
+//!
+//! `eval` IK answers are run either on the simulated physics in-process
+//! (`--pose-source physics`, the default: the generator's path, deterministic,
+//! from zero as the dataset's samples were) or on the running rig
+//! (`--pose-source truth`: vent, `{"op":"set"}` through `<ns>/valves/command`,
+//! then the settled tip from `<ns>/sim/truth`).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use paul_common::msg::{
+    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, ValveCommand, ValveReply, Vec3,
+};
+use paul_common::runner::ServiceArgs;
+use paul_common::session::Participant;
+use paul_common::{Keys, LoadedConfig};
+use paul_solver::eval;
+use paul_solver::{Solver, SolverConfig};
+
+/// Which method(s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    Paper,
+    Default,
+    Both,
+}
+
+impl MethodArg {
+    fn one(self) -> Method {
+        match self {
+            MethodArg::Paper => Method::Paper,
+            _ => Method::Default,
+        }
+    }
+}
+
+/// Where `eval` takes reached poses from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PoseSource {
+    /// The simulated physics, in-process.
+    Physics,
+    /// The running (simulated) rig's `<ns>/sim/truth`.
+    Truth,
+}
+
+/// `paulctl fk`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FkArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// Nine inflation times, ms.
+    #[arg(num_args = 9, required = true, allow_negative_numbers = true)]
+    pub times_ms: Vec<f64>,
+    #[arg(long, value_enum, default_value = "default")]
+    pub method: MethodArg,
+    /// Solve in-process on these dataset files instead of asking the service.
+    #[arg(long = "dataset")]
+    pub datasets: Vec<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `paulctl ik`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IkArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// Target position x y z, mm.
+    #[arg(num_args = 3, required = true, allow_negative_numbers = true)]
+    pub position_mm: Vec<f64>,
+    /// Target orientation, Z-Y-X Euler degrees (yaw pitch roll).
+    #[arg(long, num_args = 3, allow_negative_numbers = true)]
+    pub euler: Option<Vec<f64>>,
+    /// Current times, ms (prefer the solution nearest them).
+    #[arg(long, num_args = 9)]
+    pub current: Option<Vec<f64>>,
+    /// mm one degree of orientation error counts as.
+    #[arg(long)]
+    pub mm_per_deg: Option<f64>,
+    #[arg(long, value_enum, default_value = "default")]
+    pub method: MethodArg,
+    #[arg(long = "dataset")]
+    pub datasets: Vec<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `paulctl eval`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    #[arg(long = "dataset", required = true)]
+    pub datasets: Vec<PathBuf>,
+    /// Samples held out for validation (the paper: 40).
+    #[arg(long, default_value_t = 40)]
+    pub holdout: usize,
+    #[arg(long, value_enum, default_value = "both")]
+    pub method: MethodArg,
+    #[arg(long, value_enum, default_value = "physics")]
+    pub pose_source: PoseSource,
+    /// Seed of the hold-out draw.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn in_process(cfg: &LoadedConfig, datasets: &[PathBuf]) -> anyhow::Result<Solver> {
+    let table = paul_solver::load_table(datasets, None)?;
+    let mut s = Solver::new(SolverConfig::new(cfg.rig.rig.t_max_ms), table);
+    s.fit()?;
+    Ok(s)
+}
+
+async fn session(a: &ServiceArgs, cfg: &LoadedConfig) -> anyhow::Result<zenoh::Session> {
+    paul_common::session::open(cfg, Participant::Tool, &a.zenoh)
+        .await
+        .context("joining the rig's zenoh network")
+}
+
+const TIMEOUT: Duration = Duration::from_secs(10);
+
+/// `paulctl fk`.
+pub async fn fk(a: FkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
+    let req = FkRequest {
+        times_ms: a.times_ms.clone(),
+        method: Some(a.method.one()),
+    };
+    let r: FkReply = if a.datasets.is_empty() {
+        let s = session(&a.service, cfg).await?;
+        let keys = Keys::new(cfg.rig.rig.namespace.clone());
+        let r = paul_common::query::query(&s, &keys.solver_fk(), &req, TIMEOUT).await;
+        let _ = s.close().await;
+        r?
+    } else {
+        in_process(cfg, &a.datasets)?.fk(&req)?
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        let p = r.position_mm;
+        let e = r.euler_zyx_deg;
+        println!(
+            "position {:.2} {:.2} {:.2} mm, euler zyx {:.2} {:.2} {:.2} deg ({:?}, neighbours {:?})",
+            p[0], p[1], p[2], e[0], e[1], e[2], r.method, r.neighbours
+        );
+    }
+    Ok(())
+}
+
+/// `paulctl ik`.
+pub async fn ik(a: IkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
+    let req = IkRequest {
+        position_mm: [a.position_mm[0], a.position_mm[1], a.position_mm[2]],
+        quaternion_wxyz: None,
+        euler_zyx_deg: a.euler.as_ref().map(|e| [e[0], e[1], e[2]]),
+        current_times_ms: a.current.clone(),
+        method: Some(a.method.one()),
+        mm_per_deg: a.mm_per_deg,
+    };
+    let r: IkReply = if a.datasets.is_empty() {
+        let s = session(&a.service, cfg).await?;
+        let keys = Keys::new(cfg.rig.rig.namespace.clone());
+        let r = paul_common::query::query(&s, &keys.solver_ik(), &req, TIMEOUT).await;
+        let _ = s.close().await;
+        r?
+    } else {
+        in_process(cfg, &a.datasets)?.ik(&req)?
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        let t: Vec<String> = r.times_ms.iter().map(|t| format!("{t:.0}")).collect();
+        let p = r.predicted.position_mm;
+        println!(
+            "times {} ms -> predicted {:.2} {:.2} {:.2} mm, error {:.2} mm, {} ({:?})",
+            t.join(" "),
+            p[0],
+            p[1],
+            p[2],
+            r.predicted_error_mm,
+            if r.reachable {
+                "reachable"
+            } else {
+                "UNREACHABLE: nearest pose"
+            },
+            r.method
+        );
+    }
+    Ok(())
+}
+
+/// `paulctl eval`.
+pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
+    let union = paul_common::dataset::read_datasets(&a.datasets)?;
+    anyhow::ensure!(
+        union.samples.len() > a.holdout + 2,
+        "--holdout {}: the datasets hold only {} samples",
+        a.holdout,
+        union.samples.len()
+    );
+    let (train, test) = eval::split(&union.samples, a.holdout, a.seed);
+    let t_max = train.iter().map(|s| s.t_max_ms).fold(0.0, f64::max);
+    let table = paul_solver::Table::from_samples(None, &train)?;
+    let mut solver = Solver::new(SolverConfig::new(cfg.rig.rig.t_max_ms.max(t_max)), table);
+    solver.fit()?;
+    let methods: Vec<Method> = match a.method {
+        MethodArg::Both => vec![Method::Paper, Method::Default],
+        m => vec![m.one()],
+    };
+    let report = match a.pose_source {
+        PoseSource::Physics => {
+            let mut params = cfg.rig.sim.clone().unwrap_or_default();
+            params.payload_g = test.first().map_or(params.payload_g, |s| s.meta.payload_g);
+            let arm = paul_sim::physics::Arm::new(&params, cfg.rig.arm.segments)?;
+            let mut gen = paul_sim::generator::Generator::new(
+                arm,
+                paul_sim::generator::GeneratorConfig {
+                    t_max_ms: t_max,
+                    noise_mm: 0.0,
+                    ..Default::default()
+                },
+            );
+            let mut run = |t: &[f64]| Some(gen.measure(t).position_mm);
+            eval::evaluate(
+                &solver,
+                train.len(),
+                &test,
+                &methods,
+                Some(&mut run),
+                "physics",
+            )
+        }
+        PoseSource::Truth => {
+            let s = session(&a.service, cfg).await?;
+            let keys = Keys::new(cfg.rig.rig.namespace.clone());
+            let handle = tokio::runtime::Handle::current();
+            let report = tokio::task::block_in_place(|| {
+                let mut run = |t: &[f64]| handle.block_on(run_on_rig(&s, &keys, t));
+                eval::evaluate(
+                    &solver,
+                    train.len(),
+                    &test,
+                    &methods,
+                    Some(&mut run),
+                    "truth",
+                )
+            });
+            let _ = s.close().await;
+            report
+        }
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", eval::format_report(&report));
+    }
+    Ok(())
+}
+
+/// Vents, sets `times` through the gateway, waits for the tip to settle, and
+/// returns the true tip position; `None` if the rig refused.
+async fn run_on_rig(s: &zenoh::Session, keys: &Keys, times: &[f64]) -> Option<Vec3> {
+    let key = keys.valves_command();
+    let vent: Result<ValveReply, _> =
+        paul_common::query::query(s, &key, &ValveCommand::VentAll, Duration::from_secs(30)).await;
+    if let Err(e) = vent {
+        eprintln!("vent refused: {e}");
+        return None;
+    }
+    let set = ValveCommand::Set {
+        times_ms: times.to_vec(),
+    };
+    let r: Result<ValveReply, _> =
+        paul_common::query::query(s, &key, &set, Duration::from_secs(60)).await;
+    if let Err(e) = r {
+        eprintln!("set refused: {e}");
+        return None;
+    }
+    settled_tip(s, keys).await
+}
+
+/// The tip once it has moved less than 0.2 mm over 300 ms of truth stamps.
+async fn settled_tip(s: &zenoh::Session, keys: &Keys) -> Option<Vec3> {
+    let sub = s.declare_subscriber(keys.sim_truth()).await.ok()?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut window: Vec<(u64, Vec3)> = Vec::new();
+    while Instant::now() < deadline {
+        let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(2), sub.recv_async()).await
+        else {
+            continue;
+        };
+        let Ok(t) = serde_json::from_slice::<SimTruth>(&sample.payload().to_bytes()) else {
+            continue;
+        };
+        window.push((t.stamp_ns, t.position_mm));
+        window.retain(|(st, _)| t.stamp_ns.saturating_sub(*st) <= 300_000_000);
+        let span = window.first().map_or(0, |w| t.stamp_ns - w.0);
+        let moved = window
+            .iter()
+            .map(|(_, p)| paul_common::geometry::distance_mm(*p, t.position_mm))
+            .fold(0.0, f64::max);
+        if span >= 250_000_000 && moved < 0.2 {
+            return Some(t.position_mm);
+        }
+    }
+    None
+}

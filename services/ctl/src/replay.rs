@@ -1,0 +1,135 @@
+//! `paulctl replay F.mcap [--rate R] [--loop] [--keys …] [--start S]`:
+//! republishes a recording's messages on their keys with their recorded
+//! timing, as `rosbag2 play` does (the solver can be fed from it). Foxglove
+//! views the recorder derives (`foxglove.PoseInFrame`) are not republished;
+//! images go back out as JPEG. A file that is not MCAP, or whose topics are
+//! not zenoh keys (a foreign recording), is an error naming it.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use paul_common::dataset::foxglove::{CompressedImage, COMPRESSED_IMAGE_SCHEMA, POSE_IN_FRAME_SCHEMA};
+use paul_common::dataset::{read_raw, RawMessage};
+use paul_common::runner::ServiceArgs;
+use paul_common::session::{self, Participant};
+use paul_common::LoadedConfig;
+use zenoh::bytes::Encoding;
+use zenoh::key_expr::KeyExpr;
+
+/// `paulctl replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// The recording.
+    pub file: PathBuf,
+    /// Playback speed (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start again at the end, until interrupted.
+    #[arg(long = "loop")]
+    pub repeat: bool,
+    /// Only messages on keys matching these key expressions.
+    #[arg(long, num_args = 1..)]
+    pub keys: Vec<String>,
+    /// Skip the first S seconds of the recording.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
+}
+
+/// The messages to replay, in log-time order, with what to publish.
+pub fn plan(
+    file: &std::path::Path,
+    keys: &[String],
+    start_s: f64,
+) -> anyhow::Result<Vec<(RawMessage, Vec<u8>, Encoding)>> {
+    let rec = read_raw(file)?;
+    if let Some(t) = &rec.truncated {
+        eprintln!("paulctl: {}: {t}; replaying what was recovered", file.display());
+    }
+    let filters = keys
+        .iter()
+        .map(|k| KeyExpr::try_from(k.clone()).map_err(|e| anyhow::anyhow!("--keys: `{k}`: {e}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut out = Vec::new();
+    let t0 = rec.messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
+    let from = t0 + (start_s.max(0.0) * 1e9) as u64;
+    for m in rec.messages {
+        if m.schema == POSE_IN_FRAME_SCHEMA || m.log_time_ns < from {
+            continue;
+        }
+        let key = KeyExpr::try_from(m.topic.clone()).map_err(|_| {
+            anyhow::anyhow!(
+                "{}: topic `{}` is not a zenoh key: not a recording of this rig",
+                file.display(),
+                m.topic
+            )
+        })?;
+        if !filters.is_empty() && !filters.iter().any(|f| f.intersects(&key)) {
+            continue;
+        }
+        let (data, enc) = if m.schema == COMPRESSED_IMAGE_SCHEMA {
+            let img: CompressedImage = serde_json::from_slice(&m.data)
+                .with_context(|| format!("{}: a bad image on {}", file.display(), m.topic))?;
+            (img.data, Encoding::IMAGE_JPEG)
+        } else if m.encoding == "json" {
+            (m.data.clone(), Encoding::APPLICATION_JSON)
+        } else if m.encoding == "cdr" || m.encoding == "ros1" || m.encoding == "protobuf" {
+            anyhow::bail!(
+                "{}: channel `{}` is {} encoded: a foreign recording, not one of this rig",
+                file.display(),
+                m.topic,
+                m.encoding
+            );
+        } else {
+            (m.data.clone(), Encoding::from(m.encoding.clone()))
+        };
+        out.push((m, data, enc));
+    }
+    out.sort_by_key(|(m, _, _)| m.log_time_ns);
+    Ok(out)
+}
+
+/// Runs `paulctl replay`.
+pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        a.rate.is_finite() && a.rate > 0.0,
+        "--rate: expected a positive number, got {}",
+        a.rate
+    );
+    let plan = plan(&a.file, &a.keys, a.start)?;
+    anyhow::ensure!(!plan.is_empty(), "{}: no messages to replay", a.file.display());
+    let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
+        .await
+        .context("joining the rig's zenoh network")?;
+    // Give subscribers a moment to see this new peer before the first message.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut sent = 0u64;
+    loop {
+        let t0 = plan[0].0.log_time_ns;
+        let start = Instant::now();
+        for (m, data, enc) in &plan {
+            let due = Duration::from_secs_f64((m.log_time_ns - t0) as f64 / 1e9 / a.rate);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                tokio::time::sleep(wait).await;
+            }
+            session
+                .put(&m.topic, data.clone())
+                .encoding(enc.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing on {}: {e}", m.topic))?;
+            sent += 1;
+        }
+        if !a.repeat {
+            break;
+        }
+    }
+    // Let the last messages leave before the session closes.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let _ = session.close().await;
+    println!("replayed {sent} messages from {}", a.file.display());
+    Ok(ExitCode::SUCCESS)
+}

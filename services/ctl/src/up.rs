@@ -1,0 +1,109 @@
+//! `paulctl up`: start the rig's services (the `[launch]` list) as child
+//! processes, wait until each has declared its liveliness, report, then
+//! supervise them until a signal, and stop them together.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use paul_common::runner::Shutdown;
+use paul_common::session::ZenohArgs;
+use paul_common::{Keys, LoadedConfig};
+
+use crate::alive::wait_alive;
+use crate::launcher::{self, LaunchError, LaunchPlan};
+
+/// How `up` runs.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// Folder of the paul-* binaries (default: beside paulctl).
+    pub bin_dir: Option<PathBuf>,
+    /// How long every service gets to come alive.
+    pub alive_timeout: Duration,
+    /// How long a service gets to stop after SIGTERM before SIGKILL.
+    pub grace: Duration,
+}
+
+/// Runs the rig until `shutdown` fires or a service dies.
+pub async fn up(
+    opts: UpOptions,
+    cfg: LoadedConfig,
+    zenoh: &ZenohArgs,
+    shutdown: Shutdown,
+) -> anyhow::Result<ExitCode> {
+    let bin_dir = match opts.bin_dir {
+        Some(d) => d,
+        None => std::env::current_exe()
+            .context("locating paulctl")?
+            .parent()
+            .context("paulctl has no folder")?
+            .to_path_buf(),
+    };
+    let config = std::path::absolute(&cfg.path).unwrap_or(cfg.path.clone());
+    let plan = LaunchPlan {
+        config,
+        bin_dir,
+        services: cfg.rig.launch.services.clone(),
+        extra_args: vec![],
+        grace: opts.grace,
+    };
+    let mut rig = match launcher::start(&plan).await {
+        Ok(rig) => rig,
+        Err(e) => return Ok(failed(e)),
+    };
+    let keys = Keys::new(cfg.rig.rig.namespace.clone());
+    let session = paul_common::session::open(&cfg, paul_common::session::Participant::Tool, zenoh)
+        .await
+        .context("joining the rig's zenoh network")?;
+
+    // Wait for every service's liveliness, unless one dies or we are stopped first.
+    let started = Instant::now();
+    let mut stopped = false;
+    let waited = tokio::select! {
+        r = wait_alive(&session, &keys, &plan.services, opts.alive_timeout) => {
+            r.map(Some).map_err(|e| match e {
+                crate::alive::AliveError::Timeout { service, secs } => LaunchError::NotAlive { service, secs },
+                other => LaunchError::NotAlive { service: other.to_string(), secs: opts.alive_timeout.as_secs() },
+            })
+        }
+        r = rig.supervise(shutdown.clone().wait()) => { stopped = true; r.map(|()| None) }
+    };
+    match waited {
+        Ok(Some(st)) => {
+            println!(
+                "rig {} up in {:.1} s:\n{}",
+                cfg.rig.rig.id,
+                started.elapsed().as_secs_f64(),
+                st.table()
+            );
+            let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
+        }
+        Ok(None) => {} // stopped before it was up
+        Err(e) => {
+            rig.stop(plan.grace).await;
+            return Ok(failed(e));
+        }
+    }
+    let result = if stopped {
+        Ok(())
+    } else {
+        rig.supervise(shutdown.wait()).await
+    };
+    let _ = session.close().await;
+    let unclean = rig.stop(plan.grace).await;
+    if let Err(e) = result {
+        return Ok(failed(e));
+    }
+    if let Some((service, why)) = unclean.first() {
+        eprintln!("paulctl: service {service} did not stop cleanly: {why}");
+        return Ok(ExitCode::FAILURE);
+    }
+    println!("rig {} stopped", cfg.rig.rig.id);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn failed(e: LaunchError) -> ExitCode {
+    eprintln!("paulctl: {e}");
+    ExitCode::FAILURE
+}

@@ -1,0 +1,342 @@
+//! The recorder end to end on the simulated rig (`paul-sim` + `paul-valves`
+//! + `paul-recorder`, at 10× real time, poses from the sim's truth): a
+//! 20-sample campaign recorded alongside a recording of its samples; a
+//! campaign whose recorder is SIGKILLed, restarted and resumed (no index
+//! twice, at most one missing, the file read by Python `mcap`); the recording
+//! replayed at rate 4 (every message, in order); a campaign with no rig
+//! says what it waits for and gives up with a readable file.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use paul_common::dataset::{read_dataset, read_raw};
+use paul_integration::*;
+
+fn paulctl(cfg: &Path, args: &[&str], limit: Duration) -> Output {
+    run_with_timeout(
+        Command::new(bin("paulctl"))
+            .args(args)
+            .arg("--config")
+            .arg(cfg),
+        limit,
+    )
+}
+
+fn ok(out: Output) -> Output {
+    assert!(out.status.success(), "{out:?}");
+    out
+}
+
+fn start(cfg: &Path, service: &str, log: &Path) -> Guard {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .unwrap();
+    Guard(
+        Command::new(bin(&format!("paul-{service}")))
+            .arg("--config")
+            .arg(cfg)
+            .stdout(Stdio::from(log.try_clone().unwrap()))
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    )
+}
+
+fn logs(dir: &Path) -> String {
+    ["sim", "valves", "recorder"]
+        .iter()
+        .map(|s| {
+            let text = std::fs::read_to_string(dir.join(format!("{s}.log"))).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(30).collect();
+            let tail: Vec<&str> = tail.into_iter().rev().collect();
+            format!("--- {s}:\n{}\n", tail.join("\n"))
+        })
+        .collect()
+}
+
+fn scaled_config(dir: &Path, scale: f64) -> PathBuf {
+    let cfg = sim_config(dir);
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("time_scale = 1.0", &format!("time_scale = {scale:.1}"));
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+/// Waits for the gateway to see the bench (re-arming a start-up latch).
+fn wait_for_bench(cfg: &Path, dir: &Path) {
+    let t0 = Instant::now();
+    loop {
+        let out = paulctl(cfg, &["valves", "state", "--json"], Duration::from_secs(30));
+        if out.status.success() {
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            if v["connected"] == true && v["latched_fault"].is_null() {
+                return;
+            }
+            if v["connected"] == true {
+                paulctl(cfg, &["valves", "rearm"], Duration::from_secs(30));
+            }
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the gateway never connected\n{}",
+            logs(dir)
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+fn status(cfg: &Path) -> serde_json::Value {
+    let out = ok(paulctl(
+        cfg,
+        &["campaign", "status", "--json"],
+        Duration::from_secs(30),
+    ));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v
+}
+
+fn python_count(file: &Path) -> usize {
+    let script = "import sys\nfrom mcap.reader import make_reader\nn=0\nwith open(sys.argv[1],'rb') as f:\n    for schema, channel, message in make_reader(f).iter_messages(topics=['paul/dataset/sample']):\n        n+=1\nprint(n)";
+    let out = Command::new("python3")
+        .args(["-c", script])
+        .arg(file)
+        .output()
+        .expect("python3");
+    assert!(out.status.success(), "python mcap: {out:?}");
+    String::from_utf8_lossy(&out.stdout).trim().parse().unwrap()
+}
+
+fn indices(file: &Path) -> Vec<u64> {
+    read_dataset(file)
+        .unwrap()
+        .samples
+        .iter()
+        .map(|s| s.index)
+        .collect()
+}
+
+#[test]
+fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cfg = scaled_config(d, 10.0);
+    let _sim = start(&cfg, "sim", &d.join("sim.log"));
+    let _valves = start(&cfg, "valves", &d.join("valves.log"));
+    let mut recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    wait_for_bench(&cfg, d);
+    let long = Duration::from_secs(600);
+
+    // A recording of the campaign's samples and progress, beside it.
+    let rec_prefix = d.join("samples-rec");
+    ok(paulctl(
+        &cfg,
+        &[
+            "record",
+            "start",
+            "paul/dataset/sample",
+            "paul/recorder/progress",
+            "--out",
+            rec_prefix.to_str().unwrap(),
+        ],
+        Duration::from_secs(30),
+    ));
+
+    // 1. Twenty samples end to end.
+    let c20 = d.join("c20.mcap");
+    let out = paulctl(
+        &cfg,
+        &[
+            "campaign", "start", "--samples", "20", "--t-max-ms", "1000", "--seed", "5",
+            "--out", c20.to_str().unwrap(), "--pose-source", "truth", "--follow",
+        ],
+        long,
+    );
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{out:?}\n{}", logs(d));
+    println!("{text}");
+    let p = status(&cfg).clone();
+    assert_eq!(p["state"], "done", "{p}");
+    let got = indices(&c20);
+    let failures = p["failures"].as_u64().unwrap();
+    assert_eq!(got.len() as u64 + failures, 20, "{p}");
+    assert!(got.windows(2).all(|w| w[0] < w[1]), "{got:?}");
+    let ds = read_dataset(&c20).unwrap();
+    assert!(ds.report.is_complete());
+    assert!(ds.samples.iter().all(|s| s.source == paul_common::msg::SampleSource::Truth));
+    assert!(ds.samples.iter().all(|s| s.settle_ms > 0.0));
+    assert_eq!(python_count(&c20), got.len());
+    let rig_s = p["rig_s"].as_f64().unwrap();
+    println!(
+        "FIGURES 20-sample campaign: {} recorded, {failures} discarded, {} retries, rig {rig_s:.1} s, {:.2} rig-s per sample, {:.0} samples per rig-hour, wall {:.1} s, file {} bytes",
+        got.len(),
+        p["retries"],
+        rig_s / got.len().max(1) as f64,
+        p["samples_per_rig_hour"].as_f64().unwrap(),
+        p["wall_s"].as_f64().unwrap(),
+        std::fs::metadata(&c20).unwrap().len()
+    );
+    let rec = ok(paulctl(&cfg, &["record", "stop", "--json"], Duration::from_secs(30)));
+    let rec: serde_json::Value = serde_json::from_slice(&rec.stdout).unwrap();
+    let rec_file = PathBuf::from(rec["files"][0].as_str().unwrap());
+
+    // 2. Killed in the middle, restarted, resumed.
+    let ck = d.join("ckill.mcap");
+    ok(paulctl(
+        &cfg,
+        &[
+            "campaign", "start", "--samples", "12", "--t-max-ms", "1000", "--seed", "9",
+            "--out", ck.to_str().unwrap(), "--pose-source", "truth",
+        ],
+        Duration::from_secs(60),
+    ));
+    // A second campaign is refused, naming the first.
+    let second = paulctl(
+        &cfg,
+        &[
+            "campaign", "start", "--samples", "3", "--t-max-ms", "500", "--out",
+            d.join("other.mcap").to_str().unwrap(), "--pose-source", "truth",
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(!second.status.success());
+    assert!(
+        String::from_utf8_lossy(&second.stderr).contains("ckill"),
+        "{second:?}"
+    );
+    let t0 = Instant::now();
+    while status(&cfg)["recorded"].as_u64().unwrap_or(0) < 4 {
+        assert!(t0.elapsed() < Duration::from_secs(300), "{}", logs(d));
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    recorder.0.kill().unwrap();
+    recorder.0.wait().unwrap();
+    let before = indices(&ck);
+    assert!(before.len() >= 4, "{before:?}");
+    let mut recorder2 = start(&cfg, "recorder", &d.join("recorder.log"));
+    let out = paulctl(
+        &cfg,
+        &["campaign", "resume", "--out", ck.to_str().unwrap(), "--follow"],
+        long,
+    );
+    assert!(out.status.success(), "{out:?}\n{}", logs(d));
+    let after = indices(&ck);
+    let unique: BTreeSet<u64> = after.iter().copied().collect();
+    assert_eq!(unique.len(), after.len(), "no index twice: {after:?}");
+    let p = status(&cfg).clone();
+    let failures = p["failures"].as_u64().unwrap();
+    let missing = 12 - after.len() as u64 - failures;
+    assert!(missing <= 1, "{after:?} {p}");
+    assert!(before.iter().all(|i| unique.contains(i)));
+    assert_eq!(python_count(&ck), after.len());
+    println!(
+        "FIGURES kill/resume: {} before the kill, {} after, {failures} discarded, {missing} missing, file {} bytes",
+        before.len(),
+        after.len(),
+        std::fs::metadata(&ck).unwrap().len()
+    );
+
+    // 3. Replay at rate 4: every message, in order.
+    let recorded = read_raw(&rec_file).unwrap().messages;
+    assert!(recorded.len() >= 20, "{}", recorded.len());
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let loaded = paul_common::config::RigConfig::load(&cfg).unwrap();
+    let received = rt.block_on(async {
+        let session = paul_common::session::open(
+            &loaded,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap();
+        let sub = session
+            .declare_subscriber("paul/dataset/sample")
+            .await
+            .unwrap();
+        let sub2 = session
+            .declare_subscriber("paul/recorder/progress")
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let file = rec_file.clone();
+        let cfg2 = cfg.clone();
+        let player = tokio::task::spawn_blocking(move || {
+            paulctl(
+                &cfg2,
+                &["replay", file.to_str().unwrap(), "--rate", "4"],
+                Duration::from_secs(300),
+            )
+        });
+        let mut got = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(300);
+        while got.len() < recorded.len() && Instant::now() < deadline {
+            tokio::select! {
+                Ok(s) = sub.recv_async() => got.push(s.payload().to_bytes().into_owned()),
+                Ok(s) = sub2.recv_async() => got.push(s.payload().to_bytes().into_owned()),
+                _ = tokio::time::sleep(Duration::from_secs(5)) => {}
+            }
+        }
+        let out = player.await.unwrap();
+        assert!(out.status.success(), "{out:?}");
+        got
+    });
+    let expected: Vec<Vec<u8>> = recorded.iter().map(|m| m.data.clone()).collect();
+    let samples = |v: &[Vec<u8>]| -> Vec<Vec<u8>> {
+        v.iter().filter(|b| b.starts_with(b"{\"rig\"")).cloned().collect()
+    };
+    assert_eq!(received.len(), expected.len());
+    assert_eq!(samples(&received), samples(&expected), "samples in order");
+    println!(
+        "FIGURES replay: {} messages at rate 4, recording {} bytes",
+        received.len(),
+        std::fs::metadata(&rec_file).unwrap().len()
+    );
+    let _ = recorder2.0.kill();
+}
+
+#[test]
+fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cfg = scaled_config(d, 1.0);
+    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    let out_file = d.join("alone.mcap");
+    let t0 = Instant::now();
+    let out = loop {
+        let out = paulctl(
+            &cfg,
+            &[
+                "campaign", "start", "--samples", "5", "--t-max-ms", "800", "--out",
+                out_file.to_str().unwrap(), "--pose-source", "truth", "--wait-s", "3",
+                "--follow",
+            ],
+            Duration::from_secs(120),
+        );
+        // Retry only while the recorder itself is not up yet.
+        if out_file.exists() || t0.elapsed() > Duration::from_secs(30) {
+            break out;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    };
+    assert!(!out.status.success(), "{out:?}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("gave up") && text.contains("paul/sim/truth"), "{out:?}");
+    let d = read_dataset(&out_file).unwrap();
+    assert!(d.report.is_complete() && d.samples.is_empty());
+    // A foreign file to replay or merge is named.
+    let foreign = dir.path().join("foreign.mcap");
+    std::fs::write(&foreign, b"hello").unwrap();
+    for args in [
+        vec!["replay", foreign.to_str().unwrap()],
+        vec!["dataset", "merge", foreign.to_str().unwrap(), "-o", "/tmp/never.mcap"],
+    ] {
+        let out = paulctl(&cfg, &args, Duration::from_secs(60));
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("foreign.mcap"), "{err}");
+    }
+}
