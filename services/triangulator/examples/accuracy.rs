@@ -7,6 +7,7 @@
 //!
 //! With a second argument the calibration it estimated is written there
 //! (OpenCV YAML), e.g. `deploy/calibration-sim.yaml` for the simulated rig.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 #[path = "../tests/support/harness.rs"]
 mod harness;

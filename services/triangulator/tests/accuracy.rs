@@ -2,6 +2,7 @@
 //! checkerboard images only must match the simulator's cameras, and (ignored
 //! until the detection is good enough, see the assertion's message) the
 //! pose targets of issue 7: green sphere ≤ 0.5 mm RMS, orientation ≤ 1° RMS.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 
