@@ -37,8 +37,13 @@ fn main() -> ExitCode {
         args.service.instance = Some(args.camera.clone());
     }
     let cam = args.camera;
-    run_service("camera", args.service, paul_camera::summary, move |ctx| async move {
-        let shutdown = ctx.shutdown.clone().wait();
-        paul_camera::run(ctx.config, ctx.session, cam, shutdown).await
-    })
+    run_service(
+        "camera",
+        args.service,
+        paul_camera::summary,
+        move |ctx| async move {
+            let shutdown = ctx.shutdown.clone().wait();
+            paul_camera::run(ctx.config, ctx.session, cam, shutdown).await
+        },
+    )
 }

@@ -10,13 +10,17 @@ use paul_sim::render::{default_camera, Camera};
 
 /// The `[[cameras]]` entry named `cam`, or an error listing the names there are.
 pub fn camera_section<'a>(cfg: &'a LoadedConfig, cam: &str) -> Result<&'a CameraSection, String> {
-    cfg.rig.cameras.iter().find(|c| c.name == cam).ok_or_else(|| {
-        let names: Vec<&str> = cfg.rig.cameras.iter().map(|c| c.name.as_str()).collect();
-        format!(
+    cfg.rig
+        .cameras
+        .iter()
+        .find(|c| c.name == cam)
+        .ok_or_else(|| {
+            let names: Vec<&str> = cfg.rig.cameras.iter().map(|c| c.name.as_str()).collect();
+            format!(
             "--camera {cam:?}: the rig file {} has no such [[cameras]] entry (it has {names:?})",
             cfg.path.display()
         )
-    })
+        })
 }
 
 /// Where camera `cam` listens for zenoh peers: `[zenoh.listen] camera-<cam>`
@@ -142,10 +146,19 @@ source = "sim"
     #[test]
     fn each_camera_process_gets_its_own_endpoint() {
         let c = cfg("");
-        assert_eq!(listen_endpoint(&c, "cam0").as_deref(), Some("tcp/127.0.0.1:7452"));
-        assert_eq!(listen_endpoint(&c, "cam1").as_deref(), Some("tcp/127.0.0.1:0"));
+        assert_eq!(
+            listen_endpoint(&c, "cam0").as_deref(),
+            Some("tcp/127.0.0.1:7452")
+        );
+        assert_eq!(
+            listen_endpoint(&c, "cam1").as_deref(),
+            Some("tcp/127.0.0.1:0")
+        );
         let c = cfg(r#"camera-cam1 = "tcp/127.0.0.1:7460""#);
-        assert_eq!(listen_endpoint(&c, "cam1").as_deref(), Some("tcp/127.0.0.1:7460"));
+        assert_eq!(
+            listen_endpoint(&c, "cam1").as_deref(),
+            Some("tcp/127.0.0.1:7460")
+        );
     }
 
     #[test]

@@ -31,7 +31,11 @@ pub enum DetectError {
     #[error("frame is not 8-bit BGR (CV_8UC3): type {0}")]
     BadType(i32),
     #[error("frame of {width}x{height} with {bytes} bytes: expected width*height*3")]
-    BadSize { width: u32, height: u32, bytes: usize },
+    BadSize {
+        width: u32,
+        height: u32,
+        bytes: usize,
+    },
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
 }
@@ -224,7 +228,10 @@ impl Detector {
     }
 
     /// Searches one frame (`CV_8UC3`, B G R).
-    pub fn detect(&mut self, frame: &(impl MatTraitConst + ToInputArray)) -> Result<FrameResult, DetectError> {
+    pub fn detect(
+        &mut self,
+        frame: &(impl MatTraitConst + ToInputArray),
+    ) -> Result<FrameResult, DetectError> {
         if frame.typ() != opencv::core::CV_8UC3 {
             return Err(DetectError::BadType(frame.typ()));
         }
@@ -243,9 +250,8 @@ impl Detector {
         // (the spheres are close together), else one per region.
         let tracked: Vec<Rect> = rois.iter().flatten().copied().collect();
         let union = tracked.iter().copied().reduce(|a, b| a | b);
-        let shared = union.filter(|u| {
-            (u.area() as i64) <= tracked.iter().map(|r| r.area() as i64).sum::<i64>()
-        });
+        let shared = union
+            .filter(|u| (u.area() as i64) <= tracked.iter().map(|r| r.area() as i64).sum::<i64>());
         if let Some(u) = shared {
             let view = Mat::roi(frame, u)?;
             imgproc::cvt_color_def(&view, &mut self.roi_hsv, imgproc::COLOR_BGR2HSV)?;
@@ -270,7 +276,14 @@ impl Detector {
                     None => {
                         let view = Mat::roi(frame, roi)?;
                         imgproc::cvt_color_def(&view, &mut self.roi_hsv, imgproc::COLOR_BGR2HSV)?;
-                        search::search(&self.roi_hsv, roi, full, band, &self.params, &mut self.scratch)?
+                        search::search(
+                            &self.roi_hsv,
+                            roi,
+                            full,
+                            band,
+                            &self.params,
+                            &mut self.scratch,
+                        )?
                     }
                 };
                 out[i].candidates = s.candidates;
@@ -284,7 +297,14 @@ impl Detector {
                     imgproc::cvt_color_def(frame, &mut self.full_hsv, imgproc::COLOR_BGR2HSV)?;
                     full_done = true;
                 }
-                let s = search::search(&self.full_hsv, full, full, band, &self.params, &mut self.scratch)?;
+                let s = search::search(
+                    &self.full_hsv,
+                    full,
+                    full,
+                    band,
+                    &self.params,
+                    &mut self.scratch,
+                )?;
                 out[i].candidates = s.candidates;
                 out[i].mode = Mode::Full;
                 found = s.best;
@@ -308,7 +328,8 @@ impl Detector {
 
     /// The region of interest around `t`, inside `full`.
     fn roi(&self, t: Track, full: Rect) -> Rect {
-        let half = (f64::from(self.params.roi_margin_px) + self.params.roi_radius_factor * t.radius_px)
+        let half = (f64::from(self.params.roi_margin_px)
+            + self.params.roi_radius_factor * t.radius_px)
             .min(f64::from(full.width.max(full.height)))
             .ceil() as i32;
         let (cx, cy) = (t.u.round() as i32, t.v.round() as i32);

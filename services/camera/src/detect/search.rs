@@ -113,7 +113,8 @@ pub fn search(
             }
         }
     }
-    let floor = f64::from(band.val_min) + p.weight_floor * f64::from(peak.saturating_sub(band.val_min));
+    let floor =
+        f64::from(band.val_min) + p.weight_floor * f64::from(peak.saturating_sub(band.val_min));
     let (mut sw, mut sx, mut sy, mut area) = (0.0, 0.0, 0.0, 0i32);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;

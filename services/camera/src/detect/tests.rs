@@ -3,9 +3,7 @@
 //! dimmed LEDs and tracking through a move.
 
 use paul_common::msg::{Sphere, Spheres};
-use paul_sim::render::{
-    default_cameras, CameraRenderer, Frame, RenderParams, Scene,
-};
+use paul_sim::render::{default_cameras, CameraRenderer, Frame, RenderParams, Scene};
 
 use super::*;
 
@@ -57,9 +55,16 @@ fn assert_on_truth(res: &FrameResult, r: &CameraRenderer, spheres: &Spheres, tol
     let mut worst: f64 = 0.0;
     for colour in Sphere::ALL {
         let c = res.of(colour);
-        let d = c.detection.unwrap_or_else(|| panic!("{colour:?} not found: {c:?}"));
+        let d = c
+            .detection
+            .unwrap_or_else(|| panic!("{colour:?} not found: {c:?}"));
         let e = error_px(&d, truth(r, colour, spheres));
-        assert!(e < tol, "{colour:?} at ({:.2}, {:.2}), {e:.3} px off", d.u, d.v);
+        assert!(
+            e < tol,
+            "{colour:?} at ({:.2}, {:.2}), {e:.3} px off",
+            d.u,
+            d.v
+        );
         worst = worst.max(e);
     }
     worst
@@ -139,9 +144,15 @@ fn red_is_found_on_both_sides_of_hue_zero() {
         60.0 * (g - b) / (v - m)
     };
     let centre = frame.bgr(t[0].round() as u32, t[1].round() as u32);
-    assert!(hsv(centre) < 0.0, "the red core now has a hue below 0/above 180: {centre:?}");
+    assert!(
+        hsv(centre) < 0.0,
+        "the red core now has a hue below 0/above 180: {centre:?}"
+    );
     let res = detect(&mut Detector::new(DetectorParams::default()), &frame);
-    let d = res.of(Sphere::Red).detection.expect("red found across the wrap");
+    let d = res
+        .of(Sphere::Red)
+        .detection
+        .expect("red found across the wrap");
     assert!(error_px(&d, [plain.u, plain.v]) < 0.3, "{d:?} vs {plain:?}");
     assert!(error_px(&d, t) < 1.5, "{d:?} vs {t:?}");
     // A red band that does not wrap misses its core.
@@ -177,11 +188,20 @@ fn a_red_reflection_is_counted_and_passed_over() {
     // A long glint on a rod of the frame, far from the beacon, and a speck.
     let far = [if t[0] > 960.0 { 300.0 } else { 1600.0 }, 200.0];
     paint_ellipse(&mut frame, far, 60.0, 6.0, [30, 40, 235]);
-    paint_ellipse(&mut frame, [far[0], far[1] + 150.0], 1.0, 1.0, [30, 40, 235]);
+    paint_ellipse(
+        &mut frame,
+        [far[0], far[1] + 150.0],
+        1.0,
+        1.0,
+        [30, 40, 235],
+    );
     let mut det = Detector::new(DetectorParams::default());
     let res = detect(&mut det, &frame);
     let red = res.of(Sphere::Red);
-    assert_eq!(red.candidates, 2, "the sphere and the glint (the speck is too small): {red:?}");
+    assert_eq!(
+        red.candidates, 2,
+        "the sphere and the glint (the speck is too small): {red:?}"
+    );
     assert!(error_px(&red.detection.unwrap(), t) < 0.3);
     assert_eq!(res.of(Sphere::Green).candidates, 1);
     // Tracking looks near the sphere only: the glint is out of sight.
@@ -199,7 +219,12 @@ fn a_red_reflection_is_counted_and_passed_over() {
         .map(|o| [t[0] + o[0], t[1] + o[1]])
         .into_iter()
         .max_by(|a, b| {
-            let near = |p: &[f64; 2]| others.iter().map(|q| (p[0] - q[0]).hypot(p[1] - q[1])).fold(f64::MAX, f64::min);
+            let near = |p: &[f64; 2]| {
+                others
+                    .iter()
+                    .map(|q| (p[0] - q[0]).hypot(p[1] - q[1]))
+                    .fold(f64::MAX, f64::min)
+            };
             near(a).total_cmp(&near(b))
         })
         .unwrap();

@@ -27,7 +27,9 @@ use paul_sim::render::{CameraRenderer, RenderParams};
 
 use crate::detect::{Detector, DetectorParams};
 use crate::rig::{calibration_in_use, camera_section, virtual_camera};
-use crate::source::{capture_loop, FolderSource, Opener, SimSource, Source, TruthSlot, VideoSource};
+use crate::source::{
+    capture_loop, FolderSource, Opener, SimSource, Source, TruthSlot, VideoSource,
+};
 
 /// Why the camera service could not run.
 #[derive(Debug, thiserror::Error)]
@@ -83,7 +85,9 @@ pub async fn run(
                 session
                     .declare_subscriber(keys.sim_truth())
                     .callback(move |sample| {
-                        if let Ok(t) = serde_json::from_slice::<SimTruth>(&sample.payload().to_bytes()) {
+                        if let Ok(t) =
+                            serde_json::from_slice::<SimTruth>(&sample.payload().to_bytes())
+                        {
                             slot.put(t);
                         }
                     })
@@ -92,18 +96,33 @@ pub async fn run(
             );
             let (cam, fps) = (cam.clone(), section.fps);
             Box::new(move || {
-                let s: Box<dyn Source> = Box::new(SimSource::new(&cam, renderer.clone(), &params, truth.clone(), fps));
+                let s: Box<dyn Source> = Box::new(SimSource::new(
+                    &cam,
+                    renderer.clone(),
+                    &params,
+                    truth.clone(),
+                    fps,
+                ));
                 Ok(s)
             })
         }
         CameraSource::V4l2 | CameraSource::File => {
-            let device = section.device.as_ref().map(|d| config.resolve(d)).ok_or_else(|| {
-                CameraError::Config(format!("camera {cam}: `device` is required for a {} camera", section.source.as_str()))
-            })?;
+            let device = section
+                .device
+                .as_ref()
+                .map(|d| config.resolve(d))
+                .ok_or_else(|| {
+                    CameraError::Config(format!(
+                        "camera {cam}: `device` is required for a {} camera",
+                        section.source.as_str()
+                    ))
+                })?;
             let s = section.clone();
             Box::new(move || {
                 let src: Box<dyn Source> = match s.source {
-                    CameraSource::V4l2 => Box::new(VideoSource::v4l2(&device, s.width, s.height, s.fps)?),
+                    CameraSource::V4l2 => {
+                        Box::new(VideoSource::v4l2(&device, s.width, s.height, s.fps)?)
+                    }
                     _ if device.is_dir() => Box::new(FolderSource::open(&device, s.fps)?),
                     _ => Box::new(VideoSource::file(&device, s.fps)?),
                 };
@@ -136,7 +155,8 @@ pub async fn run(
         cam: cam.clone(),
         detector: Detector::new(DetectorParams::default()),
         period,
-        image_period: (section.image_fps > 0.0).then(|| Duration::from_secs_f64(1.0 / section.image_fps)),
+        image_period: (section.image_fps > 0.0)
+            .then(|| Duration::from_secs_f64(1.0 / section.image_fps)),
         blobs,
         image,
         slot: slot.clone(),

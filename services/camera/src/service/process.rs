@@ -65,7 +65,8 @@ impl Processor {
             match result {
                 Ok(result) => {
                     self.publish_blobs(&frame, &result);
-                    self.stats.record_frame(frame.image.size(), &result, detect_ms);
+                    self.stats
+                        .record_frame(frame.image.size(), &result, detect_ms);
                     warned = false;
                 }
                 Err(e) => {
@@ -139,7 +140,8 @@ pub fn encode_jpeg(image: &Image) -> Result<Vector<u8>, DetectError> {
     let mut out = Vector::new();
     match image {
         Image::Bgr(f) => {
-            let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(f.height as i32, f.width as i32, &f.data)?;
+            let mat =
+                Mat::new_rows_cols_with_bytes::<Vec3b>(f.height as i32, f.width as i32, &f.data)?;
             imgcodecs::imencode(".jpg", &mat, &mut out, &params)?;
         }
         Image::Mat(m) => {
@@ -160,7 +162,10 @@ mod tests {
         assert!(!too_old(now - 10_000_000, now, p));
         assert!(!too_old(now - 66_000_000, now, p));
         assert!(too_old(now - 67_000_000, now, p));
-        assert!(!too_old(now + 5, now, p), "a stamp from the future is not old");
+        assert!(
+            !too_old(now + 5, now, p),
+            "a stamp from the future is not old"
+        );
     }
 
     #[test]

@@ -146,7 +146,10 @@ fn push_window(w: &mut VecDeque<f64>, v: f64, cap: usize) {
 
 fn push_times(w: &mut VecDeque<Instant>, now: Instant) {
     w.push_back(now);
-    while w.front().is_some_and(|t| now.duration_since(*t) > RATE_WINDOW) {
+    while w
+        .front()
+        .is_some_and(|t| now.duration_since(*t) > RATE_WINDOW)
+    {
         w.pop_front();
     }
 }

@@ -109,7 +109,9 @@ pub fn capture_loop(mut open: Opener, slot: Arc<Slot>, stats: Arc<Stats>, stop: 
                         Ok(Some(mut frame)) => {
                             if fresh {
                                 if failures > 0 {
-                                    tracing::info!("camera source back after {failures} failure(s)");
+                                    tracing::info!(
+                                        "camera source back after {failures} failure(s)"
+                                    );
                                 }
                                 failures = 0;
                                 last_error = None;

@@ -99,11 +99,17 @@ impl Source for SimSource {
             }
             self.last_stamp = Some(truth.stamp_ns);
             self.seq += 1;
-            render(&self.renderer, &self.body, &self.cam, &truth, self.seq, &mut frame).map_err(|e| {
-                SourceError::Lost {
-                    what: format!("simulated camera {}", self.cam),
-                    why: e.to_string(),
-                }
+            render(
+                &self.renderer,
+                &self.body,
+                &self.cam,
+                &truth,
+                self.seq,
+                &mut frame,
+            )
+            .map_err(|e| SourceError::Lost {
+                what: format!("simulated camera {}", self.cam),
+                why: e.to_string(),
             })?;
             return Ok(Some(Captured {
                 seq: self.seq,
@@ -141,7 +147,10 @@ pub fn backbone(body: &Body, segments: &[SegmentTruth], per_segment: usize) -> V
         .iter()
         .map(|s| {
             let phi = -s.bend_azimuth_deg.to_radians();
-            [-phi.sin() * s.curvature_per_mm, phi.cos() * s.curvature_per_mm]
+            [
+                -phi.sin() * s.curvature_per_mm,
+                phi.cos() * s.curvature_per_mm,
+            ]
         })
         .collect();
     let len: Vec<f64> = segments.iter().map(|s| s.length_mm).collect();
@@ -167,8 +176,10 @@ mod tests {
     fn the_body_from_the_truth_is_the_simulators_body() {
         let params = SimParams::default();
         let mut arm = Arm::new(&params, 3).unwrap();
-        arm.set_valve(0, paul_common::msg::ChannelMode::Inflate).unwrap();
-        arm.set_valve(4, paul_common::msg::ChannelMode::Inflate).unwrap();
+        arm.set_valve(0, paul_common::msg::ChannelMode::Inflate)
+            .unwrap();
+        arm.set_valve(4, paul_common::msg::ChannelMode::Inflate)
+            .unwrap();
         arm.advance(Duration::from_millis(600));
         let truth = arm.truth(0);
         let ours = backbone(&Body::new(&params), &truth.segments, 6);
@@ -181,7 +192,8 @@ mod tests {
         // The green sphere is beyond the body's end, along the rod.
         let end = theirs.last().unwrap();
         let g = truth.spheres_mm.green;
-        let rod = ((g[0] - end[0]).powi(2) + (g[1] - end[1]).powi(2) + (g[2] - end[2]).powi(2)).sqrt();
+        let rod =
+            ((g[0] - end[0]).powi(2) + (g[1] - end[1]).powi(2) + (g[2] - end[2]).powi(2)).sqrt();
         assert!((rod - params.rod_length_mm).abs() < 1e-6, "{rod}");
     }
 }

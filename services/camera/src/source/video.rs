@@ -38,7 +38,8 @@ impl VideoSource {
         if !cap.is_opened().unwrap_or(false) {
             return Err(err("OpenCV's V4L2 backend cannot open it".into()));
         }
-        let mjpg = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(|e| err(e.to_string()))?;
+        let mjpg =
+            videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').map_err(|e| err(e.to_string()))?;
         for (prop, value) in [
             (videoio::CAP_PROP_FOURCC, f64::from(mjpg)),
             (videoio::CAP_PROP_FRAME_WIDTH, f64::from(width)),
@@ -154,7 +155,9 @@ impl FolderSource {
                 p.extension()
                     .and_then(|e| e.to_str())
                     .map(|e| e.to_ascii_lowercase())
-                    .is_some_and(|e| matches!(e.as_str(), "png" | "jpg" | "jpeg" | "bmp" | "tif" | "tiff"))
+                    .is_some_and(|e| {
+                        matches!(e.as_str(), "png" | "jpg" | "jpeg" | "bmp" | "tif" | "tiff")
+                    })
             })
             .collect();
         if files.is_empty() {
@@ -188,12 +191,13 @@ impl Source for FolderSource {
             });
         };
         self.next += 1;
-        let mat = imgcodecs::imread(&file.to_string_lossy(), imgcodecs::IMREAD_COLOR).map_err(|e| {
-            SourceError::Lost {
-                what: format!("image {}", file.display()),
-                why: e.to_string(),
-            }
-        })?;
+        let mat =
+            imgcodecs::imread(&file.to_string_lossy(), imgcodecs::IMREAD_COLOR).map_err(|e| {
+                SourceError::Lost {
+                    what: format!("image {}", file.display()),
+                    why: e.to_string(),
+                }
+            })?;
         if mat.empty() {
             return Err(SourceError::Lost {
                 what: format!("image {}", file.display()),
