@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use paul_common::msg::{
-    CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus,
-    PoseSource, Protocol,
+    CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus, PoseSource,
+    Protocol,
 };
 use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
@@ -136,12 +136,9 @@ pub async fn run(a: CampaignArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode
         }
         CampaignCmd::Status { follow } => (CampaignControl::Status, follow),
         CampaignCmd::Stop { follow } => (CampaignControl::Stop, follow),
-        CampaignCmd::Resume { out, follow } => (
-            CampaignControl::Resume {
-                out: absolute(out),
-            },
-            follow,
-        ),
+        CampaignCmd::Resume { out, follow } => {
+            (CampaignControl::Resume { out: absolute(out) }, follow)
+        }
     };
     let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
         .await

@@ -92,7 +92,9 @@ pub fn merge(a: &MergeArgs, default_topic: &str) -> anyhow::Result<()> {
     let mut w = RecordingWriter::create_new(&a.out, WriterOptions::default())?;
     w.write_metadata(DATASET_METADATA, info.to_metadata())?;
     let sessions: Vec<String> = infos.iter().map(|i| i.dataset.clone()).collect();
-    let meta = [("sessions".to_owned(), sessions.join(","))].into_iter().collect();
+    let meta = [("sessions".to_owned(), sessions.join(","))]
+        .into_iter()
+        .collect();
     w.write_metadata("paul.merge", meta)?;
     let topic = a.topic.clone().unwrap_or_else(|| default_topic.to_owned());
     let ch = w.add_channel::<DatasetSample>(&topic)?;
@@ -126,7 +128,16 @@ pub fn csv_header(channels: usize) -> String {
         .collect();
     cols.extend((0..channels).map(|c| format!("t{c}_pct")));
     for c in [
-        "x_mm", "y_mm", "z_mm", "qw", "qx", "qy", "qz", "yaw_deg", "pitch_deg", "roll_deg",
+        "x_mm",
+        "y_mm",
+        "z_mm",
+        "qw",
+        "qx",
+        "qy",
+        "qz",
+        "yaw_deg",
+        "pitch_deg",
+        "roll_deg",
     ] {
         cols.push(c.into());
     }

@@ -100,7 +100,11 @@ pub async fn run(a: RecordArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
 pub fn describe(s: &RecordStatus) -> String {
     let mut out = format!(
         "{} {}: {} messages, {} bytes, keys {}\n",
-        if s.recording { "recording" } else { "not recording" },
+        if s.recording {
+            "recording"
+        } else {
+            "not recording"
+        },
         s.id.as_deref().unwrap_or("-"),
         s.messages,
         s.bytes,

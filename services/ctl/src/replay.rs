@@ -10,7 +10,9 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use paul_common::dataset::foxglove::{CompressedImage, COMPRESSED_IMAGE_SCHEMA, POSE_IN_FRAME_SCHEMA};
+use paul_common::dataset::foxglove::{
+    CompressedImage, COMPRESSED_IMAGE_SCHEMA, POSE_IN_FRAME_SCHEMA,
+};
 use paul_common::dataset::{read_raw, RawMessage};
 use paul_common::runner::ServiceArgs;
 use paul_common::session::{self, Participant};
@@ -47,14 +49,22 @@ pub fn plan(
 ) -> anyhow::Result<Vec<(RawMessage, Vec<u8>, Encoding)>> {
     let rec = read_raw(file)?;
     if let Some(t) = &rec.truncated {
-        eprintln!("paulctl: {}: {t}; replaying what was recovered", file.display());
+        eprintln!(
+            "paulctl: {}: {t}; replaying what was recovered",
+            file.display()
+        );
     }
     let filters = keys
         .iter()
         .map(|k| KeyExpr::try_from(k.clone()).map_err(|e| anyhow::anyhow!("--keys: `{k}`: {e}")))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut out = Vec::new();
-    let t0 = rec.messages.iter().map(|m| m.log_time_ns).min().unwrap_or(0);
+    let t0 = rec
+        .messages
+        .iter()
+        .map(|m| m.log_time_ns)
+        .min()
+        .unwrap_or(0);
     let from = t0 + (start_s.max(0.0) * 1e9) as u64;
     for m in rec.messages {
         if m.schema == POSE_IN_FRAME_SCHEMA || m.log_time_ns < from {
@@ -100,7 +110,11 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
         a.rate
     );
     let plan = plan(&a.file, &a.keys, a.start)?;
-    anyhow::ensure!(!plan.is_empty(), "{}: no messages to replay", a.file.display());
+    anyhow::ensure!(
+        !plan.is_empty(),
+        "{}: no messages to replay",
+        a.file.display()
+    );
     let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
         .await
         .context("joining the rig's zenoh network")?;
