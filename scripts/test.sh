@@ -13,6 +13,8 @@ echo "== build (binaries are needed by the multi-process tests)"
 cargo build --workspace --bins --locked
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+echo "== the contract alone (paul-common without zenoh, tokio or mcap)"
+cargo check -p paul-common --no-default-features --locked
 echo "== cargo test"
 cargo test --workspace --locked
 if [ -f firmware/due/Cargo.toml ]; then

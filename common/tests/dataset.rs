@@ -1,5 +1,6 @@
 //! MCAP datasets as a user meets them: written, read back, read by an
 //! independent reader (Python `mcap`), and recovered after a killed writer.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::num::NonZeroU32;
 use std::path::Path;

@@ -1,6 +1,7 @@
 //! Helpers for the multi-process tests in `tests/tests/`: where the built
 //! binaries are, free loopback ports, a rig config of the simulated rig on
 //! those ports, and child processes that are killed when a test ends.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};

@@ -1,5 +1,6 @@
 //! Bad start-up input to a service: a one-line error naming the problem, exit
 //! status 2, no panic, no backtrace.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::Command;
 use std::time::Duration;

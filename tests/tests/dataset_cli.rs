@@ -1,6 +1,7 @@
 //! `paulctl dataset generate` writes a generated dataset MCAP that reads back
 //! (here and with `paulctl dataset info`), marked as generated; bad options
 //! are refused, naming them.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::Command;
 use std::time::Duration;

@@ -1,5 +1,6 @@
 //! The shipped systemd units pass `systemd-analyze verify` (with ExecStart
 //! pointed at the built binaries), and the gateway's unit keeps its device.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::Command;
 use std::time::Duration;

@@ -1,10 +1,11 @@
-//! The recorder end to end on the simulated rig (`paul-sim` + `paul-valves`
-//! + `paul-recorder`, at 10× real time, poses from the sim's truth): a
+//! The recorder end to end on the simulated rig (`paul-sim`, `paul-valves`
+//! and `paul-recorder`, at 10× real time, poses from the sim's truth): a
 //! 20-sample campaign recorded alongside a recording of its samples; a
 //! campaign whose recorder is SIGKILLed, restarted and resumed (no index
 //! twice, at most one missing, the file read by Python `mcap`); the recording
 //! replayed at rate 4 (every message, in order); a campaign with no rig
 //! says what it waits for and gives up with a readable file.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -151,8 +152,19 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let out = paulctl(
         &cfg,
         &[
-            "campaign", "start", "--samples", "20", "--t-max-ms", "1000", "--seed", "5",
-            "--out", c20.to_str().unwrap(), "--pose-source", "truth", "--follow",
+            "campaign",
+            "start",
+            "--samples",
+            "20",
+            "--t-max-ms",
+            "1000",
+            "--seed",
+            "5",
+            "--out",
+            c20.to_str().unwrap(),
+            "--pose-source",
+            "truth",
+            "--follow",
         ],
         long,
     );
@@ -167,7 +179,10 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     assert!(got.windows(2).all(|w| w[0] < w[1]), "{got:?}");
     let ds = read_dataset(&c20).unwrap();
     assert!(ds.report.is_complete());
-    assert!(ds.samples.iter().all(|s| s.source == paul_common::msg::SampleSource::Truth));
+    assert!(ds
+        .samples
+        .iter()
+        .all(|s| s.source == paul_common::msg::SampleSource::Truth));
     assert!(ds.samples.iter().all(|s| s.settle_ms > 0.0));
     assert_eq!(python_count(&c20), got.len());
     let rig_s = p["rig_s"].as_f64().unwrap();
@@ -180,7 +195,11 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
         p["wall_s"].as_f64().unwrap(),
         std::fs::metadata(&c20).unwrap().len()
     );
-    let rec = ok(paulctl(&cfg, &["record", "stop", "--json"], Duration::from_secs(30)));
+    let rec = ok(paulctl(
+        &cfg,
+        &["record", "stop", "--json"],
+        Duration::from_secs(30),
+    ));
     let rec: serde_json::Value = serde_json::from_slice(&rec.stdout).unwrap();
     let rec_file = PathBuf::from(rec["files"][0].as_str().unwrap());
 
@@ -189,8 +208,18 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     ok(paulctl(
         &cfg,
         &[
-            "campaign", "start", "--samples", "12", "--t-max-ms", "1000", "--seed", "9",
-            "--out", ck.to_str().unwrap(), "--pose-source", "truth",
+            "campaign",
+            "start",
+            "--samples",
+            "12",
+            "--t-max-ms",
+            "1000",
+            "--seed",
+            "9",
+            "--out",
+            ck.to_str().unwrap(),
+            "--pose-source",
+            "truth",
         ],
         Duration::from_secs(60),
     ));
@@ -198,8 +227,16 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let second = paulctl(
         &cfg,
         &[
-            "campaign", "start", "--samples", "3", "--t-max-ms", "500", "--out",
-            d.join("other.mcap").to_str().unwrap(), "--pose-source", "truth",
+            "campaign",
+            "start",
+            "--samples",
+            "3",
+            "--t-max-ms",
+            "500",
+            "--out",
+            d.join("other.mcap").to_str().unwrap(),
+            "--pose-source",
+            "truth",
         ],
         Duration::from_secs(60),
     );
@@ -218,11 +255,26 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let before = indices(&ck);
     assert!(before.len() >= 4, "{before:?}");
     let mut recorder2 = start(&cfg, "recorder", &d.join("recorder.log"));
-    let out = paulctl(
-        &cfg,
-        &["campaign", "resume", "--out", ck.to_str().unwrap(), "--follow"],
-        long,
-    );
+    // The restarted recorder joins the network first.
+    let t0 = Instant::now();
+    let out = loop {
+        let out = paulctl(
+            &cfg,
+            &[
+                "campaign",
+                "resume",
+                "--out",
+                ck.to_str().unwrap(),
+                "--follow",
+            ],
+            long,
+        );
+        let absent = String::from_utf8_lossy(&out.stderr).contains("no answer");
+        if !absent || t0.elapsed() > Duration::from_secs(30) {
+            break out;
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    };
     assert!(out.status.success(), "{out:?}\n{}", logs(d));
     let after = indices(&ck);
     let unique: BTreeSet<u64> = after.iter().copied().collect();
@@ -245,14 +297,17 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     assert!(recorded.len() >= 20, "{}", recorded.len());
     let rt = tokio::runtime::Runtime::new().unwrap();
     let loaded = paul_common::config::RigConfig::load(&cfg).unwrap();
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
     let received = rt.block_on(async {
-        let session = paul_common::session::open(
-            &loaded,
-            paul_common::session::Participant::Tool,
-            &Default::default(),
-        )
-        .await
-        .unwrap();
+        // Peers do not route between two tools: the player connects to us.
+        let zargs = paul_common::session::ZenohArgs {
+            listen: vec![listen.clone()],
+            ..Default::default()
+        };
+        let session =
+            paul_common::session::open(&loaded, paul_common::session::Participant::Tool, &zargs)
+                .await
+                .unwrap();
         let sub = session
             .declare_subscriber("paul/dataset/sample")
             .await
@@ -264,10 +319,18 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
         tokio::time::sleep(Duration::from_millis(500)).await;
         let file = rec_file.clone();
         let cfg2 = cfg.clone();
+        let connect = listen.clone();
         let player = tokio::task::spawn_blocking(move || {
             paulctl(
                 &cfg2,
-                &["replay", file.to_str().unwrap(), "--rate", "4"],
+                &[
+                    "replay",
+                    file.to_str().unwrap(),
+                    "--rate",
+                    "4",
+                    "-e",
+                    &connect,
+                ],
                 Duration::from_secs(300),
             )
         });
@@ -286,7 +349,10 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     });
     let expected: Vec<Vec<u8>> = recorded.iter().map(|m| m.data.clone()).collect();
     let samples = |v: &[Vec<u8>]| -> Vec<Vec<u8>> {
-        v.iter().filter(|b| b.starts_with(b"{\"rig\"")).cloned().collect()
+        v.iter()
+            .filter(|b| b.starts_with(b"{\"rig\""))
+            .cloned()
+            .collect()
     };
     assert_eq!(received.len(), expected.len());
     assert_eq!(samples(&received), samples(&expected), "samples in order");
@@ -310,8 +376,18 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
         let out = paulctl(
             &cfg,
             &[
-                "campaign", "start", "--samples", "5", "--t-max-ms", "800", "--out",
-                out_file.to_str().unwrap(), "--pose-source", "truth", "--wait-s", "3",
+                "campaign",
+                "start",
+                "--samples",
+                "5",
+                "--t-max-ms",
+                "800",
+                "--out",
+                out_file.to_str().unwrap(),
+                "--pose-source",
+                "truth",
+                "--wait-s",
+                "3",
                 "--follow",
             ],
             Duration::from_secs(120),
@@ -324,7 +400,10 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
     };
     assert!(!out.status.success(), "{out:?}");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("gave up") && text.contains("paul/sim/truth"), "{out:?}");
+    assert!(
+        text.contains("gave up") && text.contains("paul/sim/truth"),
+        "{out:?}"
+    );
     let d = read_dataset(&out_file).unwrap();
     assert!(d.report.is_complete() && d.samples.is_empty());
     // A foreign file to replay or merge is named.
@@ -332,7 +411,13 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
     std::fs::write(&foreign, b"hello").unwrap();
     for args in [
         vec!["replay", foreign.to_str().unwrap()],
-        vec!["dataset", "merge", foreign.to_str().unwrap(), "-o", "/tmp/never.mcap"],
+        vec![
+            "dataset",
+            "merge",
+            foreign.to_str().unwrap(),
+            "-o",
+            "/tmp/never.mcap",
+        ],
     ] {
         let out = paulctl(&cfg, &args, Duration::from_secs(60));
         assert!(!out.status.success());

@@ -1,5 +1,6 @@
 //! `paulctl up` with the simulated rig's config: every service comes alive,
 //! `paulctl status --json` lists them, and SIGTERM stops them all cleanly.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -2,6 +2,7 @@
 //! and `paul-valves` as separate processes over the sim's pseudo-terminal,
 //! `paulctl valves` commands over zenoh, `paulctl sim truth` to see the arm.
 //! Run once at real time and once with the rig file at 10× real time.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::path::Path;
 use std::process::{Command, Stdio};

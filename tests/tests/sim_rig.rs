@@ -1,6 +1,7 @@
 //! The simulated rig as a process: `paul-sim` keeps its bench symlink,
 //! publishes `<ns>/sim/truth` at 100 Hz or more, and takes fault injection
 //! over zenoh (`paulctl sim`), refusing a channel that does not exist.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -48,9 +49,13 @@ fn sim_publishes_truth_and_takes_faults() {
     let common = paul_common::RigConfig::load(&cfg).unwrap();
     let rt = tokio_rt();
     let (count, gaps, first, last) = rt.block_on(async {
-        let session = paul_common::session::open(&common, paul_common::session::Participant::Tool, &Default::default())
-            .await
-            .unwrap();
+        let session = paul_common::session::open(
+            &common,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap();
         let keys = paul_common::Keys::new("paul");
         let sub = session.declare_subscriber(keys.sim_truth()).await.unwrap();
         // Wait for the first sample (connection set-up), then count.

@@ -2,6 +2,7 @@
 //! zenoh with the shipped dataset answers fk, ik and info; under 1 000
 //! queries/s of mixed good and malformed requests for 10 s it answers every
 //! one (a result or an error reply) and stays up.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -1,6 +1,7 @@
 //! A service started the way systemd starts a `Type=notify` unit tells it
 //! READY=1 once it has joined the rig, pings WATCHDOG=1 at half the interval
 //! `WATCHDOG_USEC` gives, and STOPPING=1 on SIGTERM.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};

@@ -2,6 +2,7 @@
 //! tools: one service runs as a router, another as a client of it, and
 //! `paulctl status` reaches both through the router alone, whichever
 //! started first.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::net::TcpListener;
 use std::process::{Command, Stdio};

@@ -1,5 +1,6 @@
 //! The emulated bench over its real pty, from a plain host written here:
 //! handshake, a timed inflation, its completion and the plant's record.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::io::{Read, Write};
 use std::os::fd::AsRawFd;

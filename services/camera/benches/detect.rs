@@ -3,6 +3,7 @@
 //! paper's method in the same run (full-frame HSV threshold per colour, then
 //! OpenCV's MSER and the least eccentric region). One OpenCV thread, as one
 //! camera process runs. The last line has all three figures and the ratios.
+#![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed run
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -28,7 +29,10 @@ fn frames(n: u64) -> Vec<Frame> {
         .map(|i| [6.0 * i as f64, -4.0 * i as f64, -30.0 * i as f64])
         .collect();
     (0..n)
-        .map(|seq| r.render(&Scene::new(spheres, [255; 3], &body), seq).unwrap())
+        .map(|seq| {
+            r.render(&Scene::new(spheres, [255; 3], &body), seq)
+                .unwrap()
+        })
         .collect()
 }
 
@@ -55,7 +59,12 @@ fn time_detector(det: &mut Detector, frames: &[Frame], rounds: usize, want: Mode
 /// The paper's detector for one frame: HSV over the full frame, per colour
 /// the band's mask, MSER regions, the least eccentric one's centre.
 fn paper(frame: &Frame, mser: &mut core::Ptr<MSER>) -> Vec<Option<[f64; 2]>> {
-    let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(frame.height as i32, frame.width as i32, &frame.data).unwrap();
+    let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(
+        frame.height as i32,
+        frame.width as i32,
+        &frame.data,
+    )
+    .unwrap();
     let mut hsv = Mat::default();
     imgproc::cvt_color_def(&mat, &mut hsv, imgproc::COLOR_BGR2HSV).unwrap();
     let mut out = Vec::new();
@@ -66,7 +75,8 @@ fn paper(frame: &Frame, mser: &mut core::Ptr<MSER>) -> Vec<Option<[f64; 2]>> {
         band.mask(&hsv, &mut mask, &mut scratch).unwrap();
         let mut regions: Vector<Vector<Point>> = Vector::new();
         let mut boxes: Vector<Rect> = Vector::new();
-        mser.detect_regions(&mask, &mut regions, &mut boxes).unwrap();
+        mser.detect_regions(&mask, &mut regions, &mut boxes)
+            .unwrap();
         let mut best: Option<(f64, [f64; 2])> = None;
         for region in regions.iter() {
             let n = region.len() as f64;
@@ -89,7 +99,11 @@ fn paper(frame: &Frame, mser: &mut core::Ptr<MSER>) -> Vec<Option<[f64; 2]>> {
             let (a, b, c) = (cxx / n, cyy / n, cxy / n);
             let root = ((a - b).powi(2) / 4.0 + c * c).sqrt();
             let (l1, l2) = ((a + b) / 2.0 + root, (a + b) / 2.0 - root);
-            let ecc = if l1 > 0.0 { (1.0 - l2 / l1).max(0.0).sqrt() } else { 1.0 };
+            let ecc = if l1 > 0.0 {
+                (1.0 - l2 / l1).max(0.0).sqrt()
+            } else {
+                1.0
+            };
             if best.is_none_or(|(e, _)| ecc < e) {
                 best = Some((ecc, [mx, my]));
             }
@@ -105,16 +119,24 @@ fn main() {
     let _ = Scalar::default();
 
     let mut tracking = Detector::new(DetectorParams::default());
-    tracking.detect_bgr(&frames[0].data, frames[0].width, frames[0].height).unwrap();
+    tracking
+        .detect_bgr(&frames[0].data, frames[0].width, frames[0].height)
+        .unwrap();
     let t_track = time_detector(&mut tracking, &frames, 20, Mode::Tracking);
-    println!("detector, tracking:   {t_track:8.3} ms/frame (median of {} frames)", frames.len() * 20);
+    println!(
+        "detector, tracking:   {t_track:8.3} ms/frame (median of {} frames)",
+        frames.len() * 20
+    );
 
     let mut full = Detector::new(DetectorParams {
         tracking: false,
         ..DetectorParams::default()
     });
     let t_full = time_detector(&mut full, &frames, 3, Mode::Full);
-    println!("detector, full frame: {t_full:8.3} ms/frame (median of {} frames)", frames.len() * 3);
+    println!(
+        "detector, full frame: {t_full:8.3} ms/frame (median of {} frames)",
+        frames.len() * 3
+    );
 
     let mut mser = MSER::create_def().unwrap();
     let mut times = Vec::new();
@@ -122,7 +144,10 @@ fn main() {
         let t0 = Instant::now();
         let found = black_box(paper(f, &mut mser));
         times.push(t0.elapsed().as_secs_f64() * 1e3);
-        assert!(found.iter().all(Option::is_some), "the baseline finds the spheres too");
+        assert!(
+            found.iter().all(Option::is_some),
+            "the baseline finds the spheres too"
+        );
     }
     let t_paper = median(times);
     println!("paper baseline (full-frame HSV + MSER, least eccentric): {t_paper:8.3} ms/frame (median of 8 frames)");

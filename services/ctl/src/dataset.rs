@@ -68,9 +68,10 @@ pub fn run(cmd: DatasetCmd, cfg: &LoadedConfig) -> anyhow::Result<()> {
     match cmd {
         DatasetCmd::Generate(a) => generate(&a, cfg),
         DatasetCmd::Info { files, json } => info(&files, json),
-        DatasetCmd::Merge(a) => {
-            crate::export::merge(&a, &Keys::new(cfg.rig.rig.namespace.clone()).dataset_sample())
-        }
+        DatasetCmd::Merge(a) => crate::export::merge(
+            &a,
+            &Keys::new(cfg.rig.rig.namespace.clone()).dataset_sample(),
+        ),
         DatasetCmd::Export(a) => crate::export::export(&a),
     }
 }

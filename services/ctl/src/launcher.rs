@@ -28,6 +28,9 @@ pub struct LaunchPlan {
     pub services: Vec<String>,
     /// Extra arguments passed to every service (zenoh overrides…).
     pub extra_args: Vec<String>,
+    /// The rig's cameras (`[[cameras]]` names): `camera` runs one process per
+    /// camera, `paul-camera --camera <name>`, labelled `camera:<name>`.
+    pub cameras: Vec<String>,
     /// How long a child gets between SIGTERM and SIGKILL.
     pub grace: Duration,
 }
@@ -74,13 +77,33 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
     let mut rig = Rig {
         children: Vec::new(),
     };
-    let width = plan.services.iter().map(|s| s.len()).max().unwrap_or(0);
-    for service in &plan.services {
-        let path = binary(&plan.bin_dir, service);
+    // (label, binary's service, its own arguments)
+    let processes: Vec<(String, &String, Vec<String>)> = plan
+        .services
+        .iter()
+        .flat_map(|s| match s.as_str() {
+            "camera" if !plan.cameras.is_empty() => plan
+                .cameras
+                .iter()
+                .map(|c| {
+                    (
+                        format!("camera:{c}"),
+                        s,
+                        vec!["--camera".to_string(), c.clone()],
+                    )
+                })
+                .collect(),
+            _ => vec![(s.clone(), s, vec![])],
+        })
+        .collect();
+    let width = processes.iter().map(|p| p.0.len()).max().unwrap_or(0);
+    for (service, binary_of, own_args) in &processes {
+        let path = binary(&plan.bin_dir, binary_of);
         let mut cmd = Command::new(&path);
         cmd.arg("--config")
             .arg(&plan.config)
             .args(&plan.extra_args)
+            .args(own_args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -216,6 +239,7 @@ mod tests {
             bin_dir: dir.to_path_buf(),
             services: services.iter().map(|s| s.to_string()).collect(),
             extra_args: vec![],
+            cameras: vec![],
             grace: Duration::from_secs(2),
         }
     }
@@ -225,6 +249,41 @@ mod tests {
         let p = dir.join(format!("paul-{name}"));
         std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
+
+    #[tokio::test]
+    async fn the_camera_service_runs_once_per_camera() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("args");
+        script(
+            dir.path(),
+            "camera",
+            &format!("echo \"$@\" >> {}; exec sleep 30", log.display()),
+        );
+        let mut p = plan(dir.path(), &["camera"]);
+        p.cameras = vec!["cam0".into(), "cam1".into()];
+        let mut rig = start(&p).await.unwrap();
+        let names: Vec<String> = rig.pids().into_iter().map(|(s, _)| s).collect();
+        assert_eq!(names, ["camera:cam0", "camera:cam1"]);
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        let mut lines = Vec::new();
+        while std::time::Instant::now() < deadline {
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            lines = text.lines().map(String::from).collect::<Vec<_>>();
+            if lines.len() == 2 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        lines.sort();
+        assert_eq!(
+            lines,
+            [
+                "--config rig.toml --camera cam0",
+                "--config rig.toml --camera cam1"
+            ]
+        );
+        rig.stop(Duration::from_secs(2)).await;
     }
 
     #[tokio::test]

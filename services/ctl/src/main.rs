@@ -154,9 +154,15 @@ fn main() -> ExitCode {
                 let _ = session.close().await;
                 r.map(|()| ExitCode::SUCCESS)
             }
-            Cmd::Fk(a) => paul_ctl::kinematics::fk(a, &loaded).await.map(|()| ExitCode::SUCCESS),
-            Cmd::Ik(a) => paul_ctl::kinematics::ik(a, &loaded).await.map(|()| ExitCode::SUCCESS),
-            Cmd::Eval(a) => paul_ctl::kinematics::eval(a, &loaded).await.map(|()| ExitCode::SUCCESS),
+            Cmd::Fk(a) => paul_ctl::kinematics::fk(a, &loaded)
+                .await
+                .map(|()| ExitCode::SUCCESS),
+            Cmd::Ik(a) => paul_ctl::kinematics::ik(a, &loaded)
+                .await
+                .map(|()| ExitCode::SUCCESS),
+            Cmd::Eval(a) => paul_ctl::kinematics::eval(a, &loaded)
+                .await
+                .map(|()| ExitCode::SUCCESS),
             Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,
             Cmd::Campaign(a) => paul_ctl::campaign::run(a, &loaded).await,
             Cmd::Replay(a) => paul_ctl::replay::run(a, &loaded).await,

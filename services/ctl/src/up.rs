@@ -46,6 +46,7 @@ pub async fn up(
         bin_dir,
         services: cfg.rig.launch.services.clone(),
         extra_args: vec![],
+        cameras: cfg.rig.cameras.iter().map(|c| c.name.clone()).collect(),
         grace: opts.grace,
     };
     let mut rig = match launcher::start(&plan).await {

@@ -3,6 +3,7 @@
 //! one-off costs (building a renderer, a checkerboard view).
 //!
 //! `cargo bench -p paul-sim --bench render [-- frames]`
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::time::{Duration, Instant};
 

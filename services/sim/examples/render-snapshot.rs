@@ -2,6 +2,7 @@
 //! saves them as PNGs (default directory `/tmp`) to look at.
 //!
 //! `cargo run -p paul-sim --example render-snapshot -- [dir] [bend_deg] [azimuth_deg]`
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::fs::File;
 use std::io::BufWriter;

@@ -7,6 +7,7 @@
 //! changing masses or the elongation curve to see where a new rig lands.
 //!
 //! `cargo run --release -p paul-sim --example stiffness-tradeoff -- [samples] [EI ...]`
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::time::Duration;
 

@@ -2,6 +2,7 @@
 //! valve commands give the same arm to the last bit (gain spread, flow noise,
 //! swing), a different seed gives a different one; the dataset generator
 //! likewise.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::time::Duration;
 

@@ -1,11 +1,12 @@
 //! The paper's phenomena (§4.3, §5) reproduced by the simulated arm, as
 //! numbers. Each test prints its figure (`cargo test -p paul-sim --test
 //! phenomena -- --nocapture`) and asserts the calibration target.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::time::Duration;
 
 use paul_common::config::SimParams;
-use paul_sim::physics::{Arm, Fault, ChannelMode};
+use paul_sim::physics::{Arm, ChannelMode, Fault};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -233,8 +234,12 @@ fn parallel_inflation_fills_each_less() {
     let mut alone = arm(1);
     inflate(&mut alone, 0, 500.0);
     let mut both = arm(1);
-    both.set_valves(&[ChannelMode::Inflate, ChannelMode::Inflate, ChannelMode::Hold])
-        .unwrap();
+    both.set_valves(&[
+        ChannelMode::Inflate,
+        ChannelMode::Inflate,
+        ChannelMode::Hold,
+    ])
+    .unwrap();
     both.advance(ms(500.0));
     let (f_alone, f) = (alone.fills_ms()[0], both.fills_ms());
     println!(

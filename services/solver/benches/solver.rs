@@ -10,6 +10,7 @@
 //! the 100 000-sample one draws its times by the paper's rules and takes its
 //! poses from the 1 146-sample model (running the physics 100 000 times
 //! would make the bench slow; latency does not depend on where poses came from).
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};

@@ -5,6 +5,7 @@
 //! zero, as the dataset's samples were) and the reached tip measured.
 //!
 //! `cargo run --release -p paul-solver --example figures [-- quick]`
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use paul_common::config::SimParams;
 use paul_common::msg::{DatasetSample, Method, SuggestRequest};

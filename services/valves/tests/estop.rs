@@ -1,5 +1,6 @@
 //! `<ns>/valves/estop` and `vent_all`: every channel vents at once; the
 //! e-stop latches until `rearm`; a command cut short says so.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 

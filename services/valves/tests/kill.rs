@@ -1,5 +1,6 @@
 //! Killing the gateway (SIGKILL, the real `paul-valves` binary) during an
 //! inflation makes the bench exhaust everything within 400 ms.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 

@@ -1,5 +1,6 @@
 //! Refused and malformed requests: a clear error that names the field, and
 //! no valve moves.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 

@@ -1,4 +1,5 @@
 //! The bench faster than real time, behind the gateway.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 

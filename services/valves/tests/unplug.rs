@@ -1,5 +1,6 @@
 //! Closing and re-opening the pty (an unplug): the gateway reports it,
 //! reconnects by itself, and its state matches the bench again.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 

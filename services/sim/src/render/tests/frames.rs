@@ -5,8 +5,8 @@ use paul_common::msg::Spheres;
 
 use super::{blob, coloured_pixels};
 use crate::render::{
-    default_cameras, demo_arm, occluded_for, CameraRenderer, Frame, RenderError, RenderParams, Scene,
-    SphereColor,
+    default_cameras, demo_arm, occluded_for, CameraRenderer, Frame, RenderError, RenderParams,
+    Scene, SphereColor,
 };
 
 fn renderers() -> Vec<CameraRenderer> {
@@ -261,10 +261,7 @@ fn occlusions_from_the_truth_message_select_spheres_per_camera() {
         occluded_for("cam0", &list),
         vec![SphereColor::Red, SphereColor::Blue]
     );
-    assert_eq!(
-        occluded_for("cam1", &list),
-        vec![SphereColor::Green]
-    );
+    assert_eq!(occluded_for("cam1", &list), vec![SphereColor::Green]);
     assert!(occluded_for("cam2", &list).is_empty());
     assert_eq!(SphereColor::from_key("green"), Some(SphereColor::Green));
 }
