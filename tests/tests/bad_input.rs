@@ -39,12 +39,15 @@ fn malformed_unknown_key_and_out_of_range() {
             good.replace("budget_ms = 1000.0", "budget_ms = 2000.0"),
             "safety.budget_ms",
         ),
-        (good.replace("baud = 115200", "baud = 1200"), "valves.baud"),
+        (
+            good.replace("baud = 115200", "baud = 1200"),
+            "baud = 1200 | ^^^^ 1200 baud is refused",
+        ),
     ];
     for (text, name) in cases {
         let p = dir.path().join("rig.toml");
         std::fs::write(&p, text).unwrap();
-        for binary in ["paul-camera", "paulctl"] {
+        for binary in ["paul-triangulator", "paulctl"] {
             let mut cmd = Command::new(bin(binary));
             if binary == "paulctl" {
                 cmd.arg("status");
