@@ -97,8 +97,9 @@ fn paulctl_up_brings_the_rig_up_and_down() {
     assert!(left.is_empty(), "orphans left: {left:?}");
     println!("stopped in {:.2} s", took.as_secs_f64());
     for s in &expected {
+        // One camera process per `[[cameras]]` entry: `camera:cam0 |`.
         assert!(
-            log.contains(&format!("{s} |")),
+            log.contains(&format!("{s} |")) || log.contains(&format!("{s}:cam0 |")),
             "log lines of {s} are prefixed:\n{log}"
         );
     }

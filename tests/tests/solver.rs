@@ -55,8 +55,11 @@ async fn answered(session: &zenoh::Session, key: &str, body: Vec<u8>) -> bool {
 /// `<ns>/solver/info` carries two answers (the runner's service info and the
 /// solver's table info): the one that reads as [`SolverInfo`].
 async fn solver_info(session: &zenoh::Session, key: &str) -> Option<SolverInfo> {
+    // Two queryables answer `<ns>/solver/info` (the runner's service info
+    // and the solver's table): ask for every reply, not zenoh's latest one.
     let replies = session
         .get(key)
+        .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(Duration::from_secs(5))
         .await
         .ok()?;
