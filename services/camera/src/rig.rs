@@ -59,7 +59,8 @@ pub fn calibration_file(cfg: &LoadedConfig) -> Option<PathBuf> {
 }
 
 /// Whether the calibration file exists, reads as OpenCV YAML and has an
-/// entry for `cam` (a top-level key `cam` or starting with `cam_`).
+/// entry for `cam` (a top-level key `cam` or starting with `cam_`, or a
+/// `cameras` sequence entry named `cam`).
 pub fn calibration_in_use(cfg: &LoadedConfig, cam: &str) -> CalibrationInUse {
     let Some(file) = calibration_file(cfg) else {
         return CalibrationInUse {
@@ -105,8 +106,18 @@ fn yaml_keys(file: &str) -> opencv::Result<Vec<String>> {
             "cannot open it".to_string(),
         ));
     }
-    let keys = fs.root_def()?.keys()?;
-    Ok(keys.iter().collect())
+    let mut keys: Vec<String> = fs.root_def()?.keys()?.iter().collect();
+    // The triangulator's layout: `cameras:` a sequence of maps with `name`.
+    let cameras = fs.get("cameras")?;
+    if cameras.is_seq()? {
+        for i in 0..cameras.size()? as i32 {
+            let name = cameras.at(i)?.get("name")?;
+            if name.is_string()? {
+                keys.push(name.string()?);
+            }
+        }
+    }
+    Ok(keys)
 }
 
 #[cfg(test)]
@@ -189,6 +200,14 @@ source = "sim"
         assert!(ok.readable && ok.has_camera, "{ok:?}");
         let other = calibration_in_use(&c, "cam1");
         assert!(other.readable && !other.has_camera, "{other:?}");
+        // The triangulator's file: a `cameras` sequence with names.
+        std::fs::write(
+            dir.join("cal.yaml"),
+            "%YAML:1.0\n---\nrig: t\ncameras:\n   -\n      name: cam1\n      image_width: 1920\n",
+        )
+        .unwrap();
+        assert!(calibration_in_use(&c, "cam1").has_camera);
+        assert!(!calibration_in_use(&c, "cam0").has_camera);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
