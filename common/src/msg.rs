@@ -237,13 +237,16 @@ pub struct IkReply {
     pub method: Method,
 }
 
-/// `<ns>/solver/info` reply.
+/// `<ns>/solver/info` reply: the table, and what every service's info says.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SolverInfo {
     pub samples: u64,
     pub datasets: Vec<String>,
     pub t_max_ms: f64,
     pub methods: Vec<Method>,
+    /// Service, instance, version, namespace, rig and config summary.
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub service: Option<ServiceInfo>,
 }
 
 /// `<ns>/valves/command`: one actuation request.
@@ -727,6 +730,25 @@ mod tests {
                 datasets: vec!["sim-1200".into()],
                 t_max_ms: 1000.0,
                 methods: vec![Method::Paper, Method::Default],
+                service: None,
+            },
+        );
+        round_trip(
+            r#"{"samples":3,"datasets":[],"t_max_ms":600.0,"methods":["paper"],
+            "service":"solver","instance":"lab1","version":"0.1.0","namespace":"paul","rig":"r","config":{}}"#,
+            SolverInfo {
+                samples: 3,
+                datasets: vec![],
+                t_max_ms: 600.0,
+                methods: vec![Method::Paper],
+                service: Some(ServiceInfo {
+                    service: "solver".into(),
+                    instance: "lab1".into(),
+                    version: "0.1.0".into(),
+                    namespace: "paul".into(),
+                    rig: "r".into(),
+                    config: serde_json::json!({}),
+                }),
             },
         );
     }

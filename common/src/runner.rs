@@ -12,6 +12,8 @@ use std::future::Future;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use tokio::sync::watch;
@@ -86,6 +88,25 @@ pub struct Context {
     pub keys: Keys,
     pub session: zenoh::Session,
     pub shutdown: Shutdown,
+    /// `<ns>/<service>/info`, which the runner answers unless the service
+    /// takes it over.
+    pub info: OwnInfo,
+}
+
+/// The runner's `<ns>/<service>/info` answer. A service whose info carries
+/// more than the config summary (the solver's table) calls [`OwnInfo::take`]
+/// and answers the key itself, including this; one answer per query.
+pub struct OwnInfo {
+    info: ServiceInfo,
+    taken: Arc<AtomicBool>,
+}
+
+impl OwnInfo {
+    /// Stops the runner's answers and hands over what it would have said.
+    pub fn take(self) -> ServiceInfo {
+        self.taken.store(true, Ordering::SeqCst);
+        self.info
+    }
 }
 
 impl Context {
@@ -147,15 +168,9 @@ pub fn load_config(path: &std::path::Path) -> Result<LoadedConfig, crate::config
 
 /// Default instance name: the host name.
 pub fn default_instance() -> String {
-    let mut buf = [0u8; 256];
-    // SAFETY: gethostname writes at most buf.len() bytes into buf.
-    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
-    let name = if rc == 0 {
-        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
-        String::from_utf8_lossy(&buf[..end]).into_owned()
-    } else {
-        String::new()
-    };
+    let name = nix::unistd::gethostname()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let clean: String = name
         .chars()
         .map(|c| {
@@ -204,7 +219,10 @@ where
         Ok(rt) => rt,
         Err(e) => return usage_error(&program, format!("cannot start the async runtime: {e}")),
     };
-    rt.block_on(async move {
+    let code = rt.block_on(async move {
+        // Signals first: once the liveliness token is out, a launcher may
+        // stop us at any moment, and SIGTERM must then mean a clean stop.
+        let shutdown = signal_shutdown();
         let session =
             match session::open(&config, session::Participant::Service(service), &args.zenoh).await
             {
@@ -229,12 +247,12 @@ where
             rig: config.rig.rig.id.clone(),
             config: serde_json::to_value(summary(&config)).unwrap_or_default(),
         };
-        let info_queryable = match serve_info(&session, &keys, info).await {
+        let taken = Arc::new(AtomicBool::new(false));
+        let info_queryable = match serve_info(&session, &keys, info.clone(), taken.clone()).await {
             Ok(q) => q,
             Err(e) => return usage_error(&program, format!("cannot declare info queryable: {e}")),
         };
 
-        let shutdown = signal_shutdown();
         let watchdog = spawn_watchdog();
         let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
         tracing::info!(
@@ -251,6 +269,7 @@ where
             keys,
             session: session.clone(),
             shutdown,
+            info: OwnInfo { info, taken },
         };
         let result = body(ctx).await.map_err(Into::into);
         let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
@@ -272,20 +291,29 @@ where
                 ExitCode::from(EXIT_FAILURE)
             }
         }
-    })
+    });
+    // A blocking job still running (a model fit) must not hold the exit:
+    // the service has stopped, its work is abandoned.
+    rt.shutdown_timeout(Duration::from_millis(200));
+    code
 }
 
-/// Declares `<ns>/<service>/info`, answering with `info` as JSON.
-pub async fn serve_info(
+/// Declares `<ns>/<service>/info`, answering with `info` as JSON until
+/// `taken` is set.
+async fn serve_info(
     session: &zenoh::Session,
     keys: &Keys,
     info: ServiceInfo,
+    taken: Arc<AtomicBool>,
 ) -> zenoh::Result<zenoh::query::Queryable<()>> {
     let key = keys.service_info(&info.service);
-    let body = serde_json::to_vec(&info).expect("info serialises");
+    let body = serde_json::to_vec(&info).unwrap_or_default();
     session
         .declare_queryable(key.clone())
         .callback(move |query| {
+            if taken.load(Ordering::SeqCst) {
+                return;
+            }
             let _ = query
                 .reply(key.clone(), body.clone())
                 .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)

@@ -135,6 +135,9 @@ pub fn sim_config(dir: &Path) -> PathBuf {
             format!("port = {:?}", dir.join("bench").display().to_string())
         } else if line.starts_with("dir = ") {
             format!("dir = {:?}", dir.join("recordings").display().to_string())
+        } else if line.starts_with("file = ") || line.starts_with("datasets = ") {
+            // Files the rig file names relative to deploy/: made absolute.
+            shipped_paths_absolute(line)
         } else {
             line.to_string()
         };
@@ -144,6 +147,25 @@ pub fn sim_config(dir: &Path) -> PathBuf {
     let p = dir.join("rig.toml");
     std::fs::write(&p, out).unwrap();
     p
+}
+
+/// `key = "a"` or `key = ["a", "b"]` with each relative path resolved
+/// against deploy/ (where the shipped rig file lives); a comment is dropped.
+fn shipped_paths_absolute(line: &str) -> String {
+    let deploy = root().join("deploy");
+    let (key, value) = line.split_once(" = ").unwrap();
+    let value = value.split('#').next().unwrap();
+    let paths: Vec<String> = value
+        .split('"')
+        .skip(1)
+        .step_by(2)
+        .map(|p| format!("{:?}", deploy.join(p).display().to_string()))
+        .collect();
+    if value.trim_start().starts_with('[') {
+        format!("{key} = [{}]", paths.join(", "))
+    } else {
+        format!("{key} = {}", paths.join(""))
+    }
 }
 
 /// A child process killed (SIGKILL) and reaped when dropped.
@@ -171,8 +193,10 @@ pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
     match rx.recv_timeout(limit) {
         Ok(out) => out.expect("wait"),
         Err(_) => {
-            // SAFETY: kill(2) on our own child.
-            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(pid as i32),
+                nix::sys::signal::Signal::SIGKILL,
+            );
             panic!("{cmd:?} did not finish within {limit:?}");
         }
     }

@@ -48,7 +48,7 @@ fn systemd_units_verify() {
         "the gateway needs its serial device"
     );
     assert!(valves.contains("DeviceAllow=char-ttyACM rw"));
-    for s in paul_common::config::SERVICES {
+    for s in paul_ctl::up::SERVICES {
         bin(&format!("paul-{s}"));
         assert!(
             units.join(format!("paul-{s}.service")).exists(),

@@ -11,11 +11,7 @@ use paul_integration::*;
 fn paulctl_up_brings_the_rig_up_and_down() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
-    let expected = paul_common::RigConfig::load(&cfg)
-        .unwrap()
-        .rig
-        .launch
-        .services;
+    let expected = paul_ctl::up::launch_list(&paul_common::RigConfig::load(&cfg).unwrap()).unwrap();
     assert_eq!(expected.len(), 6, "the sim rig launches every service");
 
     let log = std::fs::File::create(dir.path().join("up.log")).unwrap();
@@ -82,8 +78,11 @@ fn paulctl_up_brings_the_rig_up_and_down() {
 
     // SIGTERM → every child gone within 5 s, exit status 0, no orphan.
     let t0 = Instant::now();
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
     let exit =
         wait_timeout(&mut up.0, Duration::from_secs(8)).expect("paulctl exits after SIGTERM");
     let took = t0.elapsed();

@@ -129,11 +129,11 @@ fn sim_refuses_out_of_range_parameters() {
         Command::new(bin("paul-sim"))
             .arg("--config")
             .arg(&cfg)
-            .args(["--time-scale", "500"]),
+            .args(["--payload-g", "5000"]),
         Duration::from_secs(20),
     );
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("sim.time_scale"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sim.payload_g"));
     let text = std::fs::read_to_string(&cfg)
         .unwrap()
         .replace("[sim]\n", "[sim]\nwobble = 3\n");

@@ -13,6 +13,50 @@ use paul_common::msg::{ErrorKind, FkReply, FkRequest, IkReply, IkRequest, Method
 use paul_common::query::{query, QueryError};
 use paul_integration::*;
 
+/// A `paul-solver` process on a rig file of its own, loading one dataset.
+struct Solver {
+    dir: tempfile::TempDir,
+    config: RigFile,
+    child: Guard,
+}
+
+/// The rig file the solver was started with.
+struct RigFile(paul_common::LoadedConfig);
+
+impl RigFile {
+    /// A zenoh session of a tool on this rig.
+    async fn tool_session(&self) -> zenoh::Session {
+        paul_common::session::open(
+            &self.0,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap()
+    }
+}
+
+impl Solver {
+    /// Starts the solver with `--dataset` set to `dataset(dir)`.
+    fn start(dataset: impl FnOnce(&std::path::Path) -> std::path::PathBuf) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = sim_config(dir.path());
+        let child = Guard(
+            Command::new(bin("paul-solver"))
+                .arg("--config")
+                .arg(&cfg)
+                .arg("--dataset")
+                .arg(dataset(dir.path()))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+        let config = RigFile(paul_common::RigConfig::load(&cfg).unwrap());
+        Self { dir, config, child }
+    }
+}
+
 fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -52,53 +96,38 @@ async fn answered(session: &zenoh::Session, key: &str, body: Vec<u8>) -> bool {
     replies.recv_async().await.is_ok()
 }
 
-/// `<ns>/solver/info` carries two answers (the runner's service info and the
-/// solver's table info): the one that reads as [`SolverInfo`].
+/// `<ns>/solver/info`: exactly one answer (every reply asked for, not
+/// zenoh's latest), the table's figures with the service info merged in.
 async fn solver_info(session: &zenoh::Session, key: &str) -> Option<SolverInfo> {
-    // Two queryables answer `<ns>/solver/info` (the runner's service info
-    // and the solver's table): ask for every reply, not zenoh's latest one.
     let replies = session
         .get(key)
         .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(Duration::from_secs(5))
         .await
         .ok()?;
+    let mut answers = Vec::new();
     while let Ok(r) = replies.recv_async().await {
         if let Ok(s) = r.result() {
-            if let Ok(info) = serde_json::from_slice::<SolverInfo>(&s.payload().to_bytes()) {
-                return Some(info);
-            }
+            answers.push(serde_json::from_slice::<SolverInfo>(&s.payload().to_bytes()).ok()?);
         }
     }
-    None
+    assert!(answers.len() <= 1, "{} answers on {key}", answers.len());
+    let info = answers.pop()?;
+    let service = info
+        .service
+        .as_ref()
+        .expect("the service info is merged in");
+    assert_eq!(service.service, "solver");
+    Some(info)
 }
 
 #[test]
 fn solver_answers_and_survives_a_mixed_flood() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = sim_config(dir.path());
-    let dataset = root().join("recordings/sim-1200.mcap");
-    let mut child = Guard(
-        Command::new(bin("paul-solver"))
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--dataset")
-            .arg(&dataset)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let common = paul_common::RigConfig::load(&cfg).unwrap();
+    let solver = Solver::start(|_| root().join("recordings/sim-1200.mcap"));
+    let mut child = solver.child;
     let keys = paul_common::Keys::new("paul");
     rt().block_on(async {
-        let session = paul_common::session::open(
-            &common,
-            paul_common::session::Participant::Tool,
-            &Default::default(),
-        )
-        .await
-        .unwrap();
+        let session = solver.config.tool_session().await;
         let good_times = vec![200.0, 0.0, 500.0, 0.0, 300.0, 100.0, 700.0, 0.0, 50.0];
         // The default model is fitted in the background: wait for it, with a deadline.
         let t0 = Instant::now();
@@ -231,30 +260,10 @@ fn solver_answers_and_survives_a_mixed_flood() {
 
 #[test]
 fn a_missing_dataset_is_named_in_every_answer() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg = sim_config(dir.path());
-    let missing = dir.path().join("no-such.mcap");
-    let _child = Guard(
-        Command::new(bin("paul-solver"))
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--dataset")
-            .arg(&missing)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let common = paul_common::RigConfig::load(&cfg).unwrap();
+    let solver = Solver::start(|dir| dir.join("no-such.mcap"));
     let keys = paul_common::Keys::new("paul");
     rt().block_on(async {
-        let session = paul_common::session::open(
-            &common,
-            paul_common::session::Participant::Tool,
-            &Default::default(),
-        )
-        .await
-        .unwrap();
+        let session = solver.config.tool_session().await;
         let t0 = Instant::now();
         let reply = loop {
             let r = query::<FkReply>(
@@ -273,7 +282,12 @@ fn a_missing_dataset_is_named_in_every_answer() {
             }
         };
         assert_eq!(reply.error, ErrorKind::NotFound);
-        assert!(reply.detail.contains("no-such.mcap"), "{}", reply.detail);
+        let missing = solver.dir.path().join("no-such.mcap");
+        assert!(
+            reply.detail.contains(&missing.display().to_string()),
+            "{}",
+            reply.detail
+        );
         let _ = session.close().await;
     });
 }

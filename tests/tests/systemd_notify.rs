@@ -62,8 +62,11 @@ fn ready_watchdog_and_stopping_reach_the_notify_socket() {
         "pings every ~200 ms (half of 400 ms), got {gap:?}"
     );
 
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(pid as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
     let status = wait_timeout(&mut child.0, Duration::from_secs(5)).expect("stops on SIGTERM");
     assert!(status.success(), "{status}");
     let mut stopping = false;

@@ -31,7 +31,7 @@ pub enum ConfigError {
 
 /// A field-level validation failure, before the file name is attached.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{field}: expected {expected}")]
+#[error("{field}: {expected}")]
 pub struct FieldError {
     pub field: String,
     pub expected: String,
@@ -102,6 +102,12 @@ pub struct RigSection {
     /// Supply line pressure, bar.
     #[serde(default = "default_pressure")]
     pub line_pressure_bar: f64,
+    /// Rig seconds per wall-clock second: 1 for a real rig; a simulated rig
+    /// may run up to 50 times faster. Every service reads it (the gateway
+    /// beats faster, the recorder converts stamps), so it lives here, not in
+    /// `[sim]`.
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
 }
 
 fn default_namespace() -> String {
@@ -112,6 +118,9 @@ fn default_t_max_ms() -> f64 {
 }
 fn default_pressure() -> f64 {
     1.2
+}
+fn default_time_scale() -> f64 {
+    1.0
 }
 
 /// `[arm]`: segments and the channel map.
@@ -125,8 +134,8 @@ pub struct ArmSection {
 impl Default for ArmSection {
     fn default() -> Self {
         Self {
-            segments: 3,
-            bladders_per_segment: 3,
+            segments: paul_protocol::paul::SEGMENTS,
+            bladders_per_segment: paul_protocol::paul::BLADDERS_PER_SEGMENT,
         }
     }
 }
@@ -177,7 +186,7 @@ impl Default for SafetySection {
         Self {
             budget_ms: 1000.0,
             max_inflated_per_segment: 2,
-            deflation_factor: 1.45,
+            deflation_factor: paul_protocol::paul::DEFLATION_FACTOR,
             transition_factor: 1.2,
             heartbeat_timeout_ms: 300,
         }
@@ -343,32 +352,14 @@ pub struct SolverSection {
     pub datasets: Vec<PathBuf>,
 }
 
-/// `[launch]`: what `paulctl up` starts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// `[launch]`: what `paulctl up` starts. The names are paulctl's to check:
+/// this crate knows no service by name.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct LaunchSection {
-    /// Service names, started in this order (`sim`, `valves`, `camera`, …).
-    pub services: Vec<String>,
+    /// Service names, started in this order (default: every service).
+    pub services: Option<Vec<String>>,
 }
-
-impl Default for LaunchSection {
-    fn default() -> Self {
-        Self {
-            services: SERVICES.iter().map(|s| s.to_string()).collect(),
-        }
-    }
-}
-
-/// Every service of the rig, by the name used in keys, configs and binaries
-/// (`paul-<name>`).
-pub const SERVICES: &[&str] = &[
-    "sim",
-    "valves",
-    "camera",
-    "triangulator",
-    "recorder",
-    "solver",
-];
 
 /// A rig config and the file it came from (relative paths resolve against it).
 #[derive(Debug, Clone)]
@@ -442,6 +433,7 @@ impl RigConfig {
         }
         check_range("rig.t_max_ms", r.t_max_ms, 1.0, 1500.0)?;
         check_range("rig.line_pressure_bar", r.line_pressure_bar, 0.1, 3.0)?;
+        check_range("rig.time_scale", r.time_scale, 1.0, 50.0)?;
 
         let a = &self.arm;
         if !(1..=4).contains(&a.segments) {
@@ -460,7 +452,7 @@ impl RigConfig {
             return Err(FieldError::new(
                 "arm",
                 format!(
-                    "at most {} channels (what a bench drives), got {}",
+                    "expected at most {} channels (what a bench drives), got {}",
                     paul_protocol::MAX_CHANNELS,
                     a.channels()
                 ),
@@ -507,7 +499,10 @@ impl RigConfig {
         ) {
             return Err(FieldError::new(
                 "valves.baud",
-                format!("a standard rate such as 115200, got {}", v.baud.get()),
+                format!(
+                    "expected a standard rate such as 115200, got {}",
+                    v.baud.get()
+                ),
             ));
         }
         check_range("valves.heartbeat_ms", v.heartbeat_ms as f64, 5.0, 1000.0)?;
@@ -559,14 +554,6 @@ impl RigConfig {
             check_range(&f("image_fps"), c.image_fps, 0.0, 60.0)?;
         }
 
-        for (i, name) in self.launch.services.iter().enumerate() {
-            if !SERVICES.contains(&name.as_str()) {
-                return Err(FieldError::new(
-                    format!("launch.services[{i}]"),
-                    format!("expected one of {}, got {name:?}", SERVICES.join(", ")),
-                ));
-            }
-        }
         if let Some(sim) = &self.sim {
             sim.validate(self)?;
         }

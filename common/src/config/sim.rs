@@ -15,8 +15,6 @@ use super::{check_range, FieldError, RigConfig};
 pub struct SimParams {
     /// Seed of every random draw of the simulator.
     pub seed: u64,
-    /// Simulated seconds per wall-clock second (1 to 50).
-    pub time_scale: f64,
     /// Fixed integration step, ms (0.05 to 1: the physics runs at 1 kHz or finer).
     pub step_ms: f64,
 
@@ -109,11 +107,10 @@ impl Default for SimParams {
     fn default() -> Self {
         Self {
             seed: 0,
-            time_scale: 1.0,
             step_ms: 1.0,
             valve_flow_rise_ms: 50.0,
             parallel_conductance_ratio: 0.75,
-            deflation_factor: 1.45,
+            deflation_factor: paul_protocol::paul::DEFLATION_FACTOR,
             burst_limit_ms: 1500.0,
             puncture_leak_per_s: 1.5,
             slow_leak_per_s: 0.02,
@@ -158,8 +155,7 @@ impl SimParams {
 
     /// Checks every parameter against its range, without a rig file.
     pub fn validate_ranges(&self) -> Result<(), FieldError> {
-        let ranges: [(&str, f64, f64, f64); 27] = [
-            ("sim.time_scale", self.time_scale, 1.0, 50.0),
+        let ranges: [(&str, f64, f64, f64); 26] = [
             ("sim.step_ms", self.step_ms, 0.05, 1.0),
             (
                 "sim.valve_flow_rise_ms",

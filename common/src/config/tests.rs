@@ -72,14 +72,6 @@ fn bad_endpoint_and_mode_are_refused() {
 }
 
 #[test]
-fn unknown_launch_service_is_refused() {
-    let err =
-        RigConfig::from_toml("[rig]\nid = \"x\"\n[launch]\nservices = [\"sim\", \"coffee\"]\n")
-            .unwrap_err();
-    assert!(err.to_string().contains("launch.services[1]"), "{err}");
-}
-
-#[test]
 fn load_names_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("rig.toml");

@@ -37,7 +37,7 @@ use crate::watchdog::Watchdog;
 /// Channels this bench drives: PAUL's 3 segments × 3 bladders. All 12 pairs
 /// of the pin map are wired as outputs; those at or past this count are
 /// refused by the controller and always de-energised by the board.
-const CHANNELS: u8 = 9;
+const CHANNELS: u8 = paul_protocol::paul::CHANNELS as u8;
 
 /// This firmware's version (from Cargo.toml), reported in `HelloReply`.
 const FIRMWARE: Version = Version {

@@ -166,6 +166,7 @@ impl<P: Plant> EmulatedBench<P> {
             link: options.link.clone(),
             clock,
             tick_ms: 0,
+            host_seen: None,
             rx_noise: Corruptor::new(options.corrupt_rate, options.seed),
             tx_noise: Corruptor::new(options.corrupt_rate, options.seed ^ 0x5eed),
             line: LineStats::default(),
@@ -309,6 +310,16 @@ fn outputs_of(c: &Controller, channels: usize) -> Outputs {
 /// heartbeat timeout, so a stall of this process never reads as a silent host.
 pub const MAX_CATCH_UP_MS: u64 = 50;
 
+/// On a clock faster than real time a host late by a scheduler stall must
+/// not read as a dead host (at 50× a 20 ms stall is 1000 simulated ms). While
+/// the host has been quiet for less than this much real time, the bench's
+/// clock waits for it, never running more than half the heartbeat timeout
+/// past the host's last bytes: the whole simulated world holds, physics
+/// included, as a co-simulation waits for a late participant. A host quiet
+/// for longer is gone: the clock runs on and the watchdog vents. At real
+/// time (scale 1) the clock never waits: the board's own behaviour.
+pub const HOST_STALL_WALL: Duration = Duration::from_millis(250);
+
 /// The bench thread's state.
 struct Loop<P> {
     shared: Arc<Shared<P>>,
@@ -321,6 +332,8 @@ struct Loop<P> {
     clock: SimClock,
     /// The last simulated ms the controller was ticked to.
     tick_ms: u64,
+    /// When the host's bytes last arrived: real instant and simulated ms.
+    host_seen: Option<(Instant, u64)>,
     rx_noise: Corruptor,
     tx_noise: Corruptor,
     line: LineStats,
@@ -334,6 +347,13 @@ impl<P: Plant> Loop<P> {
             // Bytes first, stamped with the current tick.
             self.receive(&mut buf);
             let mut now = self.clock.now_ms();
+            if let Some(hold) = self.wait_for_host_ms() {
+                let hold = hold.max(self.tick_ms);
+                if now > hold {
+                    self.clock.slip(now - hold);
+                    now = self.clock.now_ms().min(hold);
+                }
+            }
             if now > self.tick_ms + MAX_CATCH_UP_MS {
                 self.clock.slip(now - self.tick_ms - MAX_CATCH_UP_MS);
                 now = self.clock.now_ms();
@@ -357,6 +377,17 @@ impl<P: Plant> Loop<P> {
             }
         }
         self.pty = None;
+    }
+
+    /// The simulated ms the clock may not pass while a faster-than-real-time
+    /// bench waits for a late host ([`HOST_STALL_WALL`]); `None`: run freely.
+    fn wait_for_host_ms(&self) -> Option<u64> {
+        let (seen, at_ms) = self.host_seen?;
+        if self.clock.scale() <= 1.0 || seen.elapsed() >= HOST_STALL_WALL {
+            return None;
+        }
+        let timeout = u64::from(self.controller.limits().heartbeat_timeout_ms);
+        Some(at_ms + timeout / 2)
     }
 
     fn handle_control(&mut self) {
@@ -402,6 +433,7 @@ impl<P: Plant> Loop<P> {
                 Ok(n) => {
                     let bytes = &mut buf[..n];
                     self.line.rx_bytes += n as u64;
+                    self.host_seen = Some((Instant::now(), self.tick_ms));
                     self.rx_noise.apply(bytes);
                     self.controller.on_bytes(bytes, self.tick_ms as u32);
                 }

@@ -31,7 +31,7 @@ pub mod corrupt;
 pub mod plant;
 pub mod pty;
 
-pub use bench::{BenchOptions, EmulatedBench, EmulatorError, LineStats, Snapshot};
+pub use bench::{BenchOptions, EmulatedBench, EmulatorError, LineStats, Snapshot, HOST_STALL_WALL};
 pub use clock::SimClock;
 pub use paul_logic::Config as ControllerConfig;
 pub use plant::{Opening, Outputs, Plant, RecordingPlant};

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::Parser;
+use nix::sys::signal::{signal, SigHandler, Signal};
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
 use paul_protocol::Limits;
 
@@ -39,7 +40,7 @@ struct Args {
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
-extern "C" fn on_signal(_: libc::c_int) {
+extern "C" fn on_signal(_: std::ffi::c_int) {
     STOP.store(true, Ordering::SeqCst);
 }
 
@@ -66,16 +67,16 @@ fn main() -> anyhow::Result<()> {
     options.controller.channels = args.channels;
     options.controller.state_period_ms = args.state_period_ms;
     options.controller.limits = Limits::default();
-    let plant = RecordingPlant::new(usize::from(args.channels), 3, 1.45);
+    let plant = RecordingPlant::new(
+        usize::from(args.channels),
+        paul_protocol::paul::BLADDERS_PER_SEGMENT,
+        paul_protocol::paul::DEFLATION_FACTOR,
+    );
     let bench = EmulatedBench::start(options, plant).context("cannot start the emulated bench")?;
-    for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: the handler only stores to an atomic.
-        unsafe {
-            libc::signal(
-                sig,
-                on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
-            );
-        }
+    for sig in [Signal::SIGINT, Signal::SIGTERM] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe { signal(sig, SigHandler::Handler(on_signal)) }
+            .context("cannot install the signal handlers")?;
     }
     let pty = bench.pty_path().unwrap_or_default();
     match bench.link() {

@@ -94,7 +94,12 @@ impl RecordingPlant {
 
     /// PAUL: 9 channels, 3 per segment, deflation factor 1.45.
     pub fn paul() -> Self {
-        Self::new(9, 3, 1.45)
+        use paul_protocol::paul;
+        Self::new(
+            paul::CHANNELS,
+            paul::BLADDERS_PER_SEGMENT,
+            paul::DEFLATION_FACTOR,
+        )
     }
 
     /// Openings in `mode` that began at or after `since_ms`.

@@ -9,13 +9,15 @@
 
 use std::fs::File;
 use std::io::{self, Read, Write};
-use std::os::fd::{AsRawFd, OwnedFd};
+use std::os::fd::{AsFd, AsRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
 
 use nix::fcntl::{fcntl, FcntlArg, OFlag};
+use nix::poll::{ppoll, PollFd, PollFlags};
 use nix::sys::termios::{self, SetArg};
+use nix::sys::time::TimeSpec;
 
 static PTY_LOCK: Mutex<()> = Mutex::new(());
 
@@ -106,19 +108,8 @@ impl Pty {
 
     /// Waits until the master is readable or `timeout` passes.
     pub fn wait_readable(&self, timeout: Duration) {
-        let mut pfd = libc::pollfd {
-            fd: self.master.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: timeout.subsec_nanos() as libc::c_long,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
-        unsafe {
-            libc::ppoll(&mut pfd, 1, &ts, std::ptr::null());
-        }
+        let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLIN)];
+        let _ = ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None);
     }
 }
 

@@ -3,7 +3,6 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::io::{Read, Write};
-use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
@@ -41,19 +40,14 @@ fn read_until(
 }
 
 fn open(path: &std::path::Path) -> std::fs::File {
-    let f = std::fs::OpenOptions::new()
+    use std::os::unix::fs::OpenOptionsExt;
+    // Non-blocking reads.
+    std::fs::OpenOptions::new()
         .read(true)
         .write(true)
+        .custom_flags(nix::fcntl::OFlag::O_NONBLOCK.bits())
         .open(path)
-        .unwrap();
-    // Non-blocking reads.
-    let fd = f.as_raw_fd();
-    // SAFETY: plain fcntl on an fd we own.
-    unsafe {
-        let fl = libc::fcntl(fd, libc::F_GETFL);
-        libc::fcntl(fd, libc::F_SETFL, fl | libc::O_NONBLOCK);
-    }
-    f
+        .unwrap()
 }
 
 #[test]
@@ -143,4 +137,64 @@ fn faster_than_real_time_and_heartbeat_loss_vents() {
     let inflated = bench.plant().inflated_ms(0);
     assert!((299..=301).contains(&inflated), "{inflated}");
     assert_eq!(s.outputs.valves[0], ChannelMode::Exhaust);
+}
+
+/// At 10× a 150 ms stall of the host is 1500 simulated ms, five times the
+/// watchdog's 300: the bench waits for the late host instead of venting,
+/// the inflation keeps its exact length, and a host that goes silent for
+/// good is still vented.
+#[test]
+fn a_host_late_by_a_stall_is_waited_for_on_a_fast_clock() {
+    let bench = EmulatedBench::start(
+        BenchOptions {
+            time_scale: 10.0,
+            ..BenchOptions::default()
+        },
+        RecordingPlant::paul(),
+    )
+    .unwrap();
+    let mut port = open(&bench.pty_path().unwrap());
+    let mut seq = 1;
+    let mut beat = |port: &mut std::fs::File| {
+        seq += 1;
+        send(port, HostMsg::Heartbeat, seq);
+    };
+    beat(&mut port);
+    send(
+        &mut port,
+        HostMsg::TimedCommand {
+            channel: 0,
+            mode: ChannelMode::Inflate,
+            duration_ms: 1000,
+        },
+        100,
+    );
+    let stalled = Instant::now();
+    while stalled.elapsed() < Duration::from_millis(150) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        bench.snapshot().state.latched.is_none(),
+        "a 150 ms stall latched the bench"
+    );
+    // The host is back: heartbeats until the inflation has run its course.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while bench.plant().inflated_ms(0) < 1000 && Instant::now() < deadline {
+        beat(&mut port);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert_eq!(bench.plant().inflated_ms(0), 1000);
+    assert!(bench.snapshot().state.latched.is_none());
+
+    // Gone for good: vented once the host has been quiet for longer than a stall.
+    let quiet = Instant::now();
+    let s = bench
+        .wait_for(Duration::from_secs(3), |s| s.state.latched.is_some())
+        .expect("a silent host is still vented");
+    assert!(quiet.elapsed() >= paul_emulator::HOST_STALL_WALL);
+    assert!(
+        s.outputs.modes().iter().all(|&m| m == ChannelMode::Exhaust),
+        "{:?}",
+        s.outputs
+    );
 }

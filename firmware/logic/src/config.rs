@@ -27,7 +27,7 @@ pub struct Config {
 impl Default for Config {
     fn default() -> Self {
         Config {
-            channels: 9,
+            channels: paul_protocol::paul::CHANNELS as u8,
             limits: Limits::default(),
             firmware: Version {
                 major: 0,

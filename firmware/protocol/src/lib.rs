@@ -77,8 +77,24 @@ pub use wire::{Reader, Writer};
 
 /// Version of this protocol; `Hello` and `HelloReply` carry it.
 pub const PROTOCOL_VERSION: u16 = 1;
-/// Most channels a bench can drive (PAUL uses 9).
+/// Most channels a bench can drive (PAUL uses [`paul::CHANNELS`]).
 pub const MAX_CHANNELS: usize = 12;
+
+/// The PAUL arm's layout: three segments of three bladders, channel
+/// `c = BLADDERS_PER_SEGMENT * segment + bladder`. The one definition, for
+/// the board binary, the default rig file, the simulated arm and the code
+/// that works in fixed dimensions (the solver's 9-D trees). Exhaust against
+/// inflation at 1.2 bar is [`DEFAULT_DEFLATION_MILLI`] (the paper's §4.3).
+pub mod paul {
+    /// Segments of the arm.
+    pub const SEGMENTS: usize = 3;
+    /// Bladders (valve channels) per segment.
+    pub const BLADDERS_PER_SEGMENT: usize = 3;
+    /// Valve channels of the arm.
+    pub const CHANNELS: usize = SEGMENTS * BLADDERS_PER_SEGMENT;
+    /// The deflation factor as a ratio (1.45).
+    pub const DEFLATION_FACTOR: f64 = super::DEFAULT_DEFLATION_MILLI as f64 / 1000.0;
+}
 /// The baud rate a host must never open the bench's port at: opening and
 /// closing an Arduino Due's programming port at 1200 baud erases its flash.
 /// [`Baud`] cannot hold it.

@@ -106,7 +106,7 @@ impl AliveWatch {
                 service: status(&self.live)
                     .missing()
                     .first()
-                    .map(|s| s.to_string())
+                    .cloned()
                     .unwrap_or_default(),
                 secs: timeout.as_secs(),
             }),

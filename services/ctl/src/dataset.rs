@@ -154,6 +154,29 @@ fn stem(p: &Path) -> String {
         .unwrap_or_else(|| "generated".into())
 }
 
+/// `paulctl dataset info --json`: the datasets together, then each file.
+#[derive(serde::Serialize)]
+struct InfoJson {
+    samples: usize,
+    duplicates: u64,
+    extent_mm: Vec<f64>,
+    sessions: Vec<SessionJson>,
+}
+
+/// One file of `paulctl dataset info --json`.
+#[derive(serde::Serialize)]
+struct SessionJson {
+    path: PathBuf,
+    samples: u64,
+    complete: bool,
+    /// Why the file ends early, when it does.
+    truncated: Option<String>,
+    rig: Option<String>,
+    dataset: Option<String>,
+    source: Option<SampleSource>,
+    t_max_ms: Option<f64>,
+}
+
 fn info(files: &[PathBuf], json: bool) -> anyhow::Result<()> {
     let union = read_datasets(files)?;
     let mut lo = [f64::INFINITY; 3];
@@ -165,28 +188,25 @@ fn info(files: &[PathBuf], json: bool) -> anyhow::Result<()> {
         }
     }
     let extent: Vec<f64> = (0..3).map(|i| (hi[i] - lo[i]).max(0.0)).collect();
-    let sessions: Vec<serde_json::Value> = union
-        .sessions
-        .iter()
-        .map(|r| {
-            serde_json::json!({
-                "path": r.path,
-                "samples": r.samples,
-                "complete": r.is_complete(),
-                "truncated": r.truncated,
-                "rig": r.info.as_ref().map(|i| i.rig.clone()),
-                "dataset": r.info.as_ref().map(|i| i.dataset.clone()),
-                "source": r.info.as_ref().map(|i| i.source),
-                "t_max_ms": r.info.as_ref().map(|i| i.t_max_ms),
+    let v = InfoJson {
+        samples: union.samples.len(),
+        duplicates: union.duplicates,
+        extent_mm: extent.clone(),
+        sessions: union
+            .sessions
+            .iter()
+            .map(|r| SessionJson {
+                path: r.path.clone(),
+                samples: r.samples,
+                complete: r.is_complete(),
+                truncated: r.truncated.clone(),
+                rig: r.info.as_ref().map(|i| i.rig.clone()),
+                dataset: r.info.as_ref().map(|i| i.dataset.clone()),
+                source: r.info.as_ref().map(|i| i.source),
+                t_max_ms: r.info.as_ref().map(|i| i.t_max_ms),
             })
-        })
-        .collect();
-    let v = serde_json::json!({
-        "samples": union.samples.len(),
-        "duplicates": union.duplicates,
-        "extent_mm": extent,
-        "sessions": sessions,
-    });
+            .collect(),
+    };
     if json {
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());

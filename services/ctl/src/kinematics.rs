@@ -13,7 +13,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use paul_common::msg::{
-    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, ValveCommand, ValveReply, Vec3,
+    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, ValveCommand, ValveReply, ValveState,
+    Vec3,
 };
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
@@ -263,14 +264,20 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Vents, sets `times` through the gateway, waits for the tip to settle, and
-/// returns the true tip position; `None` if the rig refused.
+/// Vents the arm empty (as the paper does before each move: every exhaust
+/// open until the simulated truth's bladders and the gateway's estimates
+/// are all empty), sets `times` through the gateway, waits for the tip to
+/// settle, and returns the true tip position; `None` if the rig refused.
 async fn run_on_rig(s: &zenoh::Session, keys: &Keys, times: &[f64]) -> Option<Vec3> {
     let key = keys.valves_command();
     let vent: Result<ValveReply, _> =
         paul_common::query::query(s, &key, &ValveCommand::VentAll, Duration::from_secs(30)).await;
     if let Err(e) = vent {
         eprintln!("vent refused: {e}");
+        return None;
+    }
+    if !vented(s, keys).await {
+        eprintln!("the arm did not vent empty within 30 s");
         return None;
     }
     let set = ValveCommand::Set {
@@ -283,6 +290,38 @@ async fn run_on_rig(s: &zenoh::Session, keys: &Keys, times: &[f64]) -> Option<Ve
         return None;
     }
     settled_tip(s, keys).await
+}
+
+/// Fill below which a bladder counts as empty, ms-equivalents.
+const EMPTY_MS: f64 = 0.5;
+
+/// Waits until the truth's bladders and the gateway's fill estimates are all
+/// empty; `false` after 30 s.
+async fn vented(s: &zenoh::Session, keys: &Keys) -> bool {
+    let (Ok(truth), Ok(state)) = (
+        s.declare_subscriber(keys.sim_truth()).await,
+        s.declare_subscriber(keys.valves_state()).await,
+    ) else {
+        return false;
+    };
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    let (mut arm_empty, mut gateway_empty) = (false, false);
+    while !(arm_empty && gateway_empty) {
+        tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => return false,
+            Ok(t) = truth.recv_async() => {
+                if let Ok(t) = serde_json::from_slice::<SimTruth>(&t.payload().to_bytes()) {
+                    arm_empty = t.fills_ms.iter().all(|&f| f < EMPTY_MS);
+                }
+            }
+            Ok(v) = state.recv_async() => {
+                if let Ok(v) = serde_json::from_slice::<ValveState>(&v.payload().to_bytes()) {
+                    gateway_empty = v.connected && v.channels.iter().all(|c| c.fill_ms < EMPTY_MS);
+                }
+            }
+        }
+    }
+    true
 }
 
 /// The tip once it has moved less than 0.2 mm over 300 ms of truth stamps.

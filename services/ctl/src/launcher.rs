@@ -14,6 +14,8 @@ use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use tokio::io::{AsyncBufReadExt, AsyncRead, BufReader};
 use tokio::process::{Child, Command};
 
@@ -33,6 +35,31 @@ pub struct LaunchPlan {
     pub cameras: Vec<String>,
     /// How long a child gets between SIGTERM and SIGKILL.
     pub grace: Duration,
+}
+
+impl LaunchPlan {
+    /// The processes to start, in order: (label, the binary's service, its
+    /// own arguments). The label is the service, or `camera:<name>` for each
+    /// camera; it is also what `paulctl up` waits to see alive.
+    pub fn processes(&self) -> Vec<(String, &str, Vec<String>)> {
+        self.services
+            .iter()
+            .flat_map(|s| match s.as_str() {
+                "camera" if !self.cameras.is_empty() => self
+                    .cameras
+                    .iter()
+                    .map(|c| {
+                        (
+                            format!("camera:{c}"),
+                            s.as_str(),
+                            vec!["--camera".to_string(), c.clone()],
+                        )
+                    })
+                    .collect(),
+                _ => vec![(s.clone(), s.as_str(), vec![])],
+            })
+            .collect()
+    }
 }
 
 /// Why the rig stopped other than by request.
@@ -77,25 +104,7 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
     let mut rig = Rig {
         children: Vec::new(),
     };
-    // (label, binary's service, its own arguments)
-    let processes: Vec<(String, &String, Vec<String>)> = plan
-        .services
-        .iter()
-        .flat_map(|s| match s.as_str() {
-            "camera" if !plan.cameras.is_empty() => plan
-                .cameras
-                .iter()
-                .map(|c| {
-                    (
-                        format!("camera:{c}"),
-                        s,
-                        vec!["--camera".to_string(), c.clone()],
-                    )
-                })
-                .collect(),
-            _ => vec![(s.clone(), s, vec![])],
-        })
-        .collect();
+    let processes = plan.processes();
     let width = processes.iter().map(|p| p.0.len()).max().unwrap_or(0);
     for (service, binary_of, own_args) in &processes {
         let path = binary(&plan.bin_dir, binary_of);
@@ -109,10 +118,10 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
             .stderr(Stdio::piped())
             .process_group(0)
             .kill_on_drop(true);
-        // SAFETY: prctl is async-signal-safe; the closure touches no shared state.
+        // SAFETY: prctl(2) is async-signal-safe; the closure touches no shared state.
         unsafe {
             cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)?;
                 Ok(())
             });
         }
@@ -191,10 +200,7 @@ impl Rig {
     pub async fn stop(&mut self, grace: Duration) -> Vec<(String, String)> {
         for (_, child) in self.children.iter().rev() {
             if let Some(pid) = child.id() {
-                // SAFETY: plain kill(2) on our own child's pid.
-                unsafe {
-                    libc::kill(pid as i32, libc::SIGTERM);
-                }
+                let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
             }
         }
         let deadline = tokio::time::Instant::now() + grace;
@@ -310,8 +316,7 @@ mod tests {
         assert!(err.to_string().contains("exit status 3"), "{err}");
         rig.stop(Duration::from_secs(2)).await;
         for (_, pid) in pids {
-            // SAFETY: signal 0 only checks that the process exists.
-            let alive = unsafe { libc::kill(pid as i32, 0) } == 0;
+            let alive = kill(Pid::from_raw(pid as i32), None).is_ok();
             assert!(!alive, "child {pid} still alive");
         }
     }

@@ -189,7 +189,7 @@ async fn status_cmd(a: StatusArgs, cfg: LoadedConfig) -> anyhow::Result<ExitCode
     let live = status::live_services(&session, &keys, Duration::from_millis(a.wait_ms))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness query failed: {e}"))?;
-    let st = Status::new(keys.namespace(), &live, &cfg.rig.launch.services);
+    let st = Status::new(keys.namespace(), &live, &paul_ctl::up::launch_list(&cfg)?);
     if a.json {
         println!("{}", serde_json::to_string_pretty(&st)?);
     } else {

@@ -25,7 +25,8 @@ pub struct Status {
 
 impl Status {
     /// Builds the status from live `(service, instance)` pairs and the
-    /// services the rig is expected to run.
+    /// services the rig is expected to run: `service` (any instance) or
+    /// `service:instance` (that one, as the cameras' `camera:cam0`).
     pub fn new(namespace: &str, live: &BTreeSet<(String, String)>, expected: &[String]) -> Self {
         let mut services: Vec<Entry> = live
             .iter()
@@ -36,10 +37,17 @@ impl Status {
             })
             .collect();
         for s in expected {
-            if !live.iter().any(|(l, _)| l == s) {
+            let (service, instance) = match s.split_once(':') {
+                Some((service, instance)) => (service, Some(instance)),
+                None => (s.as_str(), None),
+            };
+            let alive = live
+                .iter()
+                .any(|(l, i)| l == service && instance.is_none_or(|want| want == i));
+            if !alive {
                 services.push(Entry {
-                    service: s.clone(),
-                    instance: None,
+                    service: service.to_string(),
+                    instance: instance.map(str::to_string),
                     alive: false,
                 });
             }
@@ -51,12 +59,16 @@ impl Status {
         }
     }
 
-    /// Expected services without a live instance.
-    pub fn missing(&self) -> Vec<&str> {
+    /// Expected services without a live instance (`service` or
+    /// `service:instance`).
+    pub fn missing(&self) -> Vec<String> {
         self.services
             .iter()
             .filter(|e| !e.alive)
-            .map(|e| e.service.as_str())
+            .map(|e| match &e.instance {
+                Some(i) => format!("{}:{i}", e.service),
+                None => e.service.clone(),
+            })
             .collect()
     }
 
@@ -122,5 +134,16 @@ mod tests {
         assert_eq!(json["services"][0]["instance"], "a");
         assert_eq!(json["services"][2]["alive"], false);
         assert!(s.table().contains("MISSING"));
+    }
+
+    #[test]
+    fn an_expected_instance_is_missing_until_that_one_is_alive() {
+        let live: BTreeSet<_> = [("camera".to_string(), "cam1".to_string())]
+            .into_iter()
+            .collect();
+        let s = Status::new("paul", &live, &["camera:cam0".into(), "camera:cam1".into()]);
+        assert_eq!(s.missing(), vec!["camera:cam0"]);
+        let s = Status::new("paul", &live, &["camera".into()]);
+        assert!(s.missing().is_empty());
     }
 }

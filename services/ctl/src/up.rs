@@ -14,6 +14,35 @@ use paul_common::{Keys, LoadedConfig};
 use crate::alive::wait_alive;
 use crate::launcher::{self, LaunchError, LaunchPlan};
 
+/// Every service of the rig, by the name used in keys, configs and binaries
+/// (`paul-<name>`): what `up` starts when `[launch] services` is not given.
+pub const SERVICES: &[&str] = &[
+    "sim",
+    "valves",
+    "camera",
+    "triangulator",
+    "recorder",
+    "solver",
+];
+
+/// The services `paulctl up` starts, in order: `[launch] services`, or every
+/// service; an unknown name is refused, naming the field.
+pub fn launch_list(cfg: &LoadedConfig) -> anyhow::Result<Vec<String>> {
+    let Some(list) = &cfg.rig.launch.services else {
+        return Ok(SERVICES.iter().map(|s| s.to_string()).collect());
+    };
+    for (i, name) in list.iter().enumerate() {
+        if !SERVICES.contains(&name.as_str()) {
+            anyhow::bail!(
+                "rig config {}: field `launch.services[{i}]`: expected one of {}, got {name:?}",
+                cfg.path.display(),
+                SERVICES.join(", ")
+            );
+        }
+    }
+    Ok(list.clone())
+}
+
 /// How `up` runs.
 #[derive(Debug, Clone)]
 pub struct UpOptions {
@@ -44,7 +73,7 @@ pub async fn up(
     let plan = LaunchPlan {
         config,
         bin_dir,
-        services: cfg.rig.launch.services.clone(),
+        services: launch_list(&cfg)?,
         extra_args: vec![],
         cameras: cfg.rig.cameras.iter().map(|c| c.name.clone()).collect(),
         grace: opts.grace,
@@ -58,11 +87,13 @@ pub async fn up(
         .await
         .context("joining the rig's zenoh network")?;
 
-    // Wait for every service's liveliness, unless one dies or we are stopped first.
+    // Wait for every process's liveliness (each camera's own), unless one
+    // dies or we are stopped first.
+    let expected: Vec<String> = plan.processes().into_iter().map(|p| p.0).collect();
     let started = Instant::now();
     let mut stopped = false;
     let waited = tokio::select! {
-        r = wait_alive(&session, &keys, &plan.services, opts.alive_timeout) => {
+        r = wait_alive(&session, &keys, &expected, opts.alive_timeout) => {
             r.map(Some).map_err(|e| match e {
                 crate::alive::AliveError::Timeout { service, secs } => LaunchError::NotAlive { service, secs },
                 other => LaunchError::NotAlive { service: other.to_string(), secs: opts.alive_timeout.as_secs() },
@@ -107,4 +138,34 @@ pub async fn up(
 fn failed(e: LaunchError) -> ExitCode {
     eprintln!("paulctl: {e}");
     ExitCode::FAILURE
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config(text: &str) -> LoadedConfig {
+        LoadedConfig {
+            path: "rig.toml".into(),
+            rig: paul_common::RigConfig::from_toml(text).unwrap(),
+        }
+    }
+
+    #[test]
+    fn every_service_by_default() {
+        assert_eq!(
+            launch_list(&config("[rig]\nid = \"x\"\n")).unwrap(),
+            SERVICES
+        );
+    }
+
+    #[test]
+    fn unknown_launch_service_is_refused() {
+        let err = launch_list(&config(
+            "[rig]\nid = \"x\"\n[launch]\nservices = [\"sim\", \"coffee\"]\n",
+        ))
+        .unwrap_err();
+        assert!(err.to_string().contains("launch.services[1]"), "{err}");
+        assert!(err.to_string().contains("\"coffee\""), "{err}");
+    }
 }

@@ -32,6 +32,6 @@ pub fn summary(cfg: &LoadedConfig) -> RecorderInfo {
     RecorderInfo {
         dir: cfg.resolve(&cfg.rig.recorder.dir),
         t_max_ms: cfg.rig.rig.t_max_ms,
-        time_scale: cfg.rig.sim.as_ref().map_or(1.0, |s| s.time_scale),
+        time_scale: cfg.rig.rig.time_scale,
     }
 }

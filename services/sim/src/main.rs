@@ -16,9 +16,6 @@ struct Args {
     /// Tip payload, grams (overrides `sim.payload_g`; the paper tried 55–155 g).
     #[arg(long)]
     payload_g: Option<f64>,
-    /// Simulated seconds per wall-clock second, 1 to 50 (overrides `sim.time_scale`).
-    #[arg(long)]
-    time_scale: Option<f64>,
     /// Seed of every random draw (overrides `sim.seed`).
     #[arg(long)]
     seed: Option<u64>,
@@ -28,10 +25,15 @@ fn main() -> std::process::ExitCode {
     let args = Args::parse();
     let overrides = SimOverrides {
         payload_g: args.payload_g,
-        time_scale: args.time_scale,
         seed: args.seed,
     };
-    run_service("sim", args.service, service::summary, move |ctx| {
-        service::run(ctx, overrides)
-    })
+    run_service(
+        "sim",
+        args.service,
+        service::summary,
+        move |ctx| async move {
+            let shutdown = ctx.shutdown.clone().wait();
+            service::run(ctx.config, ctx.session, overrides, shutdown).await
+        },
+    )
 }

@@ -106,7 +106,8 @@ pub fn ik_errors(
     (errors, unreachable)
 }
 
-/// Both figures for each of `methods`; IK only when `run` is given.
+/// Both figures for each of `methods`; IK only when `run` is given and ran
+/// at least one answer.
 pub fn evaluate(
     solver: &Solver,
     train: usize,
@@ -121,8 +122,9 @@ pub fn evaluate(
             let fk = stats(&fk_errors(solver, test, m));
             let (ik, unreachable) = match run.as_deref_mut() {
                 Some(r) => {
+                    // No figures at all when no answer could be run.
                     let (e, u) = ik_errors(solver, test, m, r);
-                    (Some(stats(&e)), u)
+                    ((!e.is_empty()).then(|| stats(&e)), u)
                 }
                 None => (None, 0),
             };

@@ -34,19 +34,16 @@ fn main() -> std::process::ExitCode {
             }
         },
         move |ctx| async move {
-            paul_solver::run(
-                ctx.config.clone(),
-                ctx.session.clone(),
-                datasets,
-                ctx.shutdown.clone().wait(),
-            )
-            .await
-            .map_err(|e| -> BoxError {
-                match e {
-                    paul_solver::SolverError::Zenoh(_) => e.into(),
-                    other => UsageError(other.to_string()).into(),
-                }
-            })
+            let shutdown = ctx.shutdown.clone().wait();
+            let info = ctx.info.take();
+            paul_solver::run(ctx.config, ctx.session, datasets, Some(info), shutdown)
+                .await
+                .map_err(|e| -> BoxError {
+                    match e {
+                        paul_solver::SolverError::Zenoh(_) => e.into(),
+                        other => UsageError(other.to_string()).into(),
+                    }
+                })
         },
     )
 }

@@ -18,7 +18,7 @@ use std::sync::{Arc, RwLock};
 use std::time::Duration;
 
 use paul_common::msg::{
-    DatasetSample, ErrorKind, ErrorReply, FkRequest, IkRequest, SuggestRequest,
+    DatasetSample, ErrorKind, ErrorReply, FkRequest, IkRequest, ServiceInfo, SuggestRequest,
 };
 use paul_common::query::{parse_json, parse_request, reply};
 use paul_common::{Keys, LoadedConfig};
@@ -56,6 +56,8 @@ pub fn dataset_paths(config: &LoadedConfig, extra: &[PathBuf]) -> Vec<PathBuf> {
 
 struct Shared {
     solver: RwLock<Solver>,
+    /// What the runner would have answered on `<ns>/solver/info`.
+    service: Option<ServiceInfo>,
     fitting: AtomicBool,
     fitted_rows: AtomicU64,
     seed: AtomicU64,
@@ -68,11 +70,13 @@ enum Kind {
     Info,
 }
 
-/// Runs the solver until `shutdown` resolves.
+/// Runs the solver until `shutdown` resolves. `<ns>/solver/info` answers the
+/// table's figures with `service` (the runner's service info) merged in.
 pub async fn run(
     config: LoadedConfig,
     session: zenoh::Session,
     datasets: Vec<PathBuf>,
+    service: Option<ServiceInfo>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), SolverError> {
     let keys = Keys::new(config.rig.rig.namespace.clone());
@@ -100,6 +104,7 @@ pub async fn run(
     }
     let shared = Arc::new(Shared {
         solver: RwLock::new(solver),
+        service,
         fitting: AtomicBool::new(false),
         fitted_rows: AtomicU64::new(0),
         seed: AtomicU64::new(1),
@@ -225,7 +230,11 @@ fn answer(shared: &Shared, query: &zenoh::query::Query, kind: Kind) -> Result<Ve
                 &solver, &req, seed,
             )?))
         }
-        Kind::Info => enc(serde_json::to_vec(&solver.info())),
+        Kind::Info => {
+            let mut info = solver.info();
+            info.service = shared.service.clone();
+            enc(serde_json::to_vec(&info))
+        }
     }
 }
 

@@ -14,12 +14,9 @@ use paul_common::msg::{DatasetSample, QuatWxyz, Vec3};
 
 use crate::SolverError;
 
-/// Channels of the arm: 3 segments × 3 bladders.
-pub const CHANNELS: usize = 9;
-/// Bladders per segment.
-pub const PER_SEGMENT: usize = 3;
-/// Segments.
-pub const SEGMENTS: usize = CHANNELS / PER_SEGMENT;
+/// The arm's layout (3 segments × 3 bladders): the solver works in these
+/// fixed dimensions, and refuses samples of another arm.
+pub use paul_protocol::paul::{BLADDERS_PER_SEGMENT as PER_SEGMENT, CHANNELS, SEGMENTS};
 
 /// A time vector, ms, one per channel.
 pub type Times = [f64; CHANNELS];

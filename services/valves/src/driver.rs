@@ -7,13 +7,15 @@
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
-use std::os::fd::AsRawFd;
+use std::os::fd::{AsFd, AsRawFd, BorrowedFd, OwnedFd};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use nix::fcntl::{Flock, FlockArg};
+use nix::poll::{PollFd, PollFlags};
 use paul_common::msg::ValveCommand;
 pub use paul_protocol::Baud;
 use serialport::{ClearBuffer, SerialPort, TTYPort};
@@ -35,10 +37,24 @@ pub enum PortError {
     Busy { port: PathBuf },
 }
 
+/// The bench's open port and the advisory lock that keeps a second gateway
+/// off it (dropped together: the port closes, then the lock goes).
+pub struct BenchPort {
+    port: TTYPort,
+    _lock: Flock<OwnedFd>,
+}
+
+impl BenchPort {
+    fn fd(&self) -> BorrowedFd<'_> {
+        // SAFETY: the descriptor belongs to `self.port`, which outlives the borrow.
+        unsafe { BorrowedFd::borrow_raw(self.port.as_raw_fd()) }
+    }
+}
+
 /// Opens the bench's port: raw, 8N1, exclusive to this process (an advisory
 /// lock that dies with the process, so a killed gateway's successor can open
 /// it), stale input discarded.
-pub fn open_port(path: &Path, baud: Baud) -> Result<TTYPort, PortError> {
+pub fn open_port(path: &Path, baud: Baud) -> Result<BenchPort, PortError> {
     let open_err = |source| PortError::Open {
         port: path.to_path_buf(),
         source,
@@ -48,16 +64,17 @@ pub fn open_port(path: &Path, baud: Baud) -> Result<TTYPort, PortError> {
         .exclusive(false)
         .open_native()
         .map_err(open_err)?;
-    // SAFETY: flock on a descriptor we own.
-    let rc = unsafe { libc::flock(port.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if rc != 0 {
-        return Err(PortError::Busy {
-            port: path.to_path_buf(),
-        });
-    }
+    let busy = || PortError::Busy {
+        port: path.to_path_buf(),
+    };
+    // SAFETY: the descriptor belongs to `port`, alive for this borrow.
+    let fd = unsafe { BorrowedFd::borrow_raw(port.as_raw_fd()) };
+    // flock(2) locks the open file description, which the duplicate shares.
+    let dup = fd.try_clone_to_owned().map_err(|_| busy())?;
+    let lock = Flock::lock(dup, FlockArg::LockExclusiveNonblock).map_err(|_| busy())?;
     let _ = port.write_data_terminal_ready(true);
     port.clear(ClearBuffer::Input).map_err(open_err)?;
-    Ok(port)
+    Ok(BenchPort { port, _lock: lock })
 }
 
 /// What the driver needs.
@@ -159,7 +176,7 @@ struct Loop {
     state: watch::Sender<Snapshot>,
     link: Link,
     exec: Executor,
-    port: Option<TTYPort>,
+    port: Option<BenchPort>,
     replies: BTreeMap<JobId, oneshot::Sender<JobResult>>,
     next_job: JobId,
     start: Instant,
@@ -319,7 +336,9 @@ impl Loop {
         if bytes.is_empty() {
             return;
         }
-        let Some(port) = &mut self.port else { return };
+        let Some(BenchPort { port, .. }) = &mut self.port else {
+            return;
+        };
         let r = port.write_all(&bytes).and_then(|_| port.flush());
         match r {
             Ok(()) => {}
@@ -351,25 +370,24 @@ impl Loop {
 
     /// Waits up to 5 ms for bytes or a request, and reads what came.
     fn wait_and_read(&mut self, buf: &mut [u8]) {
-        let mut fds = vec![libc::pollfd {
-            fd: self.wake.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        }];
+        let mut fds = vec![PollFd::new(self.wake.as_fd(), PollFlags::POLLIN)];
         if let Some(p) = &self.port {
-            fds.push(libc::pollfd {
-                fd: p.as_raw_fd(),
-                events: libc::POLLIN,
-                revents: 0,
-            });
+            fds.push(PollFd::new(p.fd(), PollFlags::POLLIN));
         }
-        // SAFETY: valid pollfd array of the given length.
-        let n = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, 5) };
-        if n <= 0 || fds.len() < 2 || fds[1].revents == 0 {
+        let ready = nix::poll::poll(&mut fds, 5u8).unwrap_or(0);
+        let port_events = fds
+            .get(1)
+            .and_then(|p| p.revents())
+            .unwrap_or(PollFlags::empty());
+        drop(fds);
+        if ready <= 0 || port_events.is_empty() {
             return;
         }
-        let hup = fds[1].revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0;
-        let Some(port) = &mut self.port else { return };
+        let hup =
+            port_events.intersects(PollFlags::POLLHUP | PollFlags::POLLERR | PollFlags::POLLNVAL);
+        let Some(BenchPort { port, .. }) = &mut self.port else {
+            return;
+        };
         let r = port.read(buf);
         let now = self.now();
         match r {

@@ -79,7 +79,7 @@ pub fn driver_config(cfg: &LoadedConfig, o: &Overrides) -> Result<DriverConfig, 
     // A simulated bench faster than real time counts its heartbeat timeout in
     // simulated ms: beat that much faster, and give it as much simulated
     // slack as the protocol allows, so a busy test machine does not starve it.
-    let time_scale = rig.sim.as_ref().map_or(1.0, |sim| sim.time_scale.max(1.0));
+    let time_scale = rig.rig.time_scale.max(1.0);
     let mut limits = rig.safety.bench_limits();
     limits.heartbeat_timeout_ms = ((f64::from(limits.heartbeat_timeout_ms) * time_scale) as u16)
         .min(MAX_HEARTBEAT_TIMEOUT_MS);

@@ -84,10 +84,7 @@ async fn killing_the_gateway_mid_inflation_vents_within_400_ms() {
         .expect("the bench's clock runs 100 ms into the inflation");
 
     // SIGKILL: no chance to say goodbye.
-    // SAFETY: plain kill(2) on our own child.
-    unsafe {
-        libc::kill(child.0.id() as libc::pid_t, libc::SIGKILL);
-    }
+    child.0.kill().expect("SIGKILL the gateway");
     let killed_at = bench.snapshot().now_ms;
     let _ = child.0.wait();
     let vented = bench

@@ -88,7 +88,7 @@ impl Campaigns {
     }
 
     fn time_scale(&self) -> f64 {
-        self.config.rig.sim.as_ref().map_or(1.0, |s| s.time_scale)
+        self.config.rig.rig.time_scale
     }
 
     /// The current or last campaign.

@@ -25,7 +25,7 @@ use super::kinematics::{arc, axis_angle_deg, curvature_from_lengths, V3};
 use super::ChannelMode;
 
 /// Bladders per segment of the simulated arm.
-pub const BLADDERS_PER_SEGMENT: usize = 3;
+pub use paul_protocol::paul::BLADDERS_PER_SEGMENT;
 
 /// A segment's bend (the truth's per-segment entry).
 pub type SegmentState = SegmentTruth;

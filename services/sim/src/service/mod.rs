@@ -13,13 +13,15 @@
 pub mod control;
 pub mod plant;
 
-use std::sync::{Arc, Mutex};
+use std::future::Future;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use paul_common::config::SimParams;
 use paul_common::msg::{ErrorKind, ErrorReply, SimControl};
-use paul_common::runner::{BoxError, Context};
-use paul_common::{now_ns, LoadedConfig, RigConfig};
+use paul_common::runner::UsageError;
+use paul_common::{now_ns, Keys, LoadedConfig, RigConfig};
 use paul_emulator::{BenchOptions, ControllerConfig, EmulatedBench};
 
 use zenoh::bytes::Encoding;
@@ -35,7 +37,6 @@ pub const TRUTH_PERIOD: Duration = Duration::from_millis(8);
 #[derive(Debug, Clone, Default)]
 pub struct SimOverrides {
     pub payload_g: Option<f64>,
-    pub time_scale: Option<f64>,
     pub seed: Option<u64>,
 }
 
@@ -57,15 +58,36 @@ pub enum SimError {
         path: String,
         source: std::io::Error,
     },
+    #[error("zenoh: {0}")]
+    Zenoh(String),
 }
 
 /// What `<ns>/sim/info` reports of the config.
-pub fn summary(cfg: &LoadedConfig) -> serde_json::Value {
-    serde_json::json!({
-        "bench_link": cfg.rig.valves.port,
-        "channels": cfg.rig.arm.channels(),
-        "sim": cfg.rig.sim,
-    })
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    /// Where the emulated bench's pseudo-terminal is linked (`valves.port`).
+    pub bench_link: PathBuf,
+    pub channels: usize,
+    pub time_scale: f64,
+    pub sim: Option<SimParams>,
+}
+
+/// What `<ns>/sim/info` reports of the config.
+pub fn summary(cfg: &LoadedConfig) -> Summary {
+    Summary {
+        bench_link: cfg.resolve(&cfg.rig.valves.port),
+        channels: cfg.rig.arm.channels(),
+        time_scale: cfg.rig.rig.time_scale,
+        sim: cfg.rig.sim.clone(),
+    }
+}
+
+/// The faults, even after a panic elsewhere held the lock: the simulated rig
+/// keeps running rather than dying of one bad request.
+fn lock(faults: &Mutex<Faults>) -> MutexGuard<'_, Faults> {
+    faults
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The `[sim]` parameters with the command-line overrides, validated.
@@ -73,9 +95,6 @@ pub fn params(cfg: &LoadedConfig, o: &SimOverrides) -> Result<SimParams, SimErro
     let mut p = cfg.rig.sim.clone().unwrap_or_default();
     if let Some(g) = o.payload_g {
         p.payload_g = g;
-    }
-    if let Some(s) = o.time_scale {
-        p.time_scale = s;
     }
     if let Some(s) = o.seed {
         p.seed = s;
@@ -99,14 +118,21 @@ pub fn controller_config(rig: &RigConfig) -> ControllerConfig {
     }
 }
 
-/// Runs the simulated rig until `ctx.shutdown` resolves.
-pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> {
-    let p = params(&ctx.config, &overrides)
-        .map_err(|e| paul_common::runner::UsageError(e.to_string()))?;
-    let rig = ctx.rig().clone();
+/// Runs the simulated rig until `shutdown` resolves. A bad parameter is a
+/// [`UsageError`] (the runner exits with status 2).
+pub async fn run(
+    config: LoadedConfig,
+    session: zenoh::Session,
+    overrides: SimOverrides,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let p = params(&config, &overrides).map_err(|e| UsageError(e.to_string()))?;
+    let rig = config.rig.clone();
+    let keys = Keys::new(rig.rig.namespace.clone());
+    let zerr = |e: zenoh::Error| SimError::Zenoh(e.to_string());
     let arm = Arm::new(&p, rig.arm.segments).map_err(SimError::from)?;
     let faults = Arc::new(Mutex::new(Faults::default()));
-    let link = ctx.config.resolve(&rig.valves.port);
+    let link = config.resolve(&rig.valves.port);
     if let Some(dir) = link.parent() {
         std::fs::create_dir_all(dir).map_err(|source| SimError::Link {
             path: link.display().to_string(),
@@ -116,7 +142,7 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
     let bench = EmulatedBench::start(
         BenchOptions {
             link: Some(link.clone()),
-            time_scale: p.time_scale,
+            time_scale: rig.rig.time_scale,
             controller: controller_config(&rig),
             corrupt_rate: 0.0,
             seed: p.seed,
@@ -132,17 +158,16 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
     tracing::info!(
         pty = %pty,
         link = %link.display(),
-        time_scale = p.time_scale,
+        time_scale = rig.rig.time_scale,
         payload_g = p.payload_g,
         "emulated bench running"
     );
     let bench = Arc::new(bench);
 
-    let control_key = ctx.keys.sim_control();
+    let control_key = keys.sim_control();
     let bench_c = bench.clone();
     let faults_c = faults.clone();
-    let control = ctx
-        .session
+    let control = session
         .declare_queryable(control_key.clone())
         .callback(move |query| {
             let body = query
@@ -153,8 +178,7 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
                 .map_err(|e| ErrorReply::new(ErrorKind::BadRequest, control::parse_error(&e)))
                 .and_then(|req| {
                     let mut plant = bench_c.plant();
-                    let mut f = faults_c.lock().expect("faults lock");
-                    control::apply(&req, &mut plant, &mut f)
+                    control::apply(&req, &mut plant, &mut lock(&faults_c))
                 });
             let _ = match result {
                 Ok(reply) => query
@@ -170,16 +194,16 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
                     .wait(),
             };
         })
-        .await?;
+        .await
+        .map_err(zerr)?;
 
-    let publisher = ctx
-        .session
-        .declare_publisher(ctx.keys.sim_truth())
+    let publisher = session
+        .declare_publisher(keys.sim_truth())
         .encoding(Encoding::APPLICATION_JSON)
-        .await?;
+        .await
+        .map_err(zerr)?;
     let mut tick = tokio::time::interval(TRUTH_PERIOD);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let shutdown = ctx.shutdown.clone().wait();
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
@@ -187,8 +211,7 @@ pub async fn run(ctx: Context, overrides: SimOverrides) -> Result<(), BoxError> 
             _ = tick.tick() => {
                 let truth = {
                     let plant = bench.plant();
-                    let f = faults.lock().expect("faults lock");
-                    plant.truth(now_ns(), &f)
+                    plant.truth(now_ns(), &lock(&faults))
                 };
                 if let Ok(body) = serde_json::to_vec(&truth) {
                     if let Err(e) = publisher.put(body).await {
