@@ -195,6 +195,34 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
         p["wall_s"].as_f64().unwrap(),
         std::fs::metadata(&c20).unwrap().len()
     );
+    // The same times straight from the physics (`paulctl dataset generate`'s
+    // generator, no measurement noise): within the rig's repeatability.
+    let loaded = paul_common::RigConfig::load(&cfg).unwrap();
+    let params = loaded.rig.sim.clone().unwrap_or_default();
+    let arm = paul_sim::physics::Arm::new(&params, loaded.rig.arm.segments).unwrap();
+    let mut generator = paul_sim::generator::Generator::new(
+        arm,
+        paul_sim::generator::GeneratorConfig {
+            noise_mm: 0.0,
+            ..Default::default()
+        },
+    );
+    let apart: Vec<f64> = ds
+        .samples
+        .iter()
+        .map(|s| {
+            let times: Vec<f64> = s.times_pct.iter().map(|p| p * s.t_max_ms / 100.0).collect();
+            let g = generator.measure(&times);
+            paul_common::geometry::distance_mm(g.position_mm, s.position_mm)
+        })
+        .collect();
+    let mean = apart.iter().sum::<f64>() / apart.len() as f64;
+    let max = apart.iter().copied().fold(0.0, f64::max);
+    println!("FIGURES campaign vs generator, same times: tips {mean:.2} mm apart on average, {max:.2} mm at most");
+    // Flow noise alone (1 % per fill) moves the tip about 1.2 mm; the slow
+    // leak while the arm settles and the settling window's residual swing
+    // add the rest.
+    assert!(mean < 2.5, "campaign and generator disagree: {apart:?}");
     let rec = ok(paulctl(
         &cfg,
         &["record", "stop", "--json"],

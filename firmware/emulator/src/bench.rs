@@ -318,7 +318,7 @@ pub const MAX_CATCH_UP_MS: u64 = 50;
 /// included, as a co-simulation waits for a late participant. A host quiet
 /// for longer is gone: the clock runs on and the watchdog vents. At real
 /// time (scale 1) the clock never waits: the board's own behaviour.
-pub const HOST_STALL_WALL: Duration = Duration::from_millis(250);
+pub const HOST_STALL_WALL: Duration = Duration::from_millis(1000);
 
 /// The bench thread's state.
 struct Loop<P> {

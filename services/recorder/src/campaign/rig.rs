@@ -4,7 +4,9 @@
 
 use std::time::{Duration, Instant};
 
-use paul_common::msg::{BeaconPose, ErrorKind, PoseSource, SimTruth, ValveCommand, ValveReply};
+use paul_common::msg::{
+    BeaconPose, ErrorKind, PoseSource, SimTruth, ValveCommand, ValveReply, ValveState,
+};
 use paul_common::query::{query, QueryError};
 use paul_common::Keys;
 use tokio::sync::{mpsc, watch};
@@ -37,6 +39,9 @@ pub struct Rig {
     pub waiting: Waiting,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
+
+/// Fill below which a bladder counts as empty, ms-equivalents.
+const EMPTY_MS: f64 = 0.5;
 
 /// Longest a valve command may take, wall.
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(60);
@@ -135,6 +140,40 @@ impl Rig {
                     let what = format!("the valve gateway (paul-valves) on {key}");
                     self.wait_a_bit(started, what).await?;
                 }
+            }
+        }
+    }
+
+    /// Back to zero the way the paper's `Deflate()` does it: every exhaust
+    /// open (`vent_all`), until the gateway's fill estimate of every bladder
+    /// is empty. Exhausting each bladder for its estimated fill (a `set` to
+    /// zero) leaves the air the valve's slow opening did not let out, so the
+    /// next sample would start from a fuller arm than the dataset says.
+    pub async fn vent_empty(&mut self) -> Result<(), Abort> {
+        let state = self
+            .session
+            .declare_subscriber(self.keys.valves_state())
+            .await
+            .map_err(|e| Abort::Refused(format!("cannot watch the valve state: {e}")))?;
+        self.command(&ValveCommand::VentAll).await?;
+        let started = Instant::now();
+        loop {
+            if self.stopped() {
+                return Err(Abort::Stopped);
+            }
+            let got = tokio::time::timeout(Duration::from_secs(1), state.recv_async()).await;
+            if let Ok(Ok(s)) = got {
+                if let Ok(v) = serde_json::from_slice::<ValveState>(&s.payload().to_bytes()) {
+                    if v.connected && v.channels.iter().all(|c| c.fill_ms < EMPTY_MS) {
+                        return Ok(());
+                    }
+                }
+            }
+            if started.elapsed() >= self.wait {
+                return Err(Abort::GaveUp(format!(
+                    "the bladders to vent empty ({})",
+                    self.keys.valves_state()
+                )));
             }
         }
     }

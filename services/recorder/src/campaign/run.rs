@@ -1,6 +1,6 @@
 //! One campaign run: for every index still to do, set the state through the
 //! gateway, wait until the pose has settled (or, `--protocol paper`, pause
-//! for fixed times), record the sample, return to zero. A failed detection
+//! for fixed times), record the sample, vent back to zero. A failed detection
 //! is retried once, then the index is discarded and counted.
 
 use std::collections::BTreeSet;
@@ -99,8 +99,6 @@ async fn campaign(
     shared: &Shared,
     started: Instant,
 ) -> Result<(), Abort> {
-    let channels = plan.rules.segments * plan.rules.bladders_per_segment;
-    let zero = vec![0.0; channels];
     let mut measured_this_run = 0u64;
     let write_err = |e: paul_common::dataset::DatasetError| Abort::Refused(e.to_string());
     let run = CampaignEvent::Run {
@@ -111,7 +109,7 @@ async fn campaign(
     // The arm may hold air from a crashed run: back to zero and settled first.
     let first = rig.next_pose(0).await?;
     let first_rig_ms = first.rig_ms;
-    set(rig, plan, &zero).await?;
+    rig.vent_empty().await?;
     let after = paul_common::now_ns();
     let _ = settle(rig, plan, after).await?;
 
@@ -243,7 +241,7 @@ async fn measure_one(
             if retried {
                 result = settle(rig, plan, paul_common::now_ns()).await?;
             }
-            set(rig, plan, &vec![0.0; channels]).await?;
+            rig.vent_empty().await?;
             if let Err(why) = settle(rig, plan, paul_common::now_ns()).await? {
                 tracing::warn!("the arm did not settle at rest: {why}");
             }
