@@ -382,6 +382,9 @@ pub struct SimTruth {
     /// Each segment's bend, base first (absent in older recordings).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub segments: Vec<SegmentTruth>,
+    /// The calibration board, while it is shown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<BoardTruth>,
 }
 
 fn leds_on() -> [u8; 3] {
@@ -425,6 +428,39 @@ pub enum SimControl {
     Payload { grams: f64 },
     /// Report the current faults without changing anything.
     Faults,
+    /// Show the calibration board (11 × 8 squares of 20 mm) to the cameras,
+    /// where `board` says; the cameras then see the board alone.
+    ShowBoard { board: BoardPlacement },
+    /// Take the board away.
+    HideBoard,
+}
+
+/// Where [`SimControl::ShowBoard`] puts the board.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "at", rename_all = "snake_case", deny_unknown_fields)]
+pub enum BoardPlacement {
+    /// Held in front of a camera, as a person does for its intrinsics: its
+    /// centre `distance_mm` along the camera's axis, shifted `offset_mm`
+    /// (right, down) across its view, tilted `tilt_deg` about the board's x
+    /// and y axes and turned `spin_deg` in its own plane.
+    Camera {
+        camera: String,
+        distance_mm: f64,
+        offset_mm: [f64; 2],
+        tilt_deg: [f64; 2],
+        spin_deg: f64,
+    },
+    /// On the rig's calibration mark, a fixed place of the frame in view of
+    /// every camera (the extrinsics); the reply's `board` says where it is.
+    Mark,
+}
+
+/// Where the board is: board → rig, `p_rig = R(q) p_board + t` (mm; the
+/// board's origin at its first inner corner, as OpenCV's object points).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BoardTruth {
+    pub quaternion_wxyz: QuatWxyz,
+    pub translation_mm: Vec3,
 }
 
 /// A sphere hidden from one camera.
@@ -443,6 +479,9 @@ pub struct SimFaults {
     pub leaking: Vec<(usize, f64)>,
     pub occluded: Vec<Occlusion>,
     pub payload_g: f64,
+    /// The calibration board, while it is shown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub board: Option<BoardTruth>,
 }
 
 /// What went wrong with a query, machine-readable: the `error` of every
@@ -913,6 +952,25 @@ mod tests {
             r#"{"op":"payload","grams":155.0}"#,
             SimControl::Payload { grams: 155.0 },
         );
+        round_trip(
+            r#"{"op":"show_board","board":{"at":"camera","camera":"cam0","distance_mm":600.0,"offset_mm":[10.0,-5.0],"tilt_deg":[20.0,0.0],"spin_deg":5.0}}"#,
+            SimControl::ShowBoard {
+                board: BoardPlacement::Camera {
+                    camera: "cam0".into(),
+                    distance_mm: 600.0,
+                    offset_mm: [10.0, -5.0],
+                    tilt_deg: [20.0, 0.0],
+                    spin_deg: 5.0,
+                },
+            },
+        );
+        round_trip(
+            r#"{"op":"show_board","board":{"at":"mark"}}"#,
+            SimControl::ShowBoard {
+                board: BoardPlacement::Mark,
+            },
+        );
+        round_trip(r#"{"op":"hide_board"}"#, SimControl::HideBoard);
         round_trip(
             r#"{"ok":true,"punctured":[3],"leaking":[[2,0.01]],"occluded":[{"camera":"cam1","sphere":"blue"}],"payload_g":0.0}"#,
             SimFaults {

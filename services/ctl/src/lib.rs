@@ -8,6 +8,8 @@
 //! - [`status`]: which services are alive, per instance, from liveliness
 //!   (`paulctl status`);
 //! - [`sim`]: fault injection on the simulated rig (`paulctl sim`);
+//! - [`calibrate`]: camera calibration from the cameras' images
+//!   (`paulctl calibrate intrinsics|extrinsics`);
 //! - [`dataset`]: generated datasets and dataset summaries (`paulctl dataset`);
 //! - [`kinematics`]: `paulctl fk|ik|eval`, kinematics queries and validation;
 //! - [`query`]: one JSON query to a service, errors made readable;
@@ -16,6 +18,7 @@
 //!   through the recorder; [`export`]: `paulctl dataset merge|export`.
 
 pub mod alive;
+pub mod calibrate;
 pub mod campaign;
 pub mod dataset;
 pub mod export;

@@ -50,6 +50,9 @@ enum Cmd {
     Campaign(paul_ctl::campaign::CampaignArgs),
     /// Republish a recording's messages with their recorded timing.
     Replay(paul_ctl::replay::ReplayArgs),
+    /// Calibrate the cameras from their images: lenses (intrinsics), then
+    /// their poses in the rig frame (extrinsics); writes `[calibration] file`.
+    Calibrate(paul_ctl::calibrate::CalibrateArgs),
 }
 
 #[derive(clap::Args)]
@@ -122,6 +125,7 @@ fn main() -> ExitCode {
         Cmd::Eval(a) => &a.service.config,
         Cmd::Record(a) => &a.service.config,
         Cmd::Campaign(a) => &a.service.config,
+        Cmd::Calibrate(a) => &a.service.config,
         Cmd::Replay(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
@@ -166,6 +170,9 @@ fn main() -> ExitCode {
             Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,
             Cmd::Campaign(a) => paul_ctl::campaign::run(a, &loaded).await,
             Cmd::Replay(a) => paul_ctl::replay::run(a, &loaded).await,
+            Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
+                .await
+                .map(|()| ExitCode::SUCCESS),
         }
     });
     match result {

@@ -134,6 +134,22 @@ pub fn find_corners(
     ))
 }
 
+/// [`find_corners`] on a JPEG image (a camera's `<ns>/camera/<cam>/image`):
+/// the corners and the image's width and height.
+pub fn find_corners_jpeg(
+    board: &Board,
+    jpeg: &[u8],
+) -> Result<(Option<Vec<[f64; 2]>>, u32, u32), CalibrateError> {
+    let data = Mat::from_slice(jpeg)?;
+    let img = opencv::imgcodecs::imdecode(&data, opencv::imgcodecs::IMREAD_COLOR)?;
+    let (width, height) = (img.cols().max(0) as u32, img.rows().max(0) as u32);
+    if width == 0 || height == 0 {
+        return Err(CalibrateError::OpenCv("the image is not a JPEG".into()));
+    }
+    let bytes = opencv::prelude::MatTraitConstManual::data_bytes(&img)?;
+    Ok((find_corners(board, bytes, width, height)?, width, height))
+}
+
 /// The mean of several detections of the same still board (frames differ
 /// only by sensor noise), corner by corner.
 pub fn average_corners(views: &[Vec<[f64; 2]>]) -> Option<Vec<[f64; 2]>> {

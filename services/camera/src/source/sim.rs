@@ -1,7 +1,8 @@
 //! The simulated rig's camera: at the configured frame rate it takes the
 //! latest `<ns>/sim/truth`, builds the scene (spheres, the arm body from the
 //! segments' bends, LEDs, this camera's occlusions) and renders it with the
-//! virtual camera. The frame carries the truth's `stamp_ns`.
+//! virtual camera; while the calibration board is shown, the board alone.
+//! The frame carries the truth's `stamp_ns`.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -11,7 +12,7 @@ use paul_common::config::SimParams;
 use paul_common::msg::{SegmentTruth, SimTruth};
 use paul_sim::physics::dynamics::{chain, Body};
 use paul_sim::physics::kinematics::arc;
-use paul_sim::render::{occluded_for, CameraRenderer, Frame, Scene};
+use paul_sim::render::{occluded_for, BoardPose, CameraRenderer, Checkerboard, Frame, Scene};
 
 use super::video::Pacer;
 use super::{Captured, Image, Source, SourceError};
@@ -111,9 +112,15 @@ impl Source for SimSource {
                 what: format!("simulated camera {}", self.cam),
                 why: e.to_string(),
             })?;
+            // The board is still and slow to render (supersampled): its
+            // frame is stamped when it is done, so it is not dropped as late.
+            let stamp_ns = match truth.board {
+                Some(_) => paul_common::now_ns(),
+                None => truth.stamp_ns,
+            };
             return Ok(Some(Captured {
                 seq: self.seq,
-                stamp_ns: truth.stamp_ns,
+                stamp_ns,
                 fresh: false,
                 image: Image::Bgr(frame),
             }));
@@ -130,6 +137,13 @@ pub fn render(
     seq: u64,
     out: &mut Frame,
 ) -> Result<(), paul_sim::render::RenderError> {
+    if let Some(board) = truth.board {
+        // The calibration board in front of the camera: it alone is seen.
+        let board_pose: BoardPose = board.into();
+        return renderer
+            .render_checkerboard(&Checkerboard::default(), &board_pose, seq, out)
+            .map(|_| ());
+    }
     let backbone = backbone(body, &truth.segments, 6);
     let occluded = occluded_for(cam, &truth.occluded);
     let mut scene = Scene::new(truth.spheres_mm, truth.led_rgb, &backbone);

@@ -360,6 +360,7 @@ impl Arm {
             led_rgb: [255, 255, 255],
             occluded: Vec::new(),
             segments: self.segment_states(),
+            board: None,
         }
     }
 }

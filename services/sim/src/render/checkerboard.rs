@@ -16,6 +16,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 use super::camera::{Camera, FIELD_MARGIN};
 use super::draw::{Bgr, Canvas};
 use super::RenderError;
+use paul_common::msg::BoardTruth;
 
 /// Supersamples per pixel side.
 const SS: usize = 4;
@@ -324,4 +325,60 @@ fn bilerp(a: f64, b: f64, c: f64, d: f64, tx: f64, ty: f64) -> f64 {
     let top = a + tx * (b - a);
     let bottom = c + tx * (d - c);
     top + ty * (bottom - top)
+}
+
+impl From<BoardTruth> for BoardPose {
+    fn from(b: BoardTruth) -> BoardPose {
+        let q = paul_common::geometry::quat_from_wxyz(b.quaternion_wxyz);
+        BoardPose::new(q.to_rotation_matrix(), b.translation_mm)
+    }
+}
+
+impl From<BoardPose> for BoardTruth {
+    fn from(p: BoardPose) -> BoardTruth {
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&p.rotation);
+        BoardTruth {
+            quaternion_wxyz: paul_common::geometry::quat_wxyz(&q),
+            translation_mm: p.translation,
+        }
+    }
+}
+
+impl Checkerboard {
+    /// The board held in front of `camera`: its centre `distance_mm` along
+    /// the camera's axis, shifted `offset_mm` (right, down) across the view,
+    /// tilted `tilt_deg` and turned `spin_deg` in its plane.
+    pub fn in_front_of(
+        &self,
+        camera: &Camera,
+        distance_mm: f64,
+        offset_mm: [f64; 2],
+        tilt_deg: [f64; 2],
+        spin_deg: f64,
+    ) -> BoardPose {
+        let eye = Vector3::from(camera.centre());
+        let axis = Vector3::from(camera.dir_to_rig([0.0, 0.0, 1.0]));
+        let right = Vector3::from(camera.dir_to_rig([1.0, 0.0, 0.0]));
+        let down = Vector3::from(camera.dir_to_rig([0.0, 1.0, 0.0]));
+        let centre = eye + axis * distance_mm + right * offset_mm[0] + down * offset_mm[1];
+        BoardPose::facing(self, camera, centre.into(), tilt_deg, spin_deg)
+    }
+
+    /// The calibration mark: the board on a stand at `aim` (the cameras'
+    /// common aim point), facing the cameras' mean eye, in view of all.
+    pub fn on_mark(&self, cameras: &[Camera], aim: [f64; 3]) -> BoardPose {
+        let centre = Vector3::from(aim);
+        let mean_eye = cameras
+            .iter()
+            .map(|c| Vector3::from(c.centre()))
+            .sum::<Vector3<f64>>()
+            / cameras.len().max(1) as f64;
+        let z = -(mean_eye - centre).normalize();
+        let x = Vector3::z().cross(&z).normalize();
+        let y = z.cross(&x);
+        let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+        let [mx, my] = self.centre();
+        let t = centre - r * Vector3::new(mx, my, 0.0);
+        BoardPose::new(r, t.into())
+    }
 }

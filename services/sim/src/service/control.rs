@@ -1,16 +1,19 @@
 //! Applying a `<ns>/sim/control` request to the running simulation: plain
 //! code, no zenoh, so every fault injection is unit-tested.
 
-use paul_common::msg::{ErrorKind, ErrorReply, Occlusion, SimControl, SimFaults};
+use paul_common::msg::{
+    BoardPlacement, BoardTruth, ErrorKind, ErrorReply, Occlusion, SimControl, SimFaults,
+};
 
 use super::plant::{ArmPlant, Faults};
 use crate::physics::Fault;
+use crate::render::{default_camera, default_cameras, Checkerboard, AIM_POINT};
 
 /// A JSON error as a sentence for the reply.
 pub fn parse_error(e: &serde_json::Error) -> String {
     format!(
         "{e}; expected e.g. {{\"op\":\"puncture\",\"channel\":3}}, {{\"op\":\"leak\",\"channel\":3,\"per_s\":0.01}}, \
-         {{\"op\":\"occlude\",\"camera\":\"cam0\",\"sphere\":\"red\"}}, {{\"op\":\"payload\",\"grams\":130}} or {{\"op\":\"faults\"}}"
+         {{\"op\":\"occlude\",\"camera\":\"cam0\",\"sphere\":\"red\"}}, {{\"op\":\"payload\",\"grams\":130}}, {{\"op\":\"show_board\",\"board\":{{\"at\":\"mark\"}}}} or {{\"op\":\"faults\"}}"
     )
 }
 
@@ -91,6 +94,8 @@ pub fn apply(
             plant.arm.set_payload_g(*grams);
         }
         SimControl::Faults => {}
+        SimControl::ShowBoard { board } => faults.board = Some(place_board(board)?),
+        SimControl::HideBoard => faults.board = None,
     }
     Ok(SimFaults {
         ok: true,
@@ -98,7 +103,48 @@ pub fn apply(
         leaking: faults.leaking.clone(),
         occluded: faults.occluded.iter().cloned().collect(),
         payload_g: plant.arm.params().payload_g,
+        board: faults.board,
     })
+}
+
+/// Where the board goes: in front of a virtual camera (`cam<N>`), or on the
+/// calibration mark in view of every camera.
+fn place_board(at: &BoardPlacement) -> Result<BoardTruth, ErrorReply> {
+    let board = Checkerboard::default();
+    let pose = match at {
+        BoardPlacement::Camera {
+            camera,
+            distance_mm,
+            offset_mm,
+            tilt_deg,
+            spin_deg,
+        } => {
+            let cam = camera
+                .strip_prefix("cam")
+                .and_then(|n| n.parse::<usize>().ok())
+                .and_then(default_camera)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "field `camera`: the simulated rig has cameras cam0 and cam1, got {camera:?}"
+                    ))
+                })?;
+            if !(distance_mm.is_finite() && (200.0..=2000.0).contains(distance_mm)) {
+                return Err(bad(format!(
+                    "field `distance_mm`: expected 200 to 2000 mm, got {distance_mm}"
+                )));
+            }
+            let finite = offset_mm.iter().chain(tilt_deg).all(|v| v.is_finite());
+            if !finite || !spin_deg.is_finite() || tilt_deg.iter().any(|t| t.abs() > 80.0) {
+                return Err(bad(
+                    "fields `offset_mm`, `tilt_deg`, `spin_deg`: expected finite numbers, tilts within ±80°"
+                        .into(),
+                ));
+            }
+            board.in_front_of(&cam, *distance_mm, *offset_mm, *tilt_deg, *spin_deg)
+        }
+        BoardPlacement::Mark => board.on_mark(&default_cameras(), AIM_POINT),
+    };
+    Ok(pose.into())
 }
 
 #[cfg(test)]
@@ -109,6 +155,51 @@ mod tests {
 
     fn plant() -> ArmPlant {
         ArmPlant::new(crate::physics::Arm::new(&SimParams::default(), 3).unwrap())
+    }
+
+    #[test]
+    fn the_board_is_shown_in_view_and_taken_away() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let show = |at| SimControl::ShowBoard { board: at };
+        let r = apply(
+            &show(BoardPlacement::Camera {
+                camera: "cam1".into(),
+                distance_mm: 600.0,
+                offset_mm: [0.0, 0.0],
+                tilt_deg: [15.0, -10.0],
+                spin_deg: 0.0,
+            }),
+            &mut p,
+            &mut f,
+        )
+        .unwrap();
+        let b = r.board.expect("the board is shown");
+        assert_eq!(p.truth(0, &f).board, Some(b));
+        // In front of cam1: every corner in its view.
+        let cam = default_camera(1).unwrap();
+        let view = Checkerboard::default().view(&cam, &b.into());
+        assert!(view.all_visible, "{view:?}");
+        // On the mark: seen by both cameras.
+        let r = apply(&show(BoardPlacement::Mark), &mut p, &mut f).unwrap();
+        for cam in default_cameras() {
+            let view = Checkerboard::default().view(&cam, &r.board.unwrap().into());
+            assert!(view.all_visible, "{view:?}");
+        }
+        let r = apply(&SimControl::HideBoard, &mut p, &mut f).unwrap();
+        assert!(r.board.is_none() && p.truth(0, &f).board.is_none());
+        let e = apply(
+            &show(BoardPlacement::Camera {
+                camera: "cam7".into(),
+                distance_mm: 600.0,
+                offset_mm: [0.0, 0.0],
+                tilt_deg: [0.0, 0.0],
+                spin_deg: 0.0,
+            }),
+            &mut p,
+            &mut f,
+        )
+        .unwrap_err();
+        assert!(e.detail.contains("`camera`"), "{e:?}");
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use std::collections::BTreeSet;
 
-use paul_common::msg::{ChannelMode, Occlusion, SimTruth};
+use paul_common::msg::{BoardTruth, ChannelMode, Occlusion, SimTruth};
 use paul_emulator::{Outputs, Plant};
 
 use crate::physics::Arm;
@@ -16,6 +16,8 @@ pub struct Faults {
     pub occluded: BTreeSet<Occlusion>,
     /// Slow leaks injected, by channel, with their rate.
     pub leaking: Vec<(usize, f64)>,
+    /// The calibration board, while it is shown.
+    pub board: Option<BoardTruth>,
 }
 
 /// The arm driven by the bench.
@@ -40,6 +42,7 @@ impl ArmPlant {
         let mut t = self.arm.truth(stamp_ns);
         t.led_rgb = self.led;
         t.occluded = faults.occluded.iter().cloned().collect();
+        t.board = faults.board;
         t
     }
 }

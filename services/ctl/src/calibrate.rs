@@ -1,0 +1,343 @@
+//! `paulctl calibrate`: camera calibration the way a lab does it, from the
+//! cameras' own images (`<ns>/camera/<cam>/image`) only. `intrinsics`
+//! collects views of the checkerboard (11 × 8 squares of 20 mm) held at many
+//! places and angles in front of one camera and runs OpenCV's calibration;
+//! `extrinsics` takes one still view of the board on the rig's calibration
+//! mark and gives each calibrated camera its pose in the rig frame. Both
+//! write the rig's calibration file (`[calibration] file`, OpenCV YAML).
+//!
+//! On the simulated rig the command also places the board, through
+//! `<ns>/sim/control` (the renderer draws it); on a real rig a person moves
+//! the board while the command collects views.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use nalgebra::Vector3;
+use paul_common::geometry::quat_from_wxyz;
+use paul_common::msg::{BoardPlacement, BoardTruth, CameraImageMeta, SimControl, SimFaults};
+use paul_common::query::query;
+use paul_common::runner::ServiceArgs;
+use paul_common::session::Participant;
+use paul_common::{Keys, LoadedConfig};
+use paul_triangulator::calib::Calibration;
+use paul_triangulator::calibrate::{self, Board};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::alive::{require_alive, AliveWatch};
+
+/// `paulctl calibrate`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    #[command(subcommand)]
+    pub cmd: CalibrateCmd,
+}
+
+/// What to calibrate.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum CalibrateCmd {
+    /// One camera's lens (focal lengths, centre, distortion) from views of the
+    /// board at many places and angles; refused when the RMS reprojection
+    /// error is over 1 px.
+    Intrinsics {
+        /// The camera (a `[[cameras]]` name).
+        #[arg(long)]
+        camera: String,
+        /// Views with the whole board found to collect.
+        #[arg(long, default_value_t = 20)]
+        views: usize,
+        /// Seed of the board placements (simulated rig).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Every calibrated camera's pose in the rig frame, from the board on the
+    /// calibration mark. On a real rig, give the mark's pose (board → rig).
+    Extrinsics {
+        /// The board's origin (first inner corner) on the mark, rig frame, mm.
+        #[arg(
+            long,
+            num_args = 3,
+            allow_negative_numbers = true,
+            requires = "board_quaternion"
+        )]
+        board_at_mm: Option<Vec<f64>>,
+        /// The board's orientation on the mark, quaternion w x y z.
+        #[arg(
+            long,
+            num_args = 4,
+            allow_negative_numbers = true,
+            requires = "board_at_mm"
+        )]
+        board_quaternion: Option<Vec<f64>>,
+    },
+}
+
+/// Longest wait for one camera image.
+const IMAGE_TIMEOUT: Duration = Duration::from_secs(10);
+/// Still views of the board on the mark averaged per camera.
+const MARK_VIEWS: usize = 5;
+
+/// Runs `paulctl calibrate`.
+pub async fn run(a: CalibrateArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
+    let file = cfg
+        .rig
+        .calibration
+        .file
+        .as_ref()
+        .map(|f| cfg.resolve(f))
+        .context("the rig file names no calibration file: set `[calibration] file`")?;
+    let session = paul_common::session::open(cfg, Participant::Tool, &a.service.zenoh)
+        .await
+        .context("joining the rig's zenoh network")?;
+    let keys = Keys::new(cfg.rig.rig.namespace.clone());
+    require_alive(&session, &keys, "camera").await?;
+    let sim = is_alive(&session, &keys, "sim").await;
+    let result = match a.cmd {
+        CalibrateCmd::Intrinsics {
+            camera,
+            views,
+            seed,
+        } => intrinsics(&session, &keys, cfg, &file, &camera, views, seed, sim).await,
+        CalibrateCmd::Extrinsics {
+            board_at_mm,
+            board_quaternion,
+        } => {
+            let given = board_at_mm.zip(board_quaternion).map(|(t, q)| BoardTruth {
+                quaternion_wxyz: [q[0], q[1], q[2], q[3]],
+                translation_mm: [t[0], t[1], t[2]],
+            });
+            extrinsics(&session, &keys, cfg, &file, given, sim).await
+        }
+    };
+    if sim {
+        let _ = place(&session, &keys, SimControl::HideBoard).await;
+    }
+    let _ = session.close().await;
+    result
+}
+
+async fn is_alive(session: &zenoh::Session, keys: &Keys, service: &str) -> bool {
+    match AliveWatch::new(session, keys).await {
+        Ok(mut w) => w
+            .until_all(&[service.to_string()], Duration::from_secs(2))
+            .await
+            .is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// Sends a board request to the simulated rig.
+async fn place(
+    session: &zenoh::Session,
+    keys: &Keys,
+    req: SimControl,
+) -> anyhow::Result<SimFaults> {
+    Ok(query(session, &keys.sim_control(), &req, Duration::from_secs(5)).await?)
+}
+
+/// The next JPEG of `cam` captured at or after `after_ns`.
+async fn image_after(
+    images: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    cam: &str,
+    after_ns: u64,
+) -> anyhow::Result<Vec<u8>> {
+    let deadline = tokio::time::Instant::now() + IMAGE_TIMEOUT;
+    loop {
+        let sample = tokio::time::timeout_at(deadline, images.recv_async())
+            .await
+            .with_context(|| {
+                format!("no image from camera {cam} within {IMAGE_TIMEOUT:?} (is `image_fps` 0?)")
+            })?
+            .map_err(|e| anyhow::anyhow!("image subscriber closed: {e}"))?;
+        let meta: Option<CameraImageMeta> = sample
+            .attachment()
+            .and_then(|a| serde_json::from_slice(&a.to_bytes()).ok());
+        if meta.is_some_and(|m| m.stamp_ns >= after_ns) {
+            return Ok(sample.payload().to_bytes().into_owned());
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn intrinsics(
+    session: &zenoh::Session,
+    keys: &Keys,
+    cfg: &LoadedConfig,
+    file: &PathBuf,
+    cam: &str,
+    views: usize,
+    seed: u64,
+    sim: bool,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        cfg.rig.cameras.iter().any(|c| c.name == cam),
+        "--camera {cam}: the rig file has no such camera ({})",
+        cfg.rig
+            .cameras
+            .iter()
+            .map(|c| c.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    anyhow::ensure!(
+        views >= calibrate::MIN_VIEWS,
+        "--views {views}: at least {} are needed",
+        calibrate::MIN_VIEWS
+    );
+    let images = session
+        .declare_subscriber(keys.camera_image(cam))
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot subscribe to the images: {e}"))?;
+    if !sim {
+        eprintln!(
+            "paulctl: hold the board in front of {cam} and move it: {views} views to collect"
+        );
+    }
+    let board = Board::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut found, mut size) = (Vec::new(), (0, 0));
+    let mut tries = 0;
+    while found.len() < views {
+        tries += 1;
+        anyhow::ensure!(
+            tries <= views * 4,
+            "only {} of {views} views found the whole board in {} images",
+            found.len(),
+            tries - 1
+        );
+        if sim {
+            let d = rng.gen_range(450.0..800.0);
+            let at = BoardPlacement::Camera {
+                camera: cam.to_string(),
+                distance_mm: d,
+                offset_mm: [
+                    rng.gen_range(-0.28..0.28) * d,
+                    rng.gen_range(-0.15..0.15) * d,
+                ],
+                tilt_deg: [rng.gen_range(-35.0..35.0), rng.gen_range(-35.0..35.0)],
+                spin_deg: rng.gen_range(-20.0..20.0),
+            };
+            place(session, keys, SimControl::ShowBoard { board: at }).await?;
+        }
+        let jpeg = image_after(&images, cam, paul_common::now_ns()).await?;
+        let (corners, w, h) = calibrate::find_corners_jpeg(&board, &jpeg)?;
+        if let Some(c) = corners {
+            found.push(c);
+            size = (w, h);
+            eprintln!("paulctl: {cam}: view {}/{views}", found.len());
+        }
+    }
+    let c = calibrate::calibrate_intrinsics(cam, &board, &found, size.0, size.1)?;
+    println!(
+        "{cam}: RMS reprojection error {:.3} px over {} views; fx {:.1} fy {:.1} cx {:.1} cy {:.1} px",
+        c.rms_px,
+        found.len(),
+        c.camera_matrix[0][0],
+        c.camera_matrix[1][1],
+        c.camera_matrix[0][2],
+        c.camera_matrix[1][2]
+    );
+    let mut cal = load_or_new(file, cfg)?;
+    cal.upsert(c);
+    cal.save(file)
+        .with_context(|| format!("writing {}", file.display()))?;
+    println!("wrote {}", file.display());
+    Ok(())
+}
+
+async fn extrinsics(
+    session: &zenoh::Session,
+    keys: &Keys,
+    cfg: &LoadedConfig,
+    file: &PathBuf,
+    given: Option<BoardTruth>,
+    sim: bool,
+) -> anyhow::Result<()> {
+    let mut cal = Calibration::load(file).with_context(|| {
+        format!(
+            "reading {}: calibrate the lenses first (`paulctl calibrate intrinsics --camera <cam>`)",
+            file.display()
+        )
+    })?;
+    let mark = match (given, sim) {
+        (Some(b), _) => b,
+        (None, true) => place(session, keys, SimControl::ShowBoard { board: BoardPlacement::Mark })
+            .await?
+            .board
+            .context("the simulated rig did not say where the board is")?,
+        (None, false) => anyhow::bail!(
+            "put the board on the rig's calibration mark and give its pose: --board-at-mm X Y Z --board-quaternion W X Y Z"
+        ),
+    };
+    let r = quat_from_wxyz(mark.quaternion_wxyz).to_rotation_matrix();
+    let t = Vector3::from(mark.translation_mm);
+    let board = Board::default();
+    let after = paul_common::now_ns();
+    let mut done = 0;
+    for section in &cfg.rig.cameras {
+        let Some(mut c) = cal.camera(&section.name).cloned() else {
+            eprintln!(
+                "paulctl: {} has no intrinsics in {}: skipped",
+                section.name,
+                file.display()
+            );
+            continue;
+        };
+        let images = session
+            .declare_subscriber(keys.camera_image(&section.name))
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot subscribe to the images: {e}"))?;
+        let mut shots = Vec::new();
+        let mut since = after;
+        for _ in 0..MARK_VIEWS * 2 {
+            if shots.len() == MARK_VIEWS {
+                break;
+            }
+            let jpeg = image_after(&images, &section.name, since).await?;
+            since = paul_common::now_ns();
+            if let (Some(corners), _, _) = calibrate::find_corners_jpeg(&board, &jpeg)? {
+                shots.push(corners);
+            }
+        }
+        let corners = calibrate::average_corners(&shots)
+            .ok_or_else(|| calibrate::CalibrateError::NoBoard(section.name.clone()))?;
+        let e = calibrate::calibrate_extrinsics(&c, &board, &corners, (r, t))?;
+        let p = e.position_mm();
+        println!(
+            "{}: at {:.1} {:.1} {:.1} mm in the rig frame, RMS {:.3} px over {} views",
+            section.name,
+            p[0],
+            p[1],
+            p[2],
+            e.rms_px,
+            shots.len()
+        );
+        c.extrinsics = Some(e);
+        cal.upsert(c);
+        done += 1;
+    }
+    anyhow::ensure!(
+        done > 0,
+        "no camera of the rig file has intrinsics in {}",
+        file.display()
+    );
+    cal.save(file)
+        .with_context(|| format!("writing {}", file.display()))?;
+    println!("wrote {}", file.display());
+    Ok(())
+}
+
+fn load_or_new(file: &PathBuf, cfg: &LoadedConfig) -> anyhow::Result<Calibration> {
+    if file.exists() {
+        Calibration::load(file).with_context(|| format!("reading {}", file.display()))
+    } else {
+        Ok(Calibration {
+            rig: cfg.rig.rig.id.clone(),
+            cameras: Vec::new(),
+        })
+    }
+}
