@@ -924,6 +924,7 @@ mod tests {
                 led_rgb: [255, 255, 255],
                 occluded: vec![],
                 segments: vec![],
+                board: None,
             },
         );
     }
@@ -982,6 +983,7 @@ mod tests {
                     sphere: Sphere::Blue,
                 }],
                 payload_g: 0.0,
+                board: None,
             },
         );
     }

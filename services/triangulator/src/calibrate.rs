@@ -134,12 +134,12 @@ pub fn find_corners(
     ))
 }
 
-/// [`find_corners`] on a JPEG image (a camera's `<ns>/camera/<cam>/image`):
-/// the corners and the image's width and height.
-pub fn find_corners_jpeg(
-    board: &Board,
-    jpeg: &[u8],
-) -> Result<(Option<Vec<[f64; 2]>>, u32, u32), CalibrateError> {
+/// The board's inner corners in one image (`None`: not wholly in view), and
+/// the image's width and height.
+pub type CornersIn = (Option<Vec<[f64; 2]>>, u32, u32);
+
+/// [`find_corners`] on a JPEG image (a camera's `<ns>/camera/<cam>/image`).
+pub fn find_corners_jpeg(board: &Board, jpeg: &[u8]) -> Result<CornersIn, CalibrateError> {
     let data = Mat::from_slice(jpeg)?;
     let img = opencv::imgcodecs::imdecode(&data, opencv::imgcodecs::IMREAD_COLOR)?;
     let (width, height) = (img.cols().max(0) as u32, img.rows().max(0) as u32);
