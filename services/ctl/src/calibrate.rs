@@ -10,7 +10,7 @@
 //! `<ns>/sim/control` (the renderer draws it); on a real rig a person moves
 //! the board while the command collects views.
 
-use std::path::PathBuf;
+use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -167,7 +167,7 @@ async fn intrinsics(
     session: &zenoh::Session,
     keys: &Keys,
     cfg: &LoadedConfig,
-    file: &PathBuf,
+    file: &Path,
     cam: &str,
     views: usize,
     seed: u64,
@@ -253,7 +253,7 @@ async fn extrinsics(
     session: &zenoh::Session,
     keys: &Keys,
     cfg: &LoadedConfig,
-    file: &PathBuf,
+    file: &Path,
     given: Option<BoardTruth>,
     sim: bool,
 ) -> anyhow::Result<()> {
@@ -331,7 +331,7 @@ async fn extrinsics(
     Ok(())
 }
 
-fn load_or_new(file: &PathBuf, cfg: &LoadedConfig) -> anyhow::Result<Calibration> {
+fn load_or_new(file: &Path, cfg: &LoadedConfig) -> anyhow::Result<Calibration> {
     if file.exists() {
         Calibration::load(file).with_context(|| format!("reading {}", file.display()))
     } else {
