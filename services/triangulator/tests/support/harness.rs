@@ -13,7 +13,7 @@
 
 use std::time::Duration;
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::Vector3;
 use opencv::core::{Mat, MatTraitConst, Scalar, Vec3b, CV_32S};
 use opencv::imgproc;
 use paul_common::config::SimParams;
@@ -154,19 +154,7 @@ pub struct CalFigures {
 /// The board at a known place in the rig frame, seen by every default
 /// camera: centred on the cameras' aim point, facing between them.
 pub fn extrinsic_board_pose(cams: &[Camera], board: &Checkerboard) -> BoardPose {
-    let centre = Vector3::from(AIM_POINT);
-    let mean_eye = cams
-        .iter()
-        .map(|c| Vector3::from(c.centre()))
-        .sum::<Vector3<f64>>()
-        / cams.len() as f64;
-    let z = -(mean_eye - centre).normalize();
-    let x = Vector3::z().cross(&z).normalize();
-    let y = z.cross(&x);
-    let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    let [mx, my] = board.centre();
-    let t = centre - r * Vector3::new(mx, my, 0.0);
-    BoardPose::new(r, t.into())
+    board.on_mark(cams, AIM_POINT)
 }
 
 /// Calibrates `cams` (named cam0, cam1, …) from rendered images only.
@@ -186,22 +174,14 @@ pub fn calibrate_rig(cams: &[Camera], views: usize, seed: u64) -> (Calibration, 
             .expect("camera");
         let mut frame = Frame::new(0, 0);
         let mut found = Vec::new();
-        let (eye, axis) = (
-            Vector3::from(cam.centre()),
-            Vector3::from(cam.dir_to_rig([0.0, 0.0, 1.0])),
-        );
-        let right = Vector3::from(cam.dir_to_rig([1.0, 0.0, 0.0]));
-        let down = Vector3::from(cam.dir_to_rig([0.0, 1.0, 0.0]));
         let mut tries = 0;
         while found.len() < views && tries < views * 4 {
             tries += 1;
             let dist = rng.gen_range(450.0..800.0);
             let sx = rng.gen_range(-0.28..0.28) * dist;
             let sy = rng.gen_range(-0.15..0.15) * dist;
-            let centre = eye + axis * dist + right * sx + down * sy;
             let tilt = [rng.gen_range(-35.0..35.0), rng.gen_range(-35.0..35.0)];
-            let pose =
-                BoardPose::facing(&board, cam, centre.into(), tilt, rng.gen_range(-20.0..20.0));
+            let pose = board.in_front_of(cam, dist, [sx, sy], tilt, rng.gen_range(-20.0..20.0));
             let view = r
                 .render_checkerboard(&board, &pose, tries as u64, &mut frame)
                 .expect("render");
