@@ -12,6 +12,10 @@
 //! the rig policy (at most two inflated bladders per segment) refuses it. So,
 //! as the rig requires, in each segment the smallest of the three times is
 //! set to zero.
+//!
+//! [`TimesIndex`] finds the same nearest samples in time space as one KD-tree
+//! over the nine times, much faster on data sampled under the paper's rules
+//! (one KD-tree per pattern of zero channels; [`fk_indexed`]).
 
 use paul_common::geometry::{euler_zyx_deg, quat_from_euler_zyx_deg, quat_wxyz};
 use paul_common::msg::{Pose, Vec3};
