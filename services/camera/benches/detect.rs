@@ -1,8 +1,10 @@
 //! `cargo bench -p paul-camera`: the detector's median time per rendered
 //! 1920×1080 frame in tracking mode and in full-frame mode, against the
 //! paper's method in the same run (full-frame HSV threshold per colour, then
-//! OpenCV's MSER and the least eccentric region). One OpenCV thread, as one
-//! camera process runs. The last line has all three figures and the ratios.
+//! OpenCV's MSER and the least eccentric region), and against the detector
+//! without its prefilter (every pixel of a region converted to HSV). One
+//! OpenCV thread, as one camera process runs (`PAUL_BENCH_THREADS=N` to try
+//! another count). The last line has the three figures and the ratios.
 #![allow(clippy::unwrap_used)] // bench code: a failed unwrap is a failed run
 
 use std::hint::black_box;
@@ -113,29 +115,67 @@ fn paper(frame: &Frame, mser: &mut core::Ptr<MSER>) -> Vec<Option<[f64; 2]>> {
     out
 }
 
-fn main() {
-    opencv::core::set_num_threads(1).unwrap();
-    let frames = frames(20);
-    let _ = Scalar::default();
-
-    let mut tracking = Detector::new(DetectorParams::default());
+/// Median tracking and full-frame times of the detector with `params`.
+fn time_both(params: &DetectorParams, frames: &[Frame], rounds: [usize; 2]) -> (f64, f64) {
+    let mut tracking = Detector::new(params.clone());
     tracking
         .detect_bgr(&frames[0].data, frames[0].width, frames[0].height)
         .unwrap();
-    let t_track = time_detector(&mut tracking, &frames, 20, Mode::Tracking);
-    println!(
-        "detector, tracking:   {t_track:8.3} ms/frame (median of {} frames)",
-        frames.len() * 20
-    );
-
+    let t_track = time_detector(&mut tracking, frames, rounds[0], Mode::Tracking);
     let mut full = Detector::new(DetectorParams {
         tracking: false,
-        ..DetectorParams::default()
+        ..params.clone()
     });
-    let t_full = time_detector(&mut full, &frames, 3, Mode::Full);
+    let t_full = time_detector(&mut full, frames, rounds[1], Mode::Full);
+    (t_track, t_full)
+}
+
+fn main() {
+    let threads = std::env::var("PAUL_BENCH_THREADS")
+        .ok()
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(1);
+    opencv::core::set_num_threads(threads).unwrap();
+    let frames = frames(20);
+    let _ = Scalar::default();
+    // PAUL_BENCH_PROFILE=tracking|full: only that mode, many frames, for a
+    // profiler (`perf record`).
+    if let Ok(mode) = std::env::var("PAUL_BENCH_PROFILE") {
+        let params = DetectorParams {
+            tracking: mode != "full",
+            ..DetectorParams::default()
+        };
+        let want = if params.tracking {
+            Mode::Tracking
+        } else {
+            Mode::Full
+        };
+        let mut det = Detector::new(params);
+        det.detect_bgr(&frames[0].data, frames[0].width, frames[0].height)
+            .unwrap();
+        let t = time_detector(&mut det, &frames, 200, want);
+        println!("{mode}: {t:.3} ms/frame");
+        return;
+    }
+
+    let (t_track, t_full) = time_both(&DetectorParams::default(), &frames, [50, 20]);
+    println!(
+        "detector, tracking:   {t_track:8.3} ms/frame (median of {} frames)",
+        frames.len() * 50
+    );
     println!(
         "detector, full frame: {t_full:8.3} ms/frame (median of {} frames)",
-        frames.len() * 3
+        frames.len() * 20
+    );
+    let whole = DetectorParams {
+        prefilter: false,
+        ..DetectorParams::default()
+    };
+    let (w_track, w_full) = time_both(&whole, &frames, [10, 3]);
+    println!(
+        "without the prefilter (whole regions to HSV): tracking {w_track:.3} ms, full frame {w_full:.3} ms ({:.1}x, {:.1}x slower)",
+        w_track / t_track,
+        w_full / t_full
     );
 
     let mut mser = MSER::create_def().unwrap();

@@ -1,12 +1,34 @@
 //! The accuracy harness in small: the calibration estimated from rendered
 //! checkerboard images only must match the simulator's cameras, and (ignored
 //! until the detection is good enough, see the assertion's message) the
-//! pose targets of issue 7: green sphere ≤ 0.5 mm RMS, orientation ≤ 1° RMS.
+//! pose targets of issue 7 with the camera service's detector: green sphere
+//! ≤ 0.5 mm RMS, orientation ≤ 1° RMS.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod support;
 
-use support::harness::{calibrate_rig, dimmed, measure, SimpleDetector};
+// The camera service's detector, built from its source (the triangulator
+// does not depend on the camera crate).
+#[allow(dead_code)]
+#[path = "../../camera/src/detect/mod.rs"]
+mod detect;
+
+use paul_common::msg::Blob;
+use paul_sim::render::Frame;
+use support::harness::{calibrate_rig, dimmed, measure, Detect};
+
+/// The camera service's detector, every frame searched whole (the poses are
+/// unrelated and the cameras take turns).
+struct CameraDetector(detect::Detector);
+
+impl Detect for CameraDetector {
+    fn detect(&mut self, frame: &Frame) -> Vec<Blob> {
+        self.0
+            .detect_bgr(&frame.data, frame.width, frame.height)
+            .map(|r| r.blobs())
+            .unwrap_or_default()
+    }
+}
 
 #[test]
 fn calibration_from_rendered_images_recovers_the_cameras() {
@@ -21,12 +43,16 @@ fn calibration_from_rendered_images_recovers_the_cameras() {
 }
 
 #[test]
-#[ignore = "not met yet: overlapping sphere images (10 mm spheres 25 mm apart) bias the detected centres by several px; see the accuracy example"]
+#[ignore = "not met yet (accuracy example, 200 poses, camera detector): bright 105/200 valid, 0.42 mm, 1.21 deg; dimmed 48/200 valid, 0.68 mm, 1.44 deg; a sphere mostly hidden behind another in one of the two views leaves its pose invalid"]
 fn calibrated_rig_meets_the_accuracy_targets_bright_and_dimmed() {
     let cams = paul_sim::render::default_cameras().to_vec();
     let (cal, _) = calibrate_rig(&cams, 12, 3);
+    let mut det = CameraDetector(detect::Detector::new(detect::DetectorParams {
+        tracking: false,
+        ..detect::DetectorParams::default()
+    }));
     for pct in [100.0, 30.0] {
-        let a = measure(&cams, &cal, 15, dimmed(pct), 5, &mut SimpleDetector);
+        let a = measure(&cams, &cal, 15, dimmed(pct), 5, &mut det);
         assert!(a.valid * 10 >= a.poses * 9, "{pct} %: {a:?}");
         assert!(a.position_rms_mm <= 0.5, "{pct} %: {a:?}");
         assert!(a.orientation_rms_deg <= 1.0, "{pct} %: {a:?}");

@@ -1,14 +1,21 @@
 //! The beacon detector of DESIGN §7, run on every frame: per colour an HSV
 //! threshold (red wraps at hue 0/180), `connectedComponentsWithStats`, the
 //! most circular component of plausible size, and its intensity-weighted
-//! sub-pixel centroid. A colour found in the last frame is searched only in
-//! a region of interest around it (tracking); a lost one in the full frame.
+//! sub-pixel centroid (the centre of a circle fitted to its free outline
+//! when another sphere's image or the arm hides part of it; none when too
+//! little of it shows). A colour found in the last frame is searched
+//! only in a region of interest around it (tracking); a lost one in the
+//! full frame. Either way a cheap pass over the BGR pixels first picks the
+//! parts of the region where something is lit, and only those are converted
+//! to HSV and searched.
 //!
 //! Plain and synchronous: one [`Detector`] per camera, fed one BGR8 frame at
 //! a time (a `CV_8UC3` `Mat`, or a `paul_sim::render::Frame` through
 //! [`Detector::detect_bgr`]).
 
+mod circle;
 mod colour;
+mod prefilter;
 mod search;
 
 #[cfg(test)]
@@ -23,7 +30,8 @@ use opencv::prelude::*;
 use paul_common::msg::Blob;
 use paul_common::msg::Sphere;
 
-use search::Scratch;
+use prefilter::{Gate, Prefilter};
+use search::{Masks, Scratch, Search};
 
 /// Why a frame could not be searched.
 #[derive(Debug, thiserror::Error)]
@@ -61,6 +69,15 @@ pub struct DetectorParams {
     pub weight_floor: f64,
     /// Track spheres from frame to frame; `false` searches every frame whole.
     pub tracking: bool,
+    /// Convert to HSV and search only the parts of a region where a pixel
+    /// is bright and saturated enough for some band (the same result, much
+    /// sooner); `false` converts and searches whole regions.
+    pub prefilter: bool,
+    /// Centre a partly hidden sphere on a circle fitted to its free
+    /// outline (report it occluded when that cannot be placed), and scale a
+    /// touched sphere's score by its free share; `false` keeps the
+    /// brightness-weighted centroid of whatever is visible.
+    pub outline_fit: bool,
 }
 
 impl Default for DetectorParams {
@@ -74,6 +91,8 @@ impl Default for DetectorParams {
             roi_radius_factor: 4.0,
             weight_floor: 0.7,
             tracking: true,
+            prefilter: true,
+            outline_fit: true,
         }
     }
 }
@@ -100,6 +119,9 @@ pub struct Detection {
     pub score: f64,
     /// Pixels in the component.
     pub area_px: i32,
+    /// Partly hidden (by another sphere or the arm): centred on a circle
+    /// fitted to its free outline.
+    pub hidden: bool,
 }
 
 impl Detection {
@@ -182,8 +204,12 @@ pub struct Detector {
     params: DetectorParams,
     tracks: [Option<Track>; 3],
     size: Size,
-    full_hsv: Mat,
-    roi_hsv: Mat,
+    hsv: Mat,
+    /// A copy of a frame that was not continuous in memory.
+    copy: Mat,
+    prefilter: Prefilter,
+    rects: Vec<Rect>,
+    masks: Masks,
     scratch: Scratch,
 }
 
@@ -193,8 +219,11 @@ impl Detector {
             params,
             tracks: [None; 3],
             size: Size::default(),
-            full_hsv: Mat::default(),
-            roi_hsv: Mat::default(),
+            hsv: Mat::default(),
+            copy: Mat::default(),
+            prefilter: Prefilter::default(),
+            rects: Vec::new(),
+            masks: Masks::default(),
             scratch: Scratch::default(),
         }
     }
@@ -224,7 +253,7 @@ impl Detector {
             });
         }
         let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(height as i32, width as i32, data)?;
-        self.detect(&mat)
+        self.detect_continuous(&mat, data)
     }
 
     /// Searches one frame (`CV_8UC3`, B G R).
@@ -235,6 +264,23 @@ impl Detector {
         if frame.typ() != opencv::core::CV_8UC3 {
             return Err(DetectError::BadType(frame.typ()));
         }
+        if frame.is_continuous() {
+            return self.detect_continuous(frame, frame.data_bytes()?);
+        }
+        // A region of a larger image: rows with gaps between them.
+        let mut copy = std::mem::take(&mut self.copy);
+        frame.copy_to(&mut copy)?;
+        let res = self.detect_continuous(&copy, copy.data_bytes()?);
+        self.copy = copy;
+        res
+    }
+
+    /// [`Detector::detect`] on a `CV_8UC3` frame whose pixels are `bytes`.
+    fn detect_continuous(
+        &mut self,
+        frame: &(impl MatTraitConst + ToInputArray),
+        bytes: &[u8],
+    ) -> Result<FrameResult, DetectError> {
         let size = frame.size()?;
         if size != self.size {
             self.size = size;
@@ -246,84 +292,140 @@ impl Detector {
                 .filter(|_| self.params.tracking)
                 .map(|t| self.roi(t, full))
         });
-        // One conversion for the tracked colours' regions when they overlap
-        // (the spheres are close together), else one per region.
-        let tracked: Vec<Rect> = rois.iter().flatten().copied().collect();
-        let union = tracked.iter().copied().reduce(|a, b| a | b);
-        let shared = union
-            .filter(|u| (u.area() as i64) <= tracked.iter().map(|r| r.area() as i64).sum::<i64>());
-        if let Some(u) = shared {
-            let view = Mat::roi(frame, u)?;
-            imgproc::cvt_color_def(&view, &mut self.roi_hsv, imgproc::COLOR_BGR2HSV)?;
+        // One search of the tracked colours' regions together when they
+        // overlap (the spheres are close together), else one per region.
+        let tracked: Vec<(usize, Rect)> = rois
+            .iter()
+            .enumerate()
+            .filter_map(|(i, r)| r.map(|r| (i, r)))
+            .collect();
+        let union = tracked.iter().map(|t| t.1).reduce(|a, b| a | b);
+        let shared = union.filter(|u| {
+            (u.area() as i64) <= tracked.iter().map(|t| t.1.area() as i64).sum::<i64>()
+        });
+        let mut searches = [None; 3];
+        match shared {
+            Some(u) => self.search_region(frame, bytes, u, &tracked, &mut searches)?,
+            None => {
+                for t in &tracked {
+                    self.search_region(frame, bytes, t.1, &[*t], &mut searches)?;
+                }
+            }
         }
-        let mut full_done = false;
         let mut out = Sphere::ALL.map(|colour| ColourResult {
             colour,
             detection: None,
             candidates: 0,
             mode: Mode::Full,
         });
-        for (i, colour) in Sphere::ALL.into_iter().enumerate() {
-            let band = self.params.bands[i];
-            let mut found = None;
-            if let Some(roi) = rois[i] {
-                let s = match shared {
-                    Some(u) => {
-                        let local = Rect::new(roi.x - u.x, roi.y - u.y, roi.width, roi.height);
-                        let view = Mat::roi(&self.roi_hsv, local)?;
-                        search::search(&view, roi, full, band, &self.params, &mut self.scratch)?
+        let mut found: [Option<search::Found>; 3] = [None; 3];
+        let mut lost = Vec::new();
+        for i in 0..3 {
+            match searches[i] {
+                Some(s) => {
+                    out[i].candidates = s.candidates;
+                    match s.best.filter(|_| !s.cut) {
+                        Some(b) => {
+                            out[i].mode = Mode::Tracking;
+                            found[i] = Some(b);
+                        }
+                        None => lost.push((i, full)),
                     }
-                    None => {
-                        let view = Mat::roi(frame, roi)?;
-                        imgproc::cvt_color_def(&view, &mut self.roi_hsv, imgproc::COLOR_BGR2HSV)?;
-                        search::search(
-                            &self.roi_hsv,
-                            roi,
-                            full,
-                            band,
-                            &self.params,
-                            &mut self.scratch,
-                        )?
-                    }
-                };
-                out[i].candidates = s.candidates;
-                if let Some(d) = s.best.filter(|_| !s.cut) {
-                    out[i].mode = Mode::Tracking;
-                    found = Some(d);
                 }
+                None => lost.push((i, full)),
             }
-            if found.is_none() {
-                if !full_done {
-                    imgproc::cvt_color_def(frame, &mut self.full_hsv, imgproc::COLOR_BGR2HSV)?;
-                    full_done = true;
-                }
-                let s = search::search(
-                    &self.full_hsv,
-                    full,
-                    full,
-                    band,
-                    &self.params,
-                    &mut self.scratch,
-                )?;
+        }
+        if !lost.is_empty() {
+            let mut whole = [None; 3];
+            self.search_region(frame, bytes, full, &lost, &mut whole)?;
+            for (i, _) in lost {
+                let s = whole[i].unwrap_or(Search::NONE);
                 out[i].candidates = s.candidates;
                 out[i].mode = Mode::Full;
-                found = s.best;
+                found[i] = s.best;
             }
-            out[i].detection = found.map(|b| Detection {
+        }
+        for (i, colour) in Sphere::ALL.into_iter().enumerate() {
+            out[i].detection = found[i].map(|b| Detection {
                 colour,
                 u: b.u,
                 v: b.v,
                 radius_px: b.radius_px,
                 score: b.score,
                 area_px: b.area_px,
+                hidden: b.hidden,
             });
-            self.tracks[i] = found.map(|b| Track {
+            self.tracks[i] = found[i].map(|b| Track {
                 u: b.u,
                 v: b.v,
                 radius_px: b.radius_px,
             });
         }
         Ok(FrameResult { colours: out })
+    }
+
+    /// Searches `region` of `frame` (pixels `bytes`) for each of `colours`,
+    /// a colour index with its own search region inside `region`, into
+    /// `out`.
+    fn search_region(
+        &mut self,
+        frame: &(impl MatTraitConst + ToInputArray),
+        bytes: &[u8],
+        region: Rect,
+        colours: &[(usize, Rect)],
+        out: &mut [Option<Search>; 3],
+    ) -> Result<(), DetectError> {
+        let full = Rect::new(0, 0, self.size.width, self.size.height);
+        if self.params.prefilter {
+            let gate = Gate::new(&self.params.bands);
+            self.prefilter
+                .rects(bytes, self.size.width, region, gate, &mut self.rects);
+        } else {
+            self.rects.clear();
+            self.rects.push(region);
+        }
+        for &(i, _) in colours {
+            out[i] = Some(Search::NONE);
+        }
+        for k in 0..self.rects.len() {
+            let rect = self.rects[k];
+            let mut converted = false;
+            for &(i, own) in colours {
+                let sub = rect & own;
+                if sub.width <= 0 || sub.height <= 0 {
+                    continue;
+                }
+                if !converted {
+                    // Every colour's mask: a sphere's neighbours matter too.
+                    let view = Mat::roi(frame, rect)?;
+                    imgproc::cvt_color_def(&view, &mut self.hsv, imgproc::COLOR_BGR2HSV)?;
+                    self.masks.compute(&self.hsv, &self.params.bands)?;
+                    converted = true;
+                }
+                let local = Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height);
+                let view = Mat::roi(&self.hsv, local)?;
+                let [m0, m1, m2] = &self.masks.masks;
+                let (m0, m1, m2) = (
+                    Mat::roi(m0, local)?,
+                    Mat::roi(m1, local)?,
+                    Mat::roi(m2, local)?,
+                );
+                let s = search::search(
+                    &view,
+                    [&m0, &m1, &m2],
+                    sub,
+                    own,
+                    full,
+                    i,
+                    &self.params,
+                    &mut self.scratch,
+                )?;
+                if let Some(acc) = out[i].as_mut() {
+                    acc.merge(s);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The region of interest around `t`, inside `full`.

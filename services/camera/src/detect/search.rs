@@ -1,21 +1,46 @@
-//! One colour's search in one HSV region: the band's mask, its connected
+//! One colour's search in one HSV view: the band's mask, its connected
 //! components, the plausible ones counted, the most circular one kept and
-//! its centroid refined with the pixels' brightness as weights.
+//! its centroid refined with the pixels' brightness as weights. A sphere
+//! partly hidden by another sphere's image or by the arm is centred instead
+//! on a circle fitted to the free part of its outline (its centroid would
+//! lean away from the hidden side), and one showing too little outline to
+//! be placed is reported occluded. A whole sphere, one in front, keeps its
+//! centroid; its score is scaled by the share of its outline that is free.
 
-use opencv::core::{Mat, Rect, ToInputArray, Vec3b, CV_32S};
+use opencv::core::{self, Mat, Rect, ToInputArray, Vec3b, CV_32S};
 use opencv::imgproc;
 use opencv::prelude::*;
 
+use super::circle;
+use super::prefilter::TILE;
 use super::{DetectorParams, HsvBand};
+
+/// Least arc of free outline a fitted centre needs, radians (140°).
+const MIN_COVERAGE: f64 = 2.45;
+/// A ragged outline whose circle's centre is this far from the centroid,
+/// pixels, belongs to a partly hidden sphere.
+const OFF_CENTRE_PX: f64 = 1.0;
+/// Least number of free outline points for a fit.
+const MIN_POINTS: usize = 12;
+/// Largest RMS misfit of the outline to its circle, pixels.
+const MAX_FIT_RMS: f64 = 0.8;
+/// A sphere is partly hidden when a quarter of its core's edges against
+/// something lit lie this far inside the circle of its free outline, pixels
+/// (a sphere in front has them on its rim, within a pixel).
+const HIDDEN_DEPTH_PX: f64 = 1.5;
+/// Largest standard error of a fitted centre, pixels: a sphere showing
+/// too little outline to place it better is reported occluded.
+const MAX_CENTRE_SIGMA: f64 = 0.3;
 
 /// Buffers reused from search to search.
 #[derive(Default)]
 pub struct Scratch {
-    mask: Mat,
-    ranges: [Mat; 2],
     labels: Mat,
     stats: Mat,
     centroids: Mat,
+    outline: Vec<[f64; 2]>,
+    near: Vec<u32>,
+    blocked: Vec<[f64; 2]>,
 }
 
 /// The best candidate of a search, in full-frame pixels.
@@ -25,7 +50,13 @@ pub struct Found {
     pub v: f64,
     pub radius_px: f64,
     pub score: f64,
+    /// The component's circularity (the score before any crowding share):
+    /// what the best is chosen by.
+    pub circularity: f64,
     pub area_px: i32,
+    /// Partly hidden (by another sphere or the arm): centred on a circle
+    /// fitted to its free outline.
+    pub hidden: bool,
 }
 
 /// What one search found.
@@ -37,6 +68,26 @@ pub struct Search {
     /// The best one touches the region's border inside the frame, so it may
     /// be cut: a tracking search then falls back to the full frame.
     pub cut: bool,
+}
+
+impl Search {
+    pub const NONE: Search = Search {
+        best: None,
+        candidates: 0,
+        cut: false,
+    };
+
+    /// Adds another part of the same region's search: candidates add up,
+    /// the more circular best wins (the earlier one on a tie).
+    pub fn merge(&mut self, other: Search) {
+        self.candidates += other.candidates;
+        if let Some(b) = other.best {
+            if self.best.is_none_or(|a| b.circularity > a.circularity) {
+                self.best = Some(b);
+                self.cut = other.cut;
+            }
+        }
+    }
 }
 
 /// Circularity from the component's area and bounding box: 1 for a filled
@@ -51,18 +102,46 @@ pub fn circularity(area: i32, w: i32, h: i32) -> f64 {
     aspect * fill.min(1.0 / fill)
 }
 
-/// Searches `hsv` (the HSV pixels of `region` of a frame spanning `full`).
-pub fn search(
-    hsv: &(impl MatTraitConst + ToInputArray),
+/// The band masks of the three colours over one HSV view (0/255,
+/// `CV_8UC1`), indexed like `DetectorParams::bands`.
+#[derive(Default)]
+pub struct Masks {
+    pub masks: [Mat; 3],
+    ranges: [Mat; 2],
+}
+
+impl Masks {
+    /// The masks of `hsv`.
+    pub fn compute(&mut self, hsv: &impl ToInputArray, bands: &[HsvBand; 3]) -> opencv::Result<()> {
+        for (band, mask) in bands.iter().zip(&mut self.masks) {
+            band.mask(hsv, mask, &mut self.ranges)?;
+        }
+        Ok(())
+    }
+}
+
+/// Searches `hsv`, the HSV pixels of rectangle `at` of a frame spanning
+/// `full`, for colour `colour` (an index of `p.bands`); `masks` are the three
+/// bands' masks of the same pixels. `region` is the search's whole region
+/// (`at` is all of it or a part of it holding every pixel lit there): a
+/// component touching its border inside the frame may be cut.
+#[allow(clippy::too_many_arguments)]
+pub fn search<M: MatTraitConst + ToInputArray>(
+    hsv: &impl MatTraitConst,
+    masks: [&M; 3],
+    at: Rect,
     region: Rect,
     full: Rect,
-    band: HsvBand,
+    colour: usize,
     p: &DetectorParams,
     s: &mut Scratch,
 ) -> opencv::Result<Search> {
-    band.mask(hsv, &mut s.mask, &mut s.ranges)?;
+    let band = p.bands[colour];
+    if core::count_non_zero(masks[colour])? == 0 {
+        return Ok(Search::NONE);
+    }
     let n = imgproc::connected_components_with_stats(
-        &s.mask,
+        masks[colour],
         &mut s.labels,
         &mut s.stats,
         &mut s.centroids,
@@ -92,7 +171,7 @@ pub fn search(
             best = Some((label, score, bbox));
         }
     }
-    let Some((label, score, [x, y, w, h])) = best else {
+    let Some((label, circ, [x, y, w, h])) = best else {
         return Ok(Search {
             best: None,
             candidates,
@@ -138,21 +217,281 @@ pub fn search(
         sx = f64::from(x) + f64::from(w - 1) / 2.0;
         sy = f64::from(y) + f64::from(h - 1) / 2.0;
     }
-    let cut = (x == 0 && region.x > full.x)
-        || (y == 0 && region.y > full.y)
-        || (x + w == region.width && region.x + region.width < full.x + full.width)
-        || (y + h == region.height && region.y + region.height < full.y + full.height);
+    let (mut u, mut v) = (sx / sw, sy / sw);
+    let mut score = circ;
+    let bbox = [x, y, w, h];
+    let mut hidden = false;
+    if p.outline_fit {
+        let core = Core {
+            labels: &s.labels,
+            label,
+            floor,
+            val_min: band.val_min,
+        };
+        let (free, total) = core.outline(hsv, bbox, &mut s.outline, &mut s.blocked)?;
+        if !s.blocked.is_empty() {
+            // Something lit touches the core (another sphere, the arm): the
+            // score tells how much of the outline is the sphere's own.
+            score *= free as f64 / total as f64;
+            let foreign = Foreign::new(masks, bbox, colour, &mut s.near)?;
+            let beside = foreign.any();
+            // Where the core meets something lit, that edge lies on the
+            // sphere's own circle (or outside it: its glow on a bright
+            // background) when the sphere is in front, and well inside it
+            // when it is partly behind.
+            let mut fitted = None;
+            let whole = circle::fit(&s.outline);
+            match whole {
+                Some(c) if c.rms <= MAX_FIT_RMS => {
+                    let mut depth: Vec<f64> = s
+                        .blocked
+                        .iter()
+                        .map(|q| (q[0] - c.u).hypot(q[1] - c.v) - c.r)
+                        .collect();
+                    depth.sort_by(f64::total_cmp);
+                    hidden = depth[depth.len() / 4] < -HIDDEN_DEPTH_PX;
+                }
+                // A ragged outline: hidden when its circle is off the
+                // centroid, or (none) when little of it is free beside
+                // another sphere.
+                Some(c) => hidden = (c.u - u).hypot(c.v - v) > OFF_CENTRE_PX,
+                None => hidden = beside && 2 * free < total,
+            }
+            if hidden {
+                // The other sphere's glow brightens the outline near it.
+                let keep_off = (foreign.margin * 2 / 3).max(1);
+                let all = s.outline.clone();
+                s.outline.retain(|q| {
+                    foreign.near(q[0].round() as i32, q[1].round() as i32, keep_off) == 0
+                });
+                fitted = fit_outline(&mut s.outline)
+                    .or_else(|| {
+                        let mut all = all;
+                        fit_outline(&mut all)
+                    })
+                    .filter(|c| c.centre_sigma <= MAX_CENTRE_SIGMA);
+            }
+            match (hidden, fitted) {
+                (false, _) => {}
+                (true, Some(c)) => {
+                    u = c.u;
+                    v = c.v;
+                }
+                // Too little of it shows to place it: occluded.
+                (true, None) => {
+                    return Ok(Search {
+                        best: None,
+                        candidates,
+                        cut: false,
+                    })
+                }
+            }
+        }
+    }
+    let (fx, fy) = (at.x + x, at.y + y);
+    let cut = (fx == region.x && region.x > full.x)
+        || (fy == region.y && region.y > full.y)
+        || (fx + w == region.x + region.width && region.x + region.width < full.x + full.width)
+        || (fy + h == region.y + region.height && region.y + region.height < full.y + full.height);
     Ok(Search {
         best: Some(Found {
-            u: f64::from(region.x) + sx / sw,
-            v: f64::from(region.y) + sy / sw,
+            u: f64::from(at.x) + u,
+            v: f64::from(at.y) + v,
             radius_px: (f64::from(area) / std::f64::consts::PI).sqrt(),
             score,
+            circularity: circ,
             area_px: area,
+            hidden,
         }),
         candidates,
         cut,
     })
+}
+
+/// Other colours' band pixels around a component: a summed-area table of
+/// them over its box grown by a margin (a quarter of its size, at least
+/// 3 px, at most a prefilter tile, so that every such pixel within the
+/// margin of the component is in the same view).
+struct Foreign<'a> {
+    x0: i32,
+    y0: i32,
+    w: usize,
+    h: usize,
+    margin: i32,
+    /// `sat[r * (w + 1) + c]`: foreign pixels in rows `..r`, columns `..c`.
+    sat: &'a [u32],
+}
+
+impl<'a> Foreign<'a> {
+    fn new<M: MatTraitConst + ToInputArray>(
+        masks: [&M; 3],
+        [x, y, w, h]: [i32; 4],
+        colour: usize,
+        sat: &'a mut Vec<u32>,
+    ) -> opencv::Result<Foreign<'a>> {
+        let size = masks[colour].size()?;
+        let margin = (w.max(h) / 4).clamp(3, TILE);
+        let (x0, x1) = ((x - margin).max(0), (x + w + margin).min(size.width));
+        let (y0, y1) = ((y - margin).max(0), (y + h + margin).min(size.height));
+        let (ww, wh) = ((x1 - x0) as usize, (y1 - y0) as usize);
+        let (a, b) = match colour {
+            0 => (masks[1], masks[2]),
+            1 => (masks[0], masks[2]),
+            _ => (masks[0], masks[1]),
+        };
+        sat.clear();
+        sat.resize((wh + 1) * (ww + 1), 0);
+        if core::count_non_zero(a)? + core::count_non_zero(b)? > 0 {
+            for r in 0..wh {
+                let row = y0 + r as i32;
+                let span = x0 as usize..x1 as usize;
+                let (ra, rb) = (
+                    &a.at_row::<u8>(row)?[span.clone()],
+                    &b.at_row::<u8>(row)?[span],
+                );
+                let mut run = 0;
+                for (c, (pa, pb)) in ra.iter().zip(rb).enumerate() {
+                    run += u32::from((pa | pb) != 0);
+                    sat[(r + 1) * (ww + 1) + c + 1] = sat[r * (ww + 1) + c + 1] + run;
+                }
+            }
+        }
+        Ok(Foreign {
+            x0,
+            y0,
+            w: ww,
+            h: wh,
+            margin,
+            sat,
+        })
+    }
+
+    /// Whether there is any.
+    fn any(&self) -> bool {
+        self.sat[self.sat.len() - 1] > 0
+    }
+
+    /// Foreign pixels within `d` (Chebyshev) of view pixel `(x, y)`.
+    fn near(&self, x: i32, y: i32, d: i32) -> u32 {
+        let clamp = |v: i32, n: usize| v.clamp(0, n as i32) as usize;
+        let (c0, c1) = (
+            clamp(x - d - self.x0, self.w),
+            clamp(x + d + 1 - self.x0, self.w),
+        );
+        let (r0, r1) = (
+            clamp(y - d - self.y0, self.h),
+            clamp(y + d + 1 - self.y0, self.h),
+        );
+        let at = |r: usize, c: usize| self.sat[r * (self.w + 1) + c];
+        at(r1, c1) + at(r0, c0) - at(r0, c1) - at(r1, c0)
+    }
+}
+
+/// The glowing core of one component: its pixels brighter than `floor`.
+struct Core<'a> {
+    labels: &'a Mat,
+    label: i32,
+    floor: f64,
+    val_min: u8,
+}
+
+impl Core<'_> {
+    /// The core's outline where it fades into its own halo or into the
+    /// dark (sub-pixel: where the brightness crosses the floor between a
+    /// core pixel and its row or column neighbour), into `out`. An edge
+    /// against anything else lit (another sphere, another colour's glow,
+    /// the arm) is not the sphere's own outline and is left out. Returns
+    /// the free edges and all the core's edges.
+    fn outline(
+        &self,
+        hsv: &impl MatTraitConst,
+        [x, y, w, h]: [i32; 4],
+        out: &mut Vec<[f64; 2]>,
+        blocked: &mut Vec<[f64; 2]>,
+    ) -> opencv::Result<(usize, usize)> {
+        out.clear();
+        blocked.clear();
+        let size = hsv.size()?;
+        let (mut free, mut total) = (0, 0);
+        // One edge between core pixel `a` and neighbour `b` (brightness,
+        // label), `b` offset by `step` from `a` at `pos`.
+        let mut edge = |pos: [f64; 2], step: [f64; 2], a: u8, b: (u8, i32)| {
+            total += 1;
+            let (va, vb) = (f64::from(a), f64::from(b.0));
+            if vb >= self.floor || (b.1 != self.label && b.0 >= self.val_min) {
+                blocked.push([pos[0] + 0.5 * step[0], pos[1] + 0.5 * step[1]]);
+                return;
+            }
+            free += 1;
+            let t = (va - self.floor) / (va - vb);
+            out.push([pos[0] + t * step[0], pos[1] + t * step[1]]);
+        };
+        let is_core = |l: i32, v: u8| l == self.label && f64::from(v) > self.floor;
+        for row in y..y + h {
+            let labels = self.labels.at_row::<i32>(row)?;
+            let pixels = hsv.at_row::<Vec3b>(row)?;
+            for col in (x - 1).max(0)..(x + w).min(size.width - 1) {
+                let (i, j) = (col as usize, col as usize + 1);
+                let (ci, cj) = (
+                    is_core(labels[i], pixels[i][2]),
+                    is_core(labels[j], pixels[j][2]),
+                );
+                let r = f64::from(row);
+                if ci && !cj {
+                    edge(
+                        [f64::from(col), r],
+                        [1.0, 0.0],
+                        pixels[i][2],
+                        (pixels[j][2], labels[j]),
+                    );
+                } else if cj && !ci {
+                    edge(
+                        [f64::from(col) + 1.0, r],
+                        [-1.0, 0.0],
+                        pixels[j][2],
+                        (pixels[i][2], labels[i]),
+                    );
+                }
+            }
+        }
+        for row in (y - 1).max(0)..(y + h).min(size.height - 1) {
+            let (la, lb) = (
+                self.labels.at_row::<i32>(row)?,
+                self.labels.at_row::<i32>(row + 1)?,
+            );
+            let (pa, pb) = (hsv.at_row::<Vec3b>(row)?, hsv.at_row::<Vec3b>(row + 1)?);
+            for c in x as usize..(x + w) as usize {
+                let (ca, cb) = (is_core(la[c], pa[c][2]), is_core(lb[c], pb[c][2]));
+                let col = c as f64;
+                if ca && !cb {
+                    edge(
+                        [col, f64::from(row)],
+                        [0.0, 1.0],
+                        pa[c][2],
+                        (pb[c][2], lb[c]),
+                    );
+                } else if cb && !ca {
+                    edge(
+                        [col, f64::from(row) + 1.0],
+                        [0.0, -1.0],
+                        pb[c][2],
+                        (pa[c][2], la[c]),
+                    );
+                }
+            }
+        }
+        Ok((free, total))
+    }
+}
+
+/// The circle of an outline, once refitted without its outliers, when it
+/// is well determined.
+fn fit_outline(pts: &mut Vec<[f64; 2]>) -> Option<circle::Circle> {
+    let first = circle::fit(pts)?;
+    let tol = (2.5 * first.rms).max(0.5);
+    pts.retain(|p| ((p[0] - first.u).hypot(p[1] - first.v) - first.r).abs() <= tol);
+    let c = circle::fit(pts)?;
+    (pts.len() >= MIN_POINTS && c.coverage >= MIN_COVERAGE && c.rms <= MAX_FIT_RMS).then_some(c)
 }
 
 #[cfg(test)]

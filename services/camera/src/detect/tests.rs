@@ -306,3 +306,154 @@ fn a_bad_frame_is_refused() {
     let grey = Mat::new_rows_cols_with_default(8, 8, opencv::core::CV_8UC1, 0.into()).unwrap();
     assert!(matches!(det.detect(&grey), Err(DetectError::BadType(_))));
 }
+
+/// Whether two results agree (the prefilter searches the same pixels, so
+/// only the centroid sums' rounding may differ).
+fn assert_same(a: &FrameResult, b: &FrameResult) {
+    for (x, y) in a.colours.iter().zip(&b.colours) {
+        assert_eq!(
+            (x.colour, x.candidates, x.mode),
+            (y.colour, y.candidates, y.mode)
+        );
+        match (x.detection, y.detection) {
+            (None, None) => {}
+            (Some(p), Some(q)) => {
+                assert!(
+                    (p.u - q.u).abs() < 1e-9 && (p.v - q.v).abs() < 1e-9,
+                    "{p:?} vs {q:?}"
+                );
+                assert_eq!(
+                    (p.area_px, p.score, p.radius_px, p.hidden),
+                    (q.area_px, q.score, q.radius_px, q.hidden)
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+#[test]
+fn the_prefilter_changes_nothing_but_the_time() {
+    let whole = DetectorParams {
+        prefilter: false,
+        ..DetectorParams::default()
+    };
+    for r in renderers() {
+        let (mut fast, mut slow) = (
+            Detector::new(DetectorParams::default()),
+            Detector::new(whole.clone()),
+        );
+        for k in 0..4 {
+            for seq in [k, k + 100] {
+                let (mut frame, _) = render(&r, k, [255; 3], seq);
+                if seq > 100 {
+                    // A glint and a speck, far and near.
+                    paint_ellipse(&mut frame, [300.0, 200.0], 60.0, 6.0, [30, 40, 235]);
+                    paint_ellipse(&mut frame, [1500.0, 900.0], 1.0, 1.0, [30, 235, 40]);
+                }
+                let (a, b) = (detect(&mut fast, &frame), detect(&mut slow, &frame));
+                assert_same(&a, &b);
+            }
+        }
+        let (dim, _) = render(&r, 2, [77; 3], 7);
+        assert_same(&detect(&mut fast, &dim), &detect(&mut slow, &dim));
+    }
+}
+
+/// A frame of camera 0 with blue `lateral` mm beside green across the line
+/// of sight and 25 mm from it in all (behind it when `behind`), red well
+/// apart; no arm.
+fn overlapping(r: &CameraRenderer, lateral: f64, behind: bool, led: u8) -> (Frame, Spheres) {
+    let cam = r.camera();
+    let green = [30.0, -20.0, -320.0];
+    let eye = cam.centre();
+    let d: Vec<f64> = (0..3).map(|i| green[i] - eye[i]).collect();
+    let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    let z = [d[0] / n, d[1] / n, d[2] / n];
+    let x = cam.dir_to_rig([1.0, 0.0, 0.0]);
+    let y = cam.dir_to_rig([0.0, 1.0, 0.0]);
+    let along = (25.0f64.powi(2) - lateral.powi(2)).sqrt() * if behind { 1.0 } else { -1.0 };
+    let spheres = Spheres {
+        green,
+        red: [0, 1, 2].map(|i| green[i] - 60.0 * y[i]),
+        blue: [0, 1, 2].map(|i| green[i] + along * z[i] + lateral * x[i]),
+    };
+    let frame = r
+        .render(&Scene::new(spheres, [led; 3], &[]), lateral as u64)
+        .unwrap();
+    (frame, spheres)
+}
+
+#[test]
+fn a_sphere_behind_another_is_centred_on_its_free_outline() {
+    let r = &renderers()[0];
+    let plain = DetectorParams {
+        outline_fit: false,
+        ..DetectorParams::default()
+    };
+    let (mut worst_fit, mut worst_plain): (f64, f64) = (0.0, 0.0);
+    for behind in [true, false] {
+        // From blue mostly hidden behind green (or hiding it) to just
+        // touching.
+        for lateral in [12.0, 14.0, 16.0, 18.0, 20.0, 22.0] {
+            let (frame, spheres) = overlapping(r, lateral, behind, 255);
+            let fit = detect(&mut Detector::new(DetectorParams::default()), &frame);
+            let old = detect(&mut Detector::new(plain.clone()), &frame);
+            for colour in [Sphere::Green, Sphere::Blue] {
+                let t = truth(r, colour, &spheres);
+                let (d, o) = (
+                    fit.of(colour).detection.unwrap(),
+                    old.of(colour).detection.unwrap(),
+                );
+                assert!(!o.hidden, "{o:?}");
+                assert!(
+                    d.score < o.score,
+                    "the touching side lowers the score: {d:?}"
+                );
+                worst_fit = worst_fit.max(error_px(&d, t));
+                worst_plain = worst_plain.max(error_px(&o, t));
+            }
+            // Red, well apart, is not touched.
+            assert_eq!(fit.of(Sphere::Red), old.of(Sphere::Red));
+        }
+    }
+    assert!(worst_fit < 0.45, "worst centre {worst_fit:.2} px off");
+    assert!(
+        worst_plain > 2.0,
+        "the centroid of what is visible leans off: {worst_plain:.2} px"
+    );
+}
+
+#[test]
+fn whole_spheres_keep_their_centroid() {
+    let plain = DetectorParams {
+        outline_fit: false,
+        ..DetectorParams::default()
+    };
+    for r in renderers() {
+        for (k, led) in [
+            (0, 255),
+            (1, 255),
+            (2, 255),
+            (3, 255),
+            (4, 255),
+            (5, 255),
+            (1, 77),
+            (5, 77),
+        ] {
+            let (frame, spheres) = render(&r, k, [led; 3], k);
+            let fit = detect(&mut Detector::new(DetectorParams::default()), &frame);
+            let old = detect(&mut Detector::new(plain.clone()), &frame);
+            for (a, b) in fit.detections().zip(old.detections()) {
+                if a.hidden {
+                    // The arm in front of it: the outline's centre is nearer.
+                    let t = truth(&r, a.colour, &spheres);
+                    assert!(error_px(a, t) < error_px(b, t), "{a:?} vs {b:?}");
+                } else {
+                    assert!(error_px(a, [b.u, b.v]) < 0.05, "{a:?} vs {b:?}");
+                }
+            }
+            assert_eq!(fit.blobs().len(), 3);
+        }
+    }
+}
