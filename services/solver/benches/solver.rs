@@ -1,10 +1,13 @@
 //! Solver latency: FK and IK in-process at 1 146 and 100 000 samples, the
-//! KD-tree look-up against a brute-force linear scan (what the paper's MATLAB
-//! did) in the same run, the `default` model's fit time, memory and query
-//! time, and the zenoh query round trip on loopback. The last line holds the
-//! figures and the ratios.
+//! paper's look-up (through the table's KD-tree, and through
+//! [`paper::TimesIndex`], KD-trees per zero pattern) against a brute-force
+//! linear scan (what the paper's MATLAB did) in the same run, the `default`
+//! model's fit time, memory and query time, and the zenoh query round trip
+//! on loopback to the solver service (started in-process). Every latency is
+//! the best of several passes. The last line holds the figures, the ratios
+//! and whether each target is met.
 //!
-//! `cargo bench -p paul-solver --bench solver`
+//! `cargo bench -p paul-solver --bench solver [-- --small-only]`
 //!
 //! The 1 146-sample table comes from the simulated physics (the generator);
 //! the 100 000-sample one draws its times by the paper's rules and takes its
@@ -21,13 +24,23 @@ use paul_solver::table::{linear_nearest_times, Times};
 use paul_solver::{paper, Solver, SolverConfig, Table};
 use rand::SeedableRng;
 
+/// Time per call of `f(0..n)`: the best of [`BATCHES`] passes (the machine
+/// may be shared: the quickest pass is the least disturbed one).
 fn time_per<F: FnMut(usize)>(n: usize, mut f: F) -> Duration {
-    let t0 = Instant::now();
-    for i in 0..n {
-        f(i);
-    }
-    t0.elapsed() / n as u32
+    (0..BATCHES)
+        .map(|_| {
+            let t0 = Instant::now();
+            for i in 0..n {
+                f(i);
+            }
+            t0.elapsed() / n as u32
+        })
+        .min()
+        .unwrap_or_default()
 }
+
+/// Passes over the probes per figure.
+const BATCHES: usize = 7;
 
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6
@@ -54,6 +67,7 @@ fn ik_req(p: [f64; 3], m: Method) -> IkRequest {
 
 struct Row {
     fk_paper: f64,
+    fk_indexed: f64,
     fk_scan: f64,
     fk_default: f64,
     ik_paper: f64,
@@ -67,6 +81,10 @@ fn measure(name: &str, s: &Solver, fit_s: f64, probes: &[Times], targets: &[[f64
     let t = s.table();
     let fk_paper = us(time_per(n, |i| {
         black_box(paper::fk(t, &probes[i]));
+    }));
+    let index = paper::TimesIndex::new(t.entries());
+    let fk_indexed = us(time_per(n, |i| {
+        black_box(paper::fk_indexed(t, &index, &probes[i]));
     }));
     let scan_n = if t.len() > 10_000 { 200 } else { n };
     let fk_scan = us(time_per(scan_n, |i| {
@@ -85,13 +103,14 @@ fn measure(name: &str, s: &Solver, fit_s: f64, probes: &[Times], targets: &[[f64
     }));
     let mem_mb = s.model().map_or(0.0, |g| g.memory_bytes() as f64 / 1e6);
     println!(
-        "{name}: FK paper {fk_paper:.2} us (scan {fk_scan:.1} us, {:.0}x), FK default {fk_default:.2} us, \
+        "{name}: FK paper {fk_paper:.2} us (table's tree; pattern index {fk_indexed:.2} us; scan {fk_scan:.1} us, {:.0}x), FK default {fk_default:.2} us, \
          IK paper {ik_paper:.1} us, IK default {:.3} ms, default fit {fit_s:.2} s, model {mem_mb:.1} MB",
-        fk_scan / fk_paper,
+        fk_scan / fk_indexed,
         ik_default / 1e3
     );
     Row {
         fk_paper,
+        fk_indexed,
         fk_scan,
         fk_default,
         ik_paper,
@@ -124,6 +143,9 @@ fn main() {
     let targets: Vec<[f64; 3]> = test.iter().map(|s| s.position_mm).collect();
     let (small, fit_small) = solver(train);
     let r1 = measure("1146 samples", &small, fit_small, &probes, &targets);
+    if std::env::args().any(|a| a == "--small-only") {
+        return; // profiling the 1 146-sample figures: `... --bench solver -- --small-only`
+    }
 
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let big: Vec<DatasetSample> = (0..100_000u64)
@@ -142,90 +164,139 @@ fn main() {
     let (large, fit_large) = solver(&big);
     let r2 = measure("100000 samples", &large, fit_large, &probes, &targets[..50]);
 
-    let (p50, p99) = round_trip(&small);
+    let (p50, p99) = round_trip();
+    let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
+    let (tree_x, index_x) = (r2.fk_scan / r2.fk_paper, r2.fk_scan / r2.fk_indexed);
     println!(
-        "RESULT fk_default_1146={:.2}us ik_default_1146={:.3}ms fk_paper_1146={:.2}us fk_scan_1146={:.1}us \
-         fk_paper_100k={:.2}us fk_scan_100k={:.0}us paper_vs_scan_100k={:.0}x fk_default_100k={:.1}us \
-         ik_default_100k={:.2}ms ik_paper_100k={:.1}us fit_100k={:.1}s model_100k={:.1}MB fit_1146={:.1}s \
-         zenoh_rtt_p50={:.0}us p99={:.0}us",
+        "RESULT 1146 samples: fk_default={:.2}us (target <=20us {}) ik_default={:.3}ms (target <=5ms {}) \
+         fk_paper={:.2}us fk_scan={:.1}us ik_paper={:.1}us fit={:.1}s | \
+         100000 samples: fk_scan={:.0}us, fk_paper={:.2}us with the table's KD-tree ({:.0}x the scan, target >=50x {}), \
+         {:.2}us with the pattern index ({:.0}x, {}); default fit={:.1}s model={:.1}MB fk_default={:.1}us \
+         ik_default={:.2}ms ik_paper={:.1}us | zenoh fk round trip p50={:.0}us p99={:.0}us",
         r1.fk_default,
+        verdict(r1.fk_default <= 20.0),
         r1.ik_default / 1e3,
+        verdict(r1.ik_default <= 5000.0),
         r1.fk_paper,
         r1.fk_scan,
-        r2.fk_paper,
+        r1.ik_paper,
+        r1.fit_s,
         r2.fk_scan,
-        r2.fk_scan / r2.fk_paper,
+        r2.fk_paper,
+        tree_x,
+        verdict(tree_x >= 50.0),
+        r2.fk_indexed,
+        index_x,
+        verdict(index_x >= 50.0),
+        r2.fit_s,
+        r2.mem_mb,
         r2.fk_default,
         r2.ik_default / 1e3,
         r2.ik_paper,
-        r2.fit_s,
-        r2.mem_mb,
-        r1.fit_s,
         p50,
         p99
     );
-    let _ = (r1.ik_paper, r1.mem_mb);
+    let _ = r1.mem_mb;
 }
 
-/// FK query round trips between two zenoh sessions on loopback: p50, p99 (µs).
-fn round_trip(s: &Solver) -> (f64, f64) {
+/// FK query round trips on loopback to the real solver service, run
+/// in-process on its own zenoh session (a free 127.0.0.1 port, multicast
+/// scouting off, a namespace of its own) over the shipped dataset: p50, p99
+/// (µs). Every query has a timeout and the whole section a deadline, so the
+/// bench always finishes (NaN figures if the service never answered).
+fn round_trip() -> (f64, f64) {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .expect("runtime");
-    rt.block_on(async {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .map(|a| a.port())
-            .expect("port");
-        let conf = |listen: bool| {
-            let mut c = zenoh::Config::default();
-            let ep = format!(r#"["tcp/127.0.0.1:{port}"]"#);
-            let key = if listen {
-                "listen/endpoints"
-            } else {
-                "connect/endpoints"
-            };
-            c.insert_json5(key, &ep).expect("endpoint");
-            c.insert_json5("scouting/multicast/enabled", "false")
-                .expect("scouting");
-            c
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut config = paul_common::RigConfig::load(&root.join("deploy/sim.toml")).expect("rig file");
+    config.rig.rig.namespace = format!("bench{}", std::process::id());
+    let keys = paul_common::Keys::new(config.rig.rig.namespace.clone());
+    let dataset = root.join("recordings/sim-1200.mcap");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port");
+    let conf = |listen: bool| {
+        let mut c = zenoh::Config::default();
+        let ep = format!(r#"["tcp/127.0.0.1:{port}"]"#);
+        let key = if listen {
+            "listen/endpoints"
+        } else {
+            "connect/endpoints"
         };
+        c.insert_json5(key, &ep).expect("endpoint");
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .expect("scouting");
+        c
+    };
+    let section = async {
         let server = zenoh::open(conf(true)).await.expect("server session");
         let client = zenoh::open(conf(false)).await.expect("client session");
-        let q = server
-            .declare_queryable("bench/solver/fk")
-            .await
-            .expect("queryable");
-        let key = "bench/solver/fk";
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let service = paul_solver::run(config, server, vec![dataset], None, async {
+            let _ = stopped.await;
+        });
+        tokio::pin!(service);
+        let key = keys.solver_fk();
         let req = FkRequest {
             times_ms: vec![200.0, 0.0, 500.0, 0.0, 300.0, 100.0, 700.0, 0.0, 50.0],
             method: Some(Method::Default),
         };
-        let mut rtts = Vec::new();
-        for i in 0..2200 {
-            let t0 = Instant::now();
-            let get =
-                paul_common::query::query::<FkReply>(&client, key, &req, Duration::from_secs(5));
-            let serve = async {
-                if let Ok(query) = q.recv_async().await {
-                    let r: Result<FkRequest, _> = paul_common::query::parse_request(&query);
-                    let reply = r.and_then(|r| s.fk(&r));
-                    paul_common::query::reply(&query, reply).await;
+        let ask = |timeout| paul_common::query::query::<FkReply>(&client, &key, &req, timeout);
+        let measure = async {
+            // Until the service is up and its first fit done.
+            let ready = Instant::now();
+            while ask(Duration::from_millis(500)).await.is_err() {
+                if ready.elapsed() > Duration::from_secs(120) {
+                    eprintln!("round trip: the solver service never answered");
+                    return Vec::new();
                 }
-            };
-            let (got, ()) = tokio::join!(get, serve);
-            if got.is_ok() && i >= 200 {
-                rtts.push(t0.elapsed().as_secs_f64() * 1e6);
+                tokio::time::sleep(Duration::from_millis(100)).await;
             }
-        }
-        rtts.sort_by(f64::total_cmp);
-        let pct = |p: f64| {
-            rtts.get(((rtts.len() as f64 - 1.0) * p) as usize)
-                .copied()
-                .unwrap_or(f64::NAN)
+            let mut rtts = Vec::new();
+            let mut failed = 0;
+            for i in 0..2200 {
+                let t0 = Instant::now();
+                let got = ask(Duration::from_secs(2)).await;
+                if got.is_err() {
+                    failed += 1;
+                } else if i >= 200 {
+                    rtts.push(t0.elapsed().as_secs_f64() * 1e6);
+                }
+            }
+            if failed > 0 {
+                eprintln!("round trip: {failed} of 2200 queries failed");
+            }
+            rtts
         };
-        (pct(0.5), pct(0.99))
-    })
+        let rtts = tokio::select! {
+            r = measure => r,
+            r = &mut service => {
+                eprintln!("round trip: the solver service stopped: {r:?}");
+                Vec::new()
+            }
+        };
+        let _ = stop.send(());
+        if tokio::time::timeout(Duration::from_secs(10), &mut service)
+            .await
+            .is_err()
+        {
+            eprintln!("round trip: the solver service did not stop within 10 s");
+        }
+        rtts
+    };
+    let mut rtts = rt
+        .block_on(async { tokio::time::timeout(Duration::from_secs(300), section).await })
+        .unwrap_or_default();
+    rt.shutdown_timeout(Duration::from_secs(5));
+    rtts.sort_by(f64::total_cmp);
+    let pct = |p: f64| {
+        rtts.get(((rtts.len() as f64 - 1.0) * p) as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    (pct(0.5), pct(0.99))
 }

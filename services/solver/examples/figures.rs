@@ -4,7 +4,9 @@
 //! answers executed on the simulated physics in-process (noise-free, from
 //! zero, as the dataset's samples were) and the reached tip measured.
 //!
-//! `cargo run --release -p paul-solver --example figures [-- quick]`
+//! `cargo run --release -p paul-solver --example figures [-- quick]`, or only
+//! the adaptive-sampling comparison: `... --example figures -- adaptive [seeds=0,1,2]`
+//! (options: see [`AdaptiveRun`]).
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use paul_common::config::SimParams;
@@ -12,6 +14,7 @@ use paul_common::msg::{DatasetSample, Method, SuggestRequest};
 use paul_sim::generator::{Generator, GeneratorConfig};
 use paul_sim::physics::Arm;
 use paul_solver::eval::{self, stats};
+use paul_solver::suggest::SuggestOptions;
 use paul_solver::{Solver, SolverConfig, Table};
 
 fn generator(t_max_ms: f64, seed: u64, noise_mm: f64) -> Generator {
@@ -88,6 +91,10 @@ fn figures(solver: &Solver, test: &[DatasetSample], t_max_ms: f64) -> [f64; 4] {
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "adaptive") {
+        adaptive(&AdaptiveRun::from_args());
+        return;
+    }
     let quick = std::env::args().any(|a| a == "quick");
     let holdout = 40;
     for t_max in [1000.0, 600.0] {
@@ -117,40 +124,144 @@ fn main() {
             f[0], f[1], f[2], f[3]
         );
     }
-    adaptive();
+    adaptive(&AdaptiveRun::from_args());
 }
 
-/// 1200 samples chosen in rounds by `suggest` against 1200 uniform ones, FK
-/// error of the default model on the same uniform held-out set.
-fn adaptive() {
-    let t_max = 1000.0;
-    println!("== suggest: 1200 adaptive (300 uniform, then rounds of 150) vs 1200 uniform");
-    let test = generate(300, t_max, 4242);
-    let uniform = generate(1200, t_max, 31);
-    let su = fit(&uniform, t_max);
-    let eu = stats(&eval::fk_errors(&su, &test, Method::Default));
-    let mut phys = generator(t_max, 31, 0.3);
-    let mut train: Vec<DatasetSample> = (&mut phys).take(300).collect();
-    let mut seed = 1;
-    while train.len() < 1200 {
-        let s = fit(&train, t_max);
-        let count = 150.min(1200 - train.len());
-        let req = SuggestRequest {
-            count,
-            t_max_ms: Some(t_max),
+/// `test`'s times run again on the physics without flow or sphere noise.
+fn noise_free_truth(test: &[DatasetSample], t_max_ms: f64) -> Vec<DatasetSample> {
+    let params = SimParams {
+        flow_noise: 0.0,
+        ..SimParams::default()
+    };
+    let arm = Arm::new(&params, 3).expect("default arm");
+    let mut g = Generator::new(
+        arm,
+        GeneratorConfig {
+            rig: "sim-paul".into(),
+            t_max_ms,
+            samples: None,
+            noise_mm: 0.0,
+            ..GeneratorConfig::default()
+        },
+    );
+    test.iter()
+        .map(|s| g.measure(&eval::times_of(s).expect("times")))
+        .collect()
+}
+
+/// How the adaptive comparison runs: `adaptive [seeds=0,1,2] [init=300]
+/// [round=150] [total=1200] [cal=1] [near=0] [spread=0.5] [pool=10] [ref=1000]`.
+struct AdaptiveRun {
+    seeds: Vec<u64>,
+    init: usize,
+    round: usize,
+    total: usize,
+    opts: SuggestOptions,
+}
+
+impl AdaptiveRun {
+    fn from_args() -> Self {
+        let mut r = AdaptiveRun {
+            seeds: vec![0, 1, 2],
+            init: 300,
+            round: 150,
+            total: 1200,
+            opts: SuggestOptions::default(),
         };
-        let r = paul_solver::suggest::suggest(&s, &req, seed).expect("suggest");
-        seed += 1;
-        for t in r.times_ms {
-            train.push(phys.measure(&t));
+        for a in std::env::args().skip(1) {
+            let Some((k, v)) = a.split_once('=') else {
+                continue;
+            };
+            let f = || v.parse::<f64>().expect("a number");
+            match k {
+                "seeds" => r.seeds = v.split(',').map(|s| s.parse().expect("seed")).collect(),
+                "init" => r.init = f() as usize,
+                "round" => r.round = f() as usize,
+                "total" => r.total = f() as usize,
+                "cal" => r.opts.calibration = f(),
+                "calk" => r.opts.calibration_k = f() as usize,
+                "near" => r.opts.near_share = f(),
+                "spread" => r.opts.near_spread = f(),
+                "pool" => r.opts.pool_per_pick = f() as usize,
+                "ref" => r.opts.reference = f() as usize,
+                _ => panic!("unknown option {k}"),
+            }
         }
+        r
     }
-    let sa = fit(&train, t_max);
-    let ea = stats(&eval::fk_errors(&sa, &test, Method::Default));
+}
+
+/// `total` samples chosen in rounds by `suggest` (after `init` uniform ones)
+/// against `total` uniform ones, FK error of the default model on the same
+/// 300 uniform held-out samples; per seed and the mean ratio.
+fn adaptive(run: &AdaptiveRun) {
+    let t_max = 1000.0;
+    let (init, round, total) = (run.init, run.round, run.total);
     println!(
-        "  FK default on 300 uniform held-out: uniform {:.2} mm, adaptive {:.2} mm, ratio {:.3}",
-        eu.mean,
-        ea.mean,
-        ea.mean / eu.mean
+        "== suggest: {total} adaptive ({init} uniform, then rounds of {round}) vs {total} uniform, {:?}",
+        run.opts
+    );
+    let mut ratios = Vec::new();
+    for &seed in &run.seeds {
+        let test = generate(300, t_max, 4242 + seed);
+        let uniform = generate(total, t_max, 31 + seed);
+        let su = fit(&uniform, t_max);
+        let eu = stats(&eval::fk_errors(&su, &test, Method::Default));
+        // The same physics stream: the first `init` samples are the uniform set's.
+        let mut phys = generator(t_max, 31 + seed, 0.3);
+        let mut train: Vec<DatasetSample> = (&mut phys).take(init).collect();
+        let mut round_seed = 1 + 1000 * seed;
+        while train.len() < total {
+            let s = fit(&train, t_max);
+            let count = round.min(total - train.len());
+            let req = SuggestRequest {
+                count,
+                t_max_ms: Some(t_max),
+            };
+            let t0 = std::time::Instant::now();
+            let r = paul_solver::suggest::suggest_with(&s, &req, round_seed, &run.opts)
+                .expect("suggest");
+            eprintln!(
+                "  suggested {count} ({}) in {:.2} s",
+                r.strategy,
+                t0.elapsed().as_secs_f64()
+            );
+            round_seed += 1;
+            for t in r.times_ms {
+                train.push(phys.measure(&t));
+            }
+        }
+        let sa = fit(&train, t_max);
+        let ea = stats(&eval::fk_errors(&sa, &test, Method::Default));
+        let ratio = ea.mean / eu.mean;
+        // For scale only: the same held-out times on noise-free physics (no
+        // flow noise, no sphere noise), i.e. the models' own error.
+        let truth = noise_free_truth(&test, t_max);
+        let (tu, ta) = (
+            stats(&eval::fk_errors(&su, &truth, Method::Default)),
+            stats(&eval::fk_errors(&sa, &truth, Method::Default)),
+        );
+        println!(
+            "  seed {seed}: FK default on 300 uniform held-out: uniform {:.2} mm (median {:.2}), \
+             adaptive {:.2} mm (median {:.2}), ratio {ratio:.3}; against noise-free truth: \
+             uniform {:.2} mm, adaptive {:.2} mm, ratio {:.3}",
+            eu.mean,
+            eu.median,
+            ea.mean,
+            ea.median,
+            tu.mean,
+            ta.mean,
+            ta.mean / tu.mean
+        );
+        ratios.push(ratio);
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    println!(
+        "  adaptive/uniform ratio: mean {mean:.3} over {} seeds {:?}",
+        ratios.len(),
+        ratios
+            .iter()
+            .map(|r| (r * 1000.0).round() / 1000.0)
+            .collect::<Vec<_>>()
     );
 }

@@ -4,21 +4,19 @@
 //! ([`crate::gp_fit`]).
 //!
 //! Up to [`FULL_MAX`] samples it is the exact GP (one Cholesky factorisation
-//! at fit time, a kernel-weighted sum per query). Beyond that, the same kernel
-//! as a local GP on the [`LOCAL_K`] samples nearest the query in the
-//! length-scaled time space (a KD-tree), so fit time and memory stay linear
-//! and a query costs a small factorisation. Gradients with respect to the
-//! times are analytic (the inverse solver's least squares uses them).
+//! at fit time, a kernel-weighted sum per query, four rows at a time, with
+//! AVX2 where the CPU has it). Beyond that, the same kernel as a local GP on
+//! the [`LOCAL_K`] samples nearest the query in the length-scaled time space
+//! ([`TimesIndex`]: KD-trees per zero pattern), so fit time and memory stay
+//! linear and a query costs a small factorisation. Gradients with respect to
+//! the times are analytic (the inverse solver's least squares uses them).
 
-use std::num::NonZeroUsize;
-
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use nalgebra::{DMatrix, UnitQuaternion};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
 use paul_common::msg::Pose;
 
 use crate::gp_fit::{self, FitOptions, GpParams};
+use crate::paper::TimesIndex;
 use crate::table::{Table, Times, CHANNELS};
 use crate::SolverError;
 
@@ -45,7 +43,226 @@ pub struct Gp {
     y_mean: Out,
     y_std: Out,
     alpha: Option<Vec<Out>>,
-    tree: Option<ImmutableKdTree<f64, u64, CHANNELS, 32>>,
+    /// The exact GP's inputs and weights, [`LANES`] rows a block.
+    blocks: Vec<Block>,
+    /// The local GP's neighbour search over the scaled inputs.
+    index: Option<TimesIndex>,
+}
+
+/// Rows evaluated together (the loops over a block vectorise).
+const LANES: usize = 4;
+
+/// [`LANES`] rows of the exact GP, channel-major: scaled inputs and `K⁻¹Y`.
+/// Padding rows have zero weights.
+#[derive(Debug, Clone, Copy, Default)]
+struct Block {
+    u: [[f64; LANES]; CHANNELS],
+    a: [[f64; LANES]; OUT],
+}
+
+fn blocks(u: &[Times], alpha: &[Out]) -> Vec<Block> {
+    u.chunks(LANES)
+        .zip(alpha.chunks(LANES))
+        .map(|(us, als)| {
+            let mut b = Block::default();
+            for (j, (ui, ai)) in us.iter().zip(als).enumerate() {
+                for d in 0..CHANNELS {
+                    b.u[d][j] = ui[d];
+                }
+                for c in 0..OUT {
+                    b.a[c][j] = ai[c];
+                }
+            }
+            b
+        })
+        .collect()
+}
+
+/// Rounds to an integer when added (1.5 · 2^52).
+const MAGIC: f64 = 6_755_399_441_055_744.0;
+/// ln 2 in two parts (Cody–Waite).
+const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+/// Taylor coefficients of `exp` to degree 12, highest first.
+const C: [f64; 13] = [
+    1.0 / 479_001_600.0,
+    1.0 / 39_916_800.0,
+    1.0 / 3_628_800.0,
+    1.0 / 362_880.0,
+    1.0 / 40_320.0,
+    1.0 / 5_040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+
+/// The exact GP's sums with AVX2 and FMA, for x86-64 CPUs that have them:
+/// the same arithmetic as [`Gp::block_sums`], a block of four rows per
+/// 256-bit register.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    use super::{Block, Jacobian, Out, C, CHANNELS, CUT, LN2_HI, LN2_LO, MAGIC, OUT};
+    use crate::table::Times;
+
+    /// Whether the CPU has AVX2 and FMA (detected once, then cached).
+    pub(super) fn available() -> bool {
+        is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")
+    }
+
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn load(v: &[f64; 4]) -> __m256d {
+        _mm256_loadu_pd(v.as_ptr())
+    }
+
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn hsum(v: __m256d) -> f64 {
+        let mut out = [0.0; 4];
+        _mm256_storeu_pd(out.as_mut_ptr(), v);
+        out.iter().sum()
+    }
+
+    /// `exp` of each lane, for lanes ≤ 0 (clamped at −700).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn exp(x: __m256d) -> __m256d {
+        let x = _mm256_min_pd(
+            _mm256_max_pd(x, _mm256_set1_pd(-700.0)),
+            _mm256_setzero_pd(),
+        );
+        let magic = _mm256_set1_pd(MAGIC);
+        let t = _mm256_fmadd_pd(x, _mm256_set1_pd(std::f64::consts::LOG2_E), magic);
+        let n = _mm256_sub_pd(t, magic);
+        let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_HI), x);
+        let r = _mm256_fnmadd_pd(n, _mm256_set1_pd(LN2_LO), r);
+        let mut p = _mm256_set1_pd(C[0]);
+        for &c in &C[1..] {
+            p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c));
+        }
+        let n = _mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_castpd_si256(magic));
+        let scale = _mm256_slli_epi64::<52>(_mm256_add_epi64(n, _mm256_set1_epi64x(1023)));
+        _mm256_mul_pd(p, _mm256_castsi256_pd(scale))
+    }
+
+    /// `exp` of four lanes (for the tests).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[cfg(test)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn exp4(x: &[f64; 4]) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        _mm256_storeu_pd(out.as_mut_ptr(), exp(load(x)));
+        out
+    }
+
+    /// The standardised outputs and, if `JAC`, their derivatives by the
+    /// scaled inputs, at `u` (scaled).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn sums<const JAC: bool>(
+        blocks: &[Block],
+        u: &Times,
+        signal_var: f64,
+    ) -> (Out, Option<Jacobian>) {
+        let mut q = [_mm256_setzero_pd(); CHANNELS];
+        for d in 0..CHANNELS {
+            q[d] = _mm256_set1_pd(u[d]);
+        }
+        let (half, cut, sf) = (
+            _mm256_set1_pd(-0.5),
+            _mm256_set1_pd(CUT),
+            _mm256_set1_pd(signal_var),
+        );
+        let mut acc = [_mm256_setzero_pd(); OUT];
+        let mut ks: Vec<__m256d> = Vec::with_capacity(if JAC { blocks.len() } else { 0 });
+        for b in blocks {
+            let mut r2 = _mm256_setzero_pd();
+            for d in 0..CHANNELS {
+                let v = _mm256_sub_pd(load(&b.u[d]), q[d]);
+                r2 = _mm256_fmadd_pd(v, v, r2);
+            }
+            let near = _mm256_cmp_pd::<_CMP_LE_OQ>(r2, cut);
+            let k = _mm256_and_pd(_mm256_mul_pd(sf, exp(_mm256_mul_pd(r2, half))), near);
+            for c in 0..OUT {
+                acc[c] = _mm256_fmadd_pd(k, load(&b.a[c]), acc[c]);
+            }
+            if JAC {
+                ks.push(k);
+            }
+        }
+        let mut out = [0.0; OUT];
+        for c in 0..OUT {
+            out[c] = hsum(acc[c]);
+        }
+        if !JAC {
+            return (out, None);
+        }
+        let mut jac = [[0.0; CHANNELS]; OUT];
+        for c in 0..OUT {
+            let mut m = [_mm256_setzero_pd(); CHANNELS];
+            for (b, &k) in blocks.iter().zip(&ks) {
+                let w = _mm256_mul_pd(k, load(&b.a[c]));
+                for d in 0..CHANNELS {
+                    m[d] = _mm256_fmadd_pd(w, load(&b.u[d]), m[d]);
+                }
+            }
+            for d in 0..CHANNELS {
+                jac[c][d] = hsum(m[d]) - u[d] * out[c];
+            }
+        }
+        (out, Some(jac))
+    }
+}
+
+/// `a·b + c` (not fused: without FMA, `mul_add` is a slow library call).
+#[inline(always)]
+fn fmadd(a: f64, b: f64, c: f64) -> f64 {
+    a * b + c
+}
+
+/// `exp(x)` of each lane for `x ≤ 0` (clamped at −700): Cody–Waite range
+/// reduction and a degree-12 Taylor polynomial, within 2 ulp of `f64::exp`,
+/// branch-free so that it vectorises.
+#[inline(always)]
+fn exp_lanes(x: &[f64; LANES]) -> [f64; LANES] {
+    // One operation over all lanes at a time, so that it vectorises.
+    let mut t = [0.0; LANES];
+    let mut r = [0.0; LANES];
+    for j in 0..LANES {
+        let xj = x[j].clamp(-700.0, 0.0);
+        t[j] = fmadd(xj, std::f64::consts::LOG2_E, MAGIC);
+        let n = t[j] - MAGIC;
+        r[j] = fmadd(-n, LN2_LO, fmadd(-n, LN2_HI, xj));
+    }
+    let mut p = [C[0]; LANES];
+    for &c in &C[1..] {
+        for j in 0..LANES {
+            p[j] = fmadd(p[j], r[j], c);
+        }
+    }
+    let mut out = [0.0; LANES];
+    for j in 0..LANES {
+        let n = (t[j].to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
+        out[j] = p[j] * f64::from_bits(((n + 1023) as u64) << 52);
+    }
+    out
 }
 
 impl std::fmt::Debug for Gp {
@@ -108,13 +325,16 @@ impl Gp {
             y_mean,
             y_std,
             alpha: None,
-            tree: None,
+            blocks: Vec::new(),
+            index: None,
         };
         if local {
-            gp.tree = Some(ImmutableKdTree::new_from_slice(&gp.u));
+            gp.index = Some(TimesIndex::from_points(&gp.u));
         } else {
             let all: Vec<usize> = (0..n).collect();
-            gp.alpha = Some(gp.solve(&all).ok_or(SolverError::Singular)?);
+            let alpha = gp.solve(&all).ok_or(SolverError::Singular)?;
+            gp.blocks = blocks(&gp.u, &alpha);
+            gp.alpha = Some(alpha);
         }
         Ok(gp)
     }
@@ -170,7 +390,15 @@ impl Gp {
     /// Approximate memory held, bytes.
     pub fn memory_bytes(&self) -> usize {
         let n = self.u.len();
-        n * (CHANNELS + 2 * OUT) * 8 + self.tree.as_ref().map_or(0, |_| n * (CHANNELS * 8 + 8))
+        n * (CHANNELS + 2 * OUT) * 8
+            + self.blocks.len() * std::mem::size_of::<Block>()
+            + self.index.as_ref().map_or(0, |_| n * (6 * 8 + 8 + 8))
+    }
+
+    /// The mean and standard deviation of each output (the model works on
+    /// standardised outputs).
+    pub fn output_scale(&self) -> (&[f64; OUT], &[f64; OUT]) {
+        (&self.y_mean, &self.y_std)
     }
 
     /// The training inputs in the length-scaled space the kernel sees.
@@ -187,7 +415,8 @@ impl Gp {
     pub fn eval(&self, times: &Times, want_jac: bool) -> (Out, Option<Jacobian>) {
         let u = self.scaled(times);
         match &self.alpha {
-            Some(a) => self.sum(&u, a.iter().enumerate(), want_jac),
+            Some(_) if want_jac => self.finish(self.sum_blocks::<true>(&u)),
+            Some(_) => self.finish(self.sum_blocks::<false>(&u)),
             None => {
                 let idx = self.local_rows(&u);
                 let alpha = self
@@ -199,15 +428,29 @@ impl Gp {
     }
 
     fn local_rows(&self, u: &Times) -> Vec<usize> {
-        let (Some(tree), Some(k)) = (&self.tree, NonZeroUsize::new(LOCAL_K)) else {
-            return Vec::new();
-        };
-        tree.nearest_n::<SquaredEuclidean>(u, k)
-            .into_iter()
-            .map(|nn| nn.item as usize)
-            .collect()
+        self.nearest_rows(u, LOCAL_K)
     }
 
+    /// The `k` training rows nearest `u` in the scaled space.
+    pub fn nearest_rows(&self, u: &Times, k: usize) -> Vec<usize> {
+        if let Some(index) = &self.index {
+            return index.nearest(u, k).into_iter().map(|(r, _)| r).collect();
+        }
+        let mut d: Vec<(usize, f64)> = self
+            .u
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (i, sq(x, u)))
+            .collect();
+        let k = k.min(d.len());
+        if k == 0 {
+            return Vec::new();
+        }
+        d.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
+        d[..k].iter().map(|v| v.0).collect()
+    }
+
+    /// Kernel-weighted sum over `(row, weight)` terms (the local GP).
     fn sum<'a>(
         &self,
         u: &Times,
@@ -236,8 +479,82 @@ impl Gp {
                 }
             }
         }
+        self.finish((acc, want_jac.then_some(jac)))
+    }
+
+    /// The exact GP's kernel-weighted sums over every block: the standardised
+    /// outputs and, if `JAC`, their derivatives by the scaled inputs. With
+    /// AVX2 and FMA when the CPU has them (checked once, at run time).
+    fn sum_blocks<const JAC: bool>(&self, u: &Times) -> (Out, Option<Jacobian>) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2::available() {
+            // SAFETY: the CPU has AVX2 and FMA (`available`).
+            return unsafe { avx2::sums::<JAC>(&self.blocks, u, self.params.signal_var) };
+        }
+        self.block_sums::<JAC>(u)
+    }
+
+    /// The sums, portably. The Jacobian is a second pass
+    /// per output over the kernel values of the first, with its nine
+    /// accumulators in registers: `Σ kᵢaᵢ(uᵢ − u) = Σ kᵢaᵢuᵢ − u Σ kᵢaᵢ`.
+    #[inline(always)]
+    fn block_sums<const JAC: bool>(&self, u: &Times) -> (Out, Option<Jacobian>) {
+        let sf = self.params.signal_var;
+        let mut acc = [[0.0; LANES]; OUT];
+        let mut ks: Vec<[f64; LANES]> = Vec::with_capacity(if JAC { self.blocks.len() } else { 0 });
+        for b in &self.blocks {
+            let mut r2 = [0.0; LANES];
+            for d in 0..CHANNELS {
+                for j in 0..LANES {
+                    let v = b.u[d][j] - u[d];
+                    r2[j] = fmadd(v, v, r2[j]);
+                }
+            }
+            let e = exp_lanes(&r2.map(|v| -0.5 * v));
+            let mut k = [0.0; LANES];
+            for j in 0..LANES {
+                k[j] = if r2[j] > CUT { 0.0 } else { sf * e[j] };
+            }
+            for c in 0..OUT {
+                for j in 0..LANES {
+                    acc[c][j] = fmadd(k[j], b.a[c][j], acc[c][j]);
+                }
+            }
+            if JAC {
+                ks.push(k);
+            }
+        }
+        let lanes = |v: &[f64; LANES]| v.iter().sum::<f64>();
+        let out: Out = std::array::from_fn(|c| lanes(&acc[c]));
+        let jac = JAC.then(|| {
+            let mut jac = [[0.0; CHANNELS]; OUT];
+            for c in 0..OUT {
+                let mut m = [[0.0; LANES]; CHANNELS];
+                for (b, k) in self.blocks.iter().zip(&ks) {
+                    let mut w = [0.0; LANES];
+                    for j in 0..LANES {
+                        w[j] = k[j] * b.a[c][j];
+                    }
+                    for d in 0..CHANNELS {
+                        for j in 0..LANES {
+                            m[d][j] = fmadd(w[j], b.u[d][j], m[d][j]);
+                        }
+                    }
+                }
+                for d in 0..CHANNELS {
+                    jac[c][d] = lanes(&m[d]) - u[d] * out[c];
+                }
+            }
+            jac
+        });
+        (out, jac)
+    }
+
+    /// Standardised outputs and Jacobian (by scaled inputs) to outputs and
+    /// Jacobian by the times in ms.
+    fn finish(&self, (acc, jac): (Out, Option<Jacobian>)) -> (Out, Option<Jacobian>) {
         let out = std::array::from_fn(|c| self.y_mean[c] + self.y_std[c] * acc[c]);
-        let jac = want_jac.then(|| {
+        let jac = jac.map(|jac| {
             std::array::from_fn(|c| {
                 std::array::from_fn(|d| jac[c][d] * self.y_std[c] * self.inv_len[d] / self.t_scale)
             })
@@ -268,4 +585,70 @@ fn sq(a: &Times, b: &Times) -> f64 {
         s += v * v;
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use paul_sim::generator::{Generator, GeneratorConfig};
+
+    #[test]
+    fn fast_exp_matches_the_library() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=40_000 {
+            let x = -(i as f64) * 1e-3 * 17.5;
+            let want = x.exp();
+            let mut got = vec![exp_lanes(&[x; LANES])[0]];
+            #[cfg(target_arch = "x86_64")]
+            if avx2::available() {
+                // SAFETY: the CPU has AVX2 and FMA (`available`).
+                got.push(unsafe { avx2::exp4(&[x; 4]) }[0]);
+            }
+            for got in got {
+                worst = worst.max(((got - want) / want).abs());
+            }
+        }
+        assert!(worst < 1e-15, "worst relative error {worst:e}");
+        assert_eq!(exp_lanes(&[0.0; LANES])[0], 1.0);
+        assert!(exp_lanes(&[-1e9; LANES])[0] < 1e-300);
+    }
+
+    #[test]
+    fn blocked_sums_match_the_plain_sum() {
+        let arm = paul_sim::physics::Arm::new(&paul_common::config::SimParams::default(), 3)
+            .expect("arm");
+        let samples: Vec<_> = Generator::new(
+            arm,
+            GeneratorConfig {
+                samples: Some(203),
+                seed: 3,
+                ..GeneratorConfig::default()
+            },
+        )
+        .collect();
+        let table = Table::from_samples(None, &samples).expect("table");
+        let opts = FitOptions {
+            iterations: 10,
+            ..FitOptions::default()
+        };
+        let gp = Gp::fit(&table, &opts).expect("fit");
+        let alpha = gp.alpha.clone().expect("exact GP");
+        for s in samples.iter().take(20) {
+            let t: Times = std::array::from_fn(|d| s.times_pct[d] * 10.0 + 3.0);
+            let u = gp.scaled(&t);
+            let (o, j) = gp.eval(&t, true);
+            let (o2, j2) = gp.sum(&u, alpha.iter().enumerate(), true);
+            let (j, j2) = (j.expect("jacobian"), j2.expect("jacobian"));
+            for c in 0..OUT {
+                assert!(
+                    (o[c] - o2[c]).abs() < 1e-9 * (1.0 + o2[c].abs()),
+                    "{o:?} {o2:?}"
+                );
+                for d in 0..CHANNELS {
+                    assert!((j[c][d] - j2[c][d]).abs() < 1e-9 * (1.0 + j2[c][d].abs()));
+                }
+            }
+            assert_eq!(gp.eval(&t, false).0, o);
+        }
+    }
 }

@@ -190,13 +190,15 @@ impl Problem<'_> {
                 for k in 0..FREE {
                     xn[free[k]] = (x[free[k]] + step[k]).clamp(0.0, self.t_hi);
                 }
-                let (rn, _) = self.residual(&xn, false);
+                // The trial's Jacobian too: most steps are accepted, and then
+                // it is the next iteration's.
+                let (rn, jn) = self.residual(&xn, true);
                 let cn = rn.norm_squared();
                 if cn < cost {
                     let moved = dist(&xn, &x);
                     x = xn;
-                    (r, j) = self.residual(&x, true);
-                    cost = r.norm_squared();
+                    (r, j) = (rn, jn);
+                    cost = cn;
                     lambda = (lambda / 3.0).max(1e-9);
                     accepted = moved > 1e-3;
                     break;

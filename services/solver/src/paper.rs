@@ -17,10 +17,14 @@
 //! over the nine times, much faster on data sampled under the paper's rules
 //! (one KD-tree per pattern of zero channels; [`fk_indexed`]).
 
+use std::num::NonZeroUsize;
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
 use paul_common::geometry::{euler_zyx_deg, quat_from_euler_zyx_deg, quat_wxyz};
 use paul_common::msg::{Pose, Vec3};
 
-use crate::table::{Table, Times, CHANNELS, PER_SEGMENT};
+use crate::table::{Entry, Table, Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 
 /// Neighbours the paper uses.
 pub const K: usize = 3;
@@ -47,6 +51,174 @@ pub fn fk(table: &Table, times: &Times) -> Option<(Pose, Vec<usize>)> {
         return None;
     }
     Some((blend_poses(table, &nn), nn.iter().map(|n| n.0).collect()))
+}
+
+/// [`fk`] with the neighbours from `index` (built on `table`'s rows).
+pub fn fk_indexed(table: &Table, index: &TimesIndex, times: &Times) -> Option<(Pose, Vec<usize>)> {
+    let nn = index.nearest(times, K);
+    if nn.is_empty() {
+        return None;
+    }
+    Some((blend_poses(table, &nn), nn.iter().map(|n| n.0).collect()))
+}
+
+/// Inflated channels of a row under the paper's rules: two per segment.
+const FREE: usize = 2 * SEGMENTS;
+
+type Tree6 = ImmutableKdTree<f64, u64, FREE, 32>;
+type Tree9 = ImmutableKdTree<f64, u64, CHANNELS, 32>;
+
+/// Exact nearest neighbours in the 9-D time space, for tables sampled under
+/// the paper's rules.
+///
+/// One KD-tree over all nine times prunes badly on such data: a third of
+/// every coordinate is exactly zero, and a query's own zero coordinates lie
+/// on the splitting planes, so every split on them searches both sides.
+/// Here the rows are grouped by which channels are zero (27 groups of six
+/// inflated channels under the rules), each group a 6-D tree over its inflated
+/// channels. A row of group G is at squared distance `Σ_{c zero in G} q_c²`
+/// plus its 6-D distance from query `q`: groups are searched in the order of
+/// that first term and skipped once it exceeds the k-th distance found.
+/// Rows of any other pattern go to one 9-D tree searched last with the same
+/// bound. Same answers as a linear scan (up to the order of exact ties).
+#[derive(Clone)]
+pub struct TimesIndex {
+    groups: Vec<Group>,
+    rest_rows: Vec<usize>,
+    rest: Option<Tree9>,
+}
+
+#[derive(Clone)]
+struct Group {
+    zeros: Vec<usize>,
+    free: [usize; FREE],
+    rows: Vec<usize>,
+    tree: Tree6,
+}
+
+impl std::fmt::Debug for TimesIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TimesIndex")
+            .field("groups", &self.groups.len())
+            .field("rest", &self.rest_rows.len())
+            .finish()
+    }
+}
+
+impl TimesIndex {
+    /// Indexes the times of `entries` (row `i` is `entries[i]`).
+    pub fn new(entries: &[Entry]) -> Self {
+        let points: Vec<Times> = entries.iter().map(|e| e.times_ms).collect();
+        Self::from_points(&points)
+    }
+
+    /// Indexes `points` (row `i` is `points[i]`; any scaling of the times
+    /// that keeps zeros zero, e.g. the GP's length-scaled space).
+    pub fn from_points(points: &[Times]) -> Self {
+        let mut by_mask: std::collections::BTreeMap<u16, Vec<usize>> = Default::default();
+        let mut rest_rows = Vec::new();
+        for (i, p) in points.iter().enumerate() {
+            let mask = (0..CHANNELS)
+                .filter(|&c| p[c] == 0.0)
+                .fold(0u16, |m, c| m | 1 << c);
+            if mask.count_ones() as usize == CHANNELS - FREE {
+                by_mask.entry(mask).or_default().push(i);
+            } else {
+                rest_rows.push(i);
+            }
+        }
+        let groups = by_mask
+            .into_iter()
+            .map(|(mask, rows)| {
+                let zeros: Vec<usize> = (0..CHANNELS).filter(|&c| mask & (1 << c) != 0).collect();
+                let mut free = [0; FREE];
+                for (f, c) in free
+                    .iter_mut()
+                    .zip((0..CHANNELS).filter(|&c| mask & (1 << c) == 0))
+                {
+                    *f = c;
+                }
+                let pts: Vec<[f64; FREE]> =
+                    rows.iter().map(|&r| free.map(|c| points[r][c])).collect();
+                Group {
+                    zeros,
+                    free,
+                    rows,
+                    tree: Tree6::new_from_slice(&pts),
+                }
+            })
+            .collect();
+        let rest = (!rest_rows.is_empty()).then(|| {
+            let pts: Vec<Times> = rest_rows.iter().map(|&r| points[r]).collect();
+            Tree9::new_from_slice(&pts)
+        });
+        Self {
+            groups,
+            rest_rows,
+            rest,
+        }
+    }
+
+    /// The `k` rows nearest `q` (ms): `(row, distance)`, nearest first.
+    pub fn nearest(&self, q: &Times, k: usize) -> Vec<(usize, f64)> {
+        let Some(kk) = NonZeroUsize::new(k) else {
+            return Vec::new();
+        };
+        // (squared distance, row), ascending, at most k
+        let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
+        let bound = |best: &Vec<(f64, usize)>| {
+            if best.len() < k {
+                f64::INFINITY
+            } else {
+                best[k - 1].0
+            }
+        };
+        let take = |best: &mut Vec<(f64, usize)>, d2: f64, row: usize| {
+            if d2 < bound(best) {
+                let at = best.partition_point(|b| (b.0, b.1) < (d2, row));
+                best.insert(at, (d2, row));
+                best.truncate(k);
+            }
+        };
+        let mut order: Vec<(f64, usize)> = self
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(g, grp)| (grp.zeros.iter().map(|&c| q[c] * q[c]).sum(), g))
+            .collect();
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for (lb, g) in order {
+            let limit = bound(&best);
+            if lb >= limit {
+                break;
+            }
+            let grp = &self.groups[g];
+            let qp = grp.free.map(|c| q[c]);
+            let found = if limit.is_finite() {
+                grp.tree
+                    .nearest_n_within::<SquaredEuclidean>(&qp, limit - lb, kk, false)
+            } else {
+                grp.tree.nearest_n::<SquaredEuclidean>(&qp, kk)
+            };
+            for nn in found {
+                take(&mut best, lb + nn.distance, grp.rows[nn.item as usize]);
+            }
+        }
+        if let Some(tree) = &self.rest {
+            let limit = bound(&best);
+            let found = if limit.is_finite() {
+                tree.nearest_n_within::<SquaredEuclidean>(q, limit, kk, false)
+            } else {
+                tree.nearest_n::<SquaredEuclidean>(q, kk)
+            };
+            for nn in found {
+                take(&mut best, nn.distance, self.rest_rows[nn.item as usize]);
+            }
+        }
+        best.into_iter()
+            .map(|(d2, row)| (row, d2.max(0.0).sqrt()))
+            .collect()
+    }
 }
 
 /// The IDW mean of the neighbours' poses (position and Euler angles).
@@ -125,4 +297,57 @@ pub fn zero_smallest_per_segment(times: &Times) -> Times {
         seg[lo] = 0.0;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::table::linear_nearest_times;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_pattern_index_finds_what_a_linear_scan_finds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut entries: Vec<Entry> = (0..3000)
+            .map(|i| Entry {
+                times_ms: crate::suggest::draw(&mut rng, 1000.0),
+                position_mm: [0.0; 3],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                euler_zyx_deg: [0.0; 3],
+                dataset: 0,
+                index: i,
+            })
+            .collect();
+        // rows of other patterns: all three bladders of a segment, or none
+        for i in 0..50 {
+            let mut t = crate::suggest::draw(&mut rng, 1000.0);
+            t[i % CHANNELS] = rng.gen_range(0.0..1000.0);
+            t[(i + 4) % CHANNELS] = 0.0;
+            entries[i * 7].times_ms = t;
+        }
+        let index = TimesIndex::new(&entries);
+        for i in 0..300 {
+            let q = if i % 3 == 0 {
+                entries[i].times_ms // an exact match
+            } else {
+                let mut q = crate::suggest::draw(&mut rng, 1000.0);
+                if i % 5 == 0 {
+                    q[i % CHANNELS] = rng.gen_range(0.0..1000.0); // off the rules
+                }
+                q
+            };
+            for k in [1, 3, 8] {
+                let got = index.nearest(&q, k);
+                let want = linear_nearest_times(&entries, &q, k);
+                assert_eq!(got.len(), want.len());
+                for (g, w) in got.iter().zip(&want) {
+                    assert!((g.1 - w.1).abs() < 1e-9, "{got:?} vs {want:?}");
+                }
+            }
+        }
+        assert!(index.nearest(&entries[0].times_ms, 0).is_empty());
+        assert!(TimesIndex::new(&[])
+            .nearest(&entries[0].times_ms, 3)
+            .is_empty());
+    }
 }
