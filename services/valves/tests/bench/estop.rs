@@ -2,13 +2,11 @@
 //! e-stop latches until `rearm`; a command cut short says so.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::time::Duration;
 
+use crate::support::Rig;
 use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
-use support::Rig;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn estop_vents_and_latches_until_rearm_and_vent_all_does_not_latch() {

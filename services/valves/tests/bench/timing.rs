@@ -2,14 +2,12 @@
 //! pty against the emulated bench, through zenoh.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::time::{Duration, Instant};
 
+use crate::support::{print_distribution, Rig};
 use paul_emulator::BenchOptions;
 use paul_integration::wait_until_async;
 use paul_protocol::ChannelMode;
-use support::{print_distribution, Rig};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn timed_commands_complete_within_5_ms_of_their_duration() {

@@ -2,13 +2,11 @@
 //! reconnects by itself, and its state matches the bench again.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::time::Duration;
 
+use crate::support::Rig;
 use paul_emulator::BenchOptions;
 use serde_json::Value;
-use support::Rig;
 
 fn fills(state: &Value) -> Vec<f64> {
     state["channels"]

@@ -2,14 +2,12 @@
 //! command still completes and the valves do exactly what was asked.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::time::Duration;
 
+use crate::support::Rig;
 use paul_emulator::BenchOptions;
 use paul_integration::wait_until_async;
 use paul_protocol::ChannelMode;
-use support::Rig;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_percent_corrupt_bytes_no_wrong_actuation_every_command_completes() {

@@ -2,11 +2,9 @@
 //! no valve moves.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
+use crate::support::Rig;
 use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
-use support::Rig;
 
 /// Valve openings (inflate or exhaust) that began after `t0`.
 fn moves_since(rig: &Rig, t0: u64) -> usize {

@@ -2,16 +2,14 @@
 //! inflation makes the bench exhaust everything within 400 ms.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
+use crate::support::{free_port, rig_config};
 use paul_common::session::{self, ZenohArgs};
 use paul_common::Keys;
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
 use paul_protocol::ChannelMode;
-use support::{free_port, rig_config};
 
 /// Kills and reaps the child however the test ends.
 struct Reap(Child);

@@ -1,13 +1,11 @@
 //! The bench faster than real time, behind the gateway.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
-mod support;
-
 use std::time::Instant;
 
+use crate::support::Rig;
 use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
-use support::Rig;
 
 /// The bench at 5× real time: valve times stay exact on the bench's clock
 /// (the gateway heartbeats every 10 ms so the 300 simulated-ms watchdog,

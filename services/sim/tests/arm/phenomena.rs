@@ -1,5 +1,5 @@
 //! The paper's phenomena (§4.3, §5) reproduced by the simulated arm, as
-//! numbers. Each test prints its figure (`cargo test -p paul-sim --test
+//! numbers. Each test prints its figure (`cargo test -p paul-sim --test arm
 //! phenomena -- --nocapture`) and asserts the calibration target.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 

@@ -1,0 +1,18 @@
+//! Every multi-process test of the rig, one module per capability, in one
+//! test binary: each binary links zenoh, OpenCV and the services' libraries,
+//! so one binary instead of one per file saves a link (and its disk) each.
+//! Run one module with `cargo test -p paul-integration --test system camera`.
+
+mod bad_input;
+mod calibrate;
+mod camera;
+mod dataset_cli;
+mod deploy;
+mod kinematics_cli;
+mod recorder;
+mod rig_up;
+mod sim_and_valves;
+mod sim_rig;
+mod solver;
+mod systemd_notify;
+mod zenoh_modes;
