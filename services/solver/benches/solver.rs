@@ -1,6 +1,6 @@
 //! Solver latency: FK and IK in-process at 1 146 and 100 000 samples, the
-//! paper's look-up (through the table's KD-tree, and through
-//! [`paper::TimesIndex`], KD-trees per zero pattern) against a brute-force
+//! paper's look-up (through the table's [`paper::TimesIndex`], KD-trees per
+//! zero pattern) against a brute-force
 //! linear scan (what the paper's MATLAB did) in the same run, the `default`
 //! model's fit time, memory and query time, and the zenoh query round trip
 //! on loopback to the solver service (started in-process). Every latency is
@@ -67,7 +67,6 @@ fn ik_req(p: [f64; 3], m: Method) -> IkRequest {
 
 struct Row {
     fk_paper: f64,
-    fk_indexed: f64,
     fk_scan: f64,
     fk_default: f64,
     ik_paper: f64,
@@ -81,10 +80,6 @@ fn measure(name: &str, s: &Solver, fit_s: f64, probes: &[Times], targets: &[[f64
     let t = s.table();
     let fk_paper = us(time_per(n, |i| {
         black_box(paper::fk(t, &probes[i]));
-    }));
-    let index = paper::TimesIndex::new(t.entries());
-    let fk_indexed = us(time_per(n, |i| {
-        black_box(paper::fk_indexed(t, &index, &probes[i]));
     }));
     let scan_n = if t.len() > 10_000 { 200 } else { n };
     let fk_scan = us(time_per(scan_n, |i| {
@@ -103,14 +98,13 @@ fn measure(name: &str, s: &Solver, fit_s: f64, probes: &[Times], targets: &[[f64
     }));
     let mem_mb = s.model().map_or(0.0, |g| g.memory_bytes() as f64 / 1e6);
     println!(
-        "{name}: FK paper {fk_paper:.2} us (table's tree; pattern index {fk_indexed:.2} us; scan {fk_scan:.1} us, {:.0}x), FK default {fk_default:.2} us, \
+        "{name}: FK paper {fk_paper:.2} us (scan {fk_scan:.1} us, {:.0}x), FK default {fk_default:.2} us, \
          IK paper {ik_paper:.1} us, IK default {:.3} ms, default fit {fit_s:.2} s, model {mem_mb:.1} MB",
-        fk_scan / fk_indexed,
+        fk_scan / fk_paper,
         ik_default / 1e3
     );
     Row {
         fk_paper,
-        fk_indexed,
         fk_scan,
         fk_default,
         ik_paper,
@@ -166,12 +160,11 @@ fn main() {
 
     let (p50, p99) = round_trip();
     let verdict = |ok: bool| if ok { "met" } else { "MISSED" };
-    let (tree_x, index_x) = (r2.fk_scan / r2.fk_paper, r2.fk_scan / r2.fk_indexed);
+    let tree_x = r2.fk_scan / r2.fk_paper;
     println!(
         "RESULT 1146 samples: fk_default={:.2}us (target <=20us {}) ik_default={:.3}ms (target <=5ms {}) \
          fk_paper={:.2}us fk_scan={:.1}us ik_paper={:.1}us fit={:.1}s | \
-         100000 samples: fk_scan={:.0}us, fk_paper={:.2}us with the table's KD-tree ({:.0}x the scan, target >=50x {}), \
-         {:.2}us with the pattern index ({:.0}x, {}); default fit={:.1}s model={:.1}MB fk_default={:.1}us \
+         100000 samples: fk_scan={:.0}us, fk_paper={:.2}us ({:.0}x the scan, target >=50x {}); default fit={:.1}s model={:.1}MB fk_default={:.1}us \
          ik_default={:.2}ms ik_paper={:.1}us | zenoh fk round trip p50={:.0}us p99={:.0}us",
         r1.fk_default,
         verdict(r1.fk_default <= 20.0),
@@ -185,9 +178,6 @@ fn main() {
         r2.fk_paper,
         tree_x,
         verdict(tree_x >= 50.0),
-        r2.fk_indexed,
-        index_x,
-        verdict(index_x >= 50.0),
         r2.fit_s,
         r2.mem_mb,
         r2.fk_default,

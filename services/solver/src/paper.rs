@@ -15,7 +15,7 @@
 //!
 //! [`TimesIndex`] finds the same nearest samples in time space as one KD-tree
 //! over the nine times, much faster on data sampled under the paper's rules
-//! (one KD-tree per pattern of zero channels; [`fk_indexed`]).
+//! (one KD-tree per pattern of zero channels); the table searches with it.
 
 use std::num::NonZeroUsize;
 
@@ -47,15 +47,6 @@ pub fn idw(neighbours: &[(usize, f64)]) -> Vec<f64> {
 /// Forward kinematics, the paper's way. `None` for an empty table.
 pub fn fk(table: &Table, times: &Times) -> Option<(Pose, Vec<usize>)> {
     let nn = table.nearest_times(times, K);
-    if nn.is_empty() {
-        return None;
-    }
-    Some((blend_poses(table, &nn), nn.iter().map(|n| n.0).collect()))
-}
-
-/// [`fk`] with the neighbours from `index` (built on `table`'s rows).
-pub fn fk_indexed(table: &Table, index: &TimesIndex, times: &Times) -> Option<(Pose, Vec<usize>)> {
-    let nn = index.nearest(times, K);
     if nn.is_empty() {
         return None;
     }

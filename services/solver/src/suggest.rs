@@ -42,6 +42,8 @@ use crate::gp::Gp;
 use crate::table::{Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 use crate::Solver;
 
+/// The label of the adaptive strategy in replies (`uniform` with no model).
+pub const STRATEGY: &str = "alc_loo";
 /// Most time vectors one request may ask for.
 pub const MAX_COUNT: usize = 10_000;
 /// Neighbours of the local variance estimate.
@@ -183,7 +185,7 @@ pub fn suggest_with(
     times_ms.extend(uniform(&mut rng, rest));
     Ok(SuggestReply {
         times_ms,
-        strategy: "gp_variance".into(),
+        strategy: STRATEGY.into(),
     })
 }
 
@@ -450,7 +452,7 @@ mod tests {
             t_max_ms: Some(800.0),
         };
         let r = suggest(&s, &req, 3).expect("suggest");
-        assert_eq!(r.strategy, "gp_variance");
+        assert_eq!(r.strategy, STRATEGY);
         assert_eq!(r.times_ms.len(), 40);
         let picks: Vec<Times> = r
             .times_ms
@@ -486,7 +488,7 @@ mod tests {
             t_max_ms: None,
         };
         let r = suggest_with(&s, &req, 1, &opts).expect("suggest");
-        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (12, "gp_variance"));
+        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (12, STRATEGY));
         let bare = Solver::new(SolverConfig::new(1000.0), s.table().clone());
         let r = suggest(&bare, &req, 1).expect("suggest");
         assert_eq!((r.times_ms.len(), r.strategy.as_str()), (12, "uniform"));

@@ -1,10 +1,10 @@
 //! The look-up table: every sample of the loaded datasets (and the live ones)
 //! as inflation times in ms and the pose they produced, with KD-trees
-//! (`kiddo`) over the 9-D time space and the 3-D position space.
+//! (`kiddo`) over the 9-D time space ([`TimesIndex`]: one tree per pattern of
+//! zero channels) and the 3-D position space.
 //!
-//! Trees are immutable (`ImmutableKdTree` copes with the many exact zeros of
-//! the time vectors, one per segment); [`Table::push`] appends a sample and
-//! the trees are rebuilt lazily by [`Table::reindex`].
+//! Trees are immutable; [`Table::push`] appends a sample and the trees are
+//! rebuilt lazily by [`Table::reindex`].
 
 use std::num::NonZeroUsize;
 
@@ -12,6 +12,7 @@ use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
 use paul_common::msg::{DatasetSample, QuatWxyz, Vec3};
 
+use crate::paper::TimesIndex;
 use crate::SolverError;
 
 /// The arm's layout (3 segments × 3 bladders): the solver works in these
@@ -38,7 +39,6 @@ pub struct Entry {
     pub index: u64,
 }
 
-type Tree9 = ImmutableKdTree<f64, u64, CHANNELS, 32>;
 type Tree3 = ImmutableKdTree<f64, u64, 3, 32>;
 
 /// The table of samples and its search trees.
@@ -48,7 +48,7 @@ pub struct Table {
     datasets: Vec<String>,
     rig: Option<String>,
     t_max_ms: f64,
-    times_tree: Option<Tree9>,
+    times_index: Option<TimesIndex>,
     pos_tree: Option<Tree3>,
     indexed: usize,
 }
@@ -156,12 +156,11 @@ impl Table {
 
     /// Rebuilds the trees if samples were added since the last build.
     pub fn reindex(&mut self) {
-        if self.indexed == self.entries.len() && self.times_tree.is_some() {
+        if self.indexed == self.entries.len() && self.times_index.is_some() {
             return;
         }
-        let times: Vec<Times> = self.entries.iter().map(|e| e.times_ms).collect();
         let pos: Vec<[f64; 3]> = self.entries.iter().map(|e| e.position_mm).collect();
-        self.times_tree = Some(Tree9::new_from_slice(&times));
+        self.times_index = Some(TimesIndex::new(&self.entries));
         self.pos_tree = Some(Tree3::new_from_slice(&pos));
         self.indexed = self.entries.len();
     }
@@ -194,7 +193,10 @@ impl Table {
     /// The `n` rows nearest `times` (ms) in time space: `(row, distance)`,
     /// nearest first. Only rows indexed by the last [`Table::reindex`].
     pub fn nearest_times(&self, times: &Times, n: usize) -> Vec<(usize, f64)> {
-        search(self.times_tree.as_ref(), times, n)
+        match &self.times_index {
+            Some(index) => index.nearest(times, n),
+            None => Vec::new(),
+        }
     }
 
     /// The `n` rows nearest `position` (mm): `(row, distance)`, nearest first.
@@ -203,11 +205,7 @@ impl Table {
     }
 }
 
-fn search<const K: usize>(
-    tree: Option<&ImmutableKdTree<f64, u64, K, 32>>,
-    q: &[f64; K],
-    n: usize,
-) -> Vec<(usize, f64)> {
+fn search(tree: Option<&Tree3>, q: &[f64; 3], n: usize) -> Vec<(usize, f64)> {
     let (Some(tree), Some(n)) = (tree, NonZeroUsize::new(n)) else {
         return Vec::new();
     };

@@ -260,7 +260,7 @@ fn suggestions_follow_the_papers_rules() {
     };
     let r = crate::suggest::suggest(solver, &req, 1).unwrap();
     assert_eq!(r.times_ms.len(), 20);
-    assert_eq!(r.strategy, "gp_variance");
+    assert_eq!(r.strategy, crate::suggest::STRATEGY);
     for t in &r.times_ms {
         let t: [f64; 9] = t.clone().try_into().unwrap();
         assert!(within_policy(&t) && t.iter().all(|&v| (0.0..600.0).contains(&v)));
