@@ -46,4 +46,8 @@ if ! python3 -c 'import mcap' 2>/dev/null; then
   echo "setup: installing the Python mcap reader"
   python3 -m pip install -q mcap 2>/dev/null || python3 -m pip install -q --break-system-packages mcap
 fi
+if ! python3 -c 'import websockets' 2>/dev/null; then
+  echo "setup: installing the Python websockets client (the Foxglove viewer's test client)"
+  python3 -m pip install -q websockets 2>/dev/null || python3 -m pip install -q --break-system-packages websockets
+fi
 echo "setup: ok"

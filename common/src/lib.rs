@@ -9,7 +9,9 @@
 //! - [`session`]: zenoh session set-up from the config and the command line;
 //! - [`query`]: typed zenoh queries and replies, with the shared error body;
 //! - [`runner`]: logging, signals, liveliness, systemd notification, `info`;
-//! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas.
+//! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas;
+//! - [`scene`]: the live scene in Foxglove's own schemas (feature `scene`),
+//!   for the viewer and the recorder.
 //!
 //! Cargo features split the contract from the runtime: with
 //! `default-features = false` a tool gets the types, keys, config and
@@ -26,6 +28,8 @@ pub mod msg;
 pub mod query;
 #[cfg(feature = "runtime")]
 pub mod runner;
+#[cfg(feature = "scene")]
+pub mod scene;
 #[cfg(feature = "runtime")]
 pub mod session;
 

@@ -10,9 +10,11 @@ use serde::{Deserialize, Serialize};
 mod recorder;
 mod solver;
 mod vision;
+mod viz;
 pub use recorder::*;
 pub use solver::*;
 pub use vision::*;
+pub use viz::*;
 
 /// A point or vector in the rig frame, mm.
 pub type Vec3 = [f64; 3];

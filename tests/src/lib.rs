@@ -117,13 +117,21 @@ pub async fn wait_until_async(within: Duration, mut cond: impl FnMut() -> bool) 
     }
 }
 
-/// Writes `deploy/sim.toml` into `dir` with every zenoh port replaced by a
-/// free one and every path moved into `dir`; returns the file.
+/// Writes `deploy/sim.toml` into `dir` with every zenoh port (and the
+/// viewer's WebSocket port) replaced by a free one and every path moved into
+/// `dir`; returns the file.
 pub fn sim_config(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("deploy/sim.toml")).unwrap();
     let mut out = String::new();
+    let mut section = String::new();
     for line in text.lines() {
-        let line = if let Some(idx) = line.find("tcp/127.0.0.1:") {
+        if line.starts_with('[') {
+            section = line.trim().to_string();
+        }
+        let line = if line.starts_with("port = ") && section == "[viz]" {
+            // The Foxglove server's port: a free one too.
+            format!("port = {}", free_port())
+        } else if let Some(idx) = line.find("tcp/127.0.0.1:") {
             let end = line[idx..].find('"').map(|e| idx + e).unwrap_or(line.len());
             format!(
                 "{}tcp/127.0.0.1:{}{}",

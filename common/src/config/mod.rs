@@ -79,6 +79,9 @@ pub struct RigConfig {
     pub recorder: RecorderSection,
     #[serde(default)]
     pub solver: SolverSection,
+    /// The live viewer's Foxglove WebSocket server.
+    #[serde(default)]
+    pub viz: VizSection,
     /// The simulated rig's physics; only in a simulated rig's file.
     #[serde(default)]
     pub sim: Option<SimParams>,
@@ -352,6 +355,41 @@ pub struct SolverSection {
     pub datasets: Vec<PathBuf>,
 }
 
+/// `[viz]`: where `paul-viz` serves Foxglove's WebSocket protocol.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VizSection {
+    /// Address to bind (default loopback: Foxglove on the same machine).
+    #[serde(default = "default_viz_host")]
+    pub host: String,
+    /// TCP port (default 8765, Foxglove's; 0 picks a free one).
+    #[serde(default = "default_viz_port")]
+    pub port: u16,
+    /// Highest scene rate sent to clients, Hz (the truth and poses may come faster).
+    #[serde(default = "default_viz_scene_hz")]
+    pub scene_hz: f64,
+}
+
+fn default_viz_host() -> String {
+    "127.0.0.1".into()
+}
+fn default_viz_port() -> u16 {
+    8765
+}
+fn default_viz_scene_hz() -> f64 {
+    30.0
+}
+
+impl Default for VizSection {
+    fn default() -> Self {
+        Self {
+            host: default_viz_host(),
+            port: default_viz_port(),
+            scene_hz: default_viz_scene_hz(),
+        }
+    }
+}
+
 /// `[launch]`: what `paulctl up` starts. The names are paulctl's to check:
 /// this crate knows no service by name.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -434,6 +472,13 @@ impl RigConfig {
         check_range("rig.t_max_ms", r.t_max_ms, 1.0, 1500.0)?;
         check_range("rig.line_pressure_bar", r.line_pressure_bar, 0.1, 3.0)?;
         check_range("rig.time_scale", r.time_scale, 1.0, 50.0)?;
+        if self.viz.host.trim().is_empty() {
+            return Err(FieldError::new(
+                "viz.host",
+                "expected an address to bind, such as \"127.0.0.1\"",
+            ));
+        }
+        check_range("viz.scene_hz", self.viz.scene_hz, 1.0, 200.0)?;
 
         let a = &self.arm;
         if !(1..=4).contains(&a.segments) {

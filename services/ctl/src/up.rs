@@ -23,6 +23,7 @@ pub const SERVICES: &[&str] = &[
     "triangulator",
     "recorder",
     "solver",
+    "viz",
 ];
 
 /// The services `paulctl up` starts, in order: `[launch] services`, or every

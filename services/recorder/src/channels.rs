@@ -6,11 +6,15 @@
 //! - `<ns>/camera/<cam>/image`: `foxglove.CompressedImage` (JPEG in base64);
 //! - `<ns>/valves/state`, `<ns>/dataset/sample`: our JSON schemas;
 //! - anything else: as published, JSON with a permissive schema, other bytes
-//!   schemaless with the zenoh encoding as message encoding.
+//!   schemaless with the zenoh encoding as message encoding;
+//! - and, from the simulated truth, beacon poses and blobs, the live view's
+//!   scene topics ([`scene_records`], `paul_common::scene`, the code
+//!   `paul-viz` streams with) in Foxglove's protobuf schemas.
 
 use paul_common::dataset::foxglove::{CompressedImage, PoseInFrame, RIG_FRAME};
 use paul_common::dataset::{JsonMessage, DATASET_SAMPLE_SCHEMA, VALVE_STATE_SCHEMA};
-use paul_common::msg::{BeaconPose, DatasetSample, ValveState};
+use paul_common::msg::{BeaconPose, CameraBlobs, DatasetSample, SimTruth, ValveState};
+use paul_common::scene::{self, SceneBuilder};
 
 /// Schema name of raw beacon poses.
 pub const BEACON_POSE_SCHEMA: &str = "paul.BeaconPose";
@@ -149,10 +153,69 @@ pub fn records(ns: &str, msg: &Incoming) -> Vec<Record> {
     }
 }
 
+/// The scene messages `msg` gives (see `paul_common::scene`), encoded as
+/// Foxglove's SDK logs them; `builder` keeps what the scene needs between
+/// messages (whether a simulated truth is coming, when the camera transforms
+/// were last written).
+pub fn scene_records(builder: &mut SceneBuilder, ns: &str, msg: &Incoming) -> Vec<Record> {
+    let rest = msg.key.strip_prefix(ns).and_then(|r| r.strip_prefix('/'));
+    let outputs = match rest {
+        Some("sim/truth") => match serde_json::from_slice::<SimTruth>(&msg.payload) {
+            Ok(t) => builder.on_truth(&t),
+            Err(_) => Vec::new(),
+        },
+        Some("beacon/pose") => match serde_json::from_slice::<BeaconPose>(&msg.payload) {
+            Ok(p) => builder.on_pose(&p),
+            Err(_) => Vec::new(),
+        },
+        Some(r) if r.starts_with("camera/") && r.ends_with("/blobs") => {
+            match serde_json::from_slice::<CameraBlobs>(&msg.payload) {
+                Ok(mut b) => {
+                    if let Some(cam) = r
+                        .strip_prefix("camera/")
+                        .and_then(|c| c.strip_suffix("/blobs"))
+                    {
+                        b.cam = cam.to_owned();
+                    }
+                    vec![builder.on_blobs(&b)]
+                }
+                Err(_) => Vec::new(),
+            }
+        }
+        _ => Vec::new(),
+    };
+    outputs
+        .into_iter()
+        .filter_map(|out| {
+            let e = scene::encode(&out.message)?;
+            Some(Record {
+                topic: out.topic,
+                schema: Schema {
+                    name: e.schema_name,
+                    encoding: e.schema_encoding,
+                    data: e.schema_data,
+                    message_encoding: e.message_encoding,
+                },
+                publish_ns: out.stamp_ns,
+                data: e.data,
+            })
+        })
+        .collect()
+}
+
+/// The schemas of the live view's scene topics, which the recorder derives.
+pub const SCENE_SCHEMAS: &[&str] = &[
+    "foxglove.SceneUpdate",
+    "foxglove.FrameTransforms",
+    "foxglove.ImageAnnotations",
+    "foxglove.CameraCalibration",
+];
+
 /// Whether a schema is one of ours that the recorder derives (a view for
 /// Foxglove that replay does not republish).
 pub fn is_view(schema: &str) -> bool {
     schema == paul_common::dataset::foxglove::POSE_IN_FRAME_SCHEMA
+        || SCENE_SCHEMAS.contains(&schema)
 }
 
 /// The schemas the recorder writes, by name, so readers can check them.
@@ -201,6 +264,31 @@ mod tests {
         let img: CompressedImage = serde_json::from_slice(&r[0].data).unwrap();
         assert_eq!(img.frame_id, "cam1");
         assert_eq!(img.data, msg.payload);
+    }
+
+    fn scene_builder() -> SceneBuilder {
+        SceneBuilder::new(
+            &paul_common::Keys::new("paul"),
+            scene::RigGeometry::default(),
+            Vec::new(),
+        )
+    }
+
+    #[test]
+    fn truth_poses_and_blobs_give_the_scene_topics() {
+        let mut b = scene_builder();
+        let truth = r#"{"stamp_ns":9,"sim_time_s":0.1,"fills_ms":[0,0,0,0,0,0,0,0,0],"position_mm":[0,0,-390],"quaternion_wxyz":[1,0,0,0],"spheres_mm":{"green":[0,0,-390],"red":[25,0,-390],"blue":[0,25,-390]},"payload_g":0,"punctured":[]}"#;
+        let r = scene_records(&mut b, "paul", &incoming("paul/sim/truth", truth));
+        assert_eq!(r[0].topic, "paul/viz/scene");
+        assert_eq!(r[0].schema.name, "foxglove.SceneUpdate");
+        assert_eq!(r[0].schema.message_encoding, "protobuf");
+        assert_eq!(r[0].publish_ns, 9);
+        assert!(is_view(&r[0].schema.name));
+        let blobs = r#"{"cam":"x","seq":1,"stamp_ns":4,"blobs":[{"color":"red","u":1,"v":2,"radius_px":3,"score":1}]}"#;
+        let r = scene_records(&mut b, "paul", &incoming("paul/camera/cam0/blobs", blobs));
+        assert_eq!(r[0].topic, "paul/camera/cam0/annotations");
+        assert_eq!(r[0].schema.name, "foxglove.ImageAnnotations");
+        assert!(scene_records(&mut b, "paul", &incoming("paul/valves/state", "{}")).is_empty());
     }
 
     #[test]

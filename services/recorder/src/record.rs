@@ -53,6 +53,7 @@ impl Recording {
         keys: Vec<String>,
         out: PathBuf,
         policy: SplitPolicy,
+        scene: paul_common::scene::SceneBuilder,
     ) -> Result<Self, ErrorReply> {
         if keys.is_empty() {
             return Err(ErrorReply::bad_request(
@@ -74,7 +75,8 @@ impl Recording {
             })?;
         }
         let writer = Session::create(ns, prefix.clone(), policy, now_ns())
-            .map_err(|e| ErrorReply::new(ErrorKind::Internal, e.to_string()))?;
+            .map_err(|e| ErrorReply::new(ErrorKind::Internal, e.to_string()))?
+            .with_scene(scene);
         let status = Arc::new(Mutex::new(RecordStatus {
             recording: true,
             id: prefix.file_name().map(|n| n.to_string_lossy().into_owned()),

@@ -10,6 +10,7 @@ use paul_common::msg::{
     CampaignControl, CampaignStatus, ErrorKind, ErrorReply, RecordControl, RecordStatus,
 };
 use paul_common::query::{parse_request, reply};
+use paul_common::scene::SceneBuilder;
 use paul_common::{Keys, LoadedConfig};
 
 use crate::campaign::Campaigns;
@@ -30,6 +31,12 @@ pub async fn run(
     let dir = config.resolve(&config.rig.recorder.dir);
     let mut recording: Option<Recording> = None;
     let mut last: RecordStatus = idle();
+    // The live view's scene, drawn into every recording (rig geometry and
+    // the calibration's cameras as they are at start).
+    let (scene, problem) = SceneBuilder::from_config(&config);
+    if let Some(p) = problem {
+        tracing::warn!("recordings will have no camera frames: {p}");
+    }
     let mut campaigns = Campaigns::new(config, session.clone(), keys.clone());
     tokio::pin!(shutdown);
     loop {
@@ -39,7 +46,7 @@ pub async fn run(
                 let Ok(q) = q else { break };
                 let req: Result<RecordControl, ErrorReply> = parse_request(&q);
                 let result = match req {
-                    Ok(r) => handle_record(r, &session, &keys, &dir, &mut recording, &mut last).await,
+                    Ok(r) => handle_record(r, &session, &keys, &dir, &scene, &mut recording, &mut last).await,
                     Err(e) => Err(e),
                 };
                 reply(&q, result).await;
@@ -67,6 +74,7 @@ async fn handle_record(
     session: &zenoh::Session,
     keys: &Keys,
     dir: &Path,
+    scene: &SceneBuilder,
     recording: &mut Option<Recording>,
     last: &mut RecordStatus,
 ) -> Result<RecordStatus, ErrorReply> {
@@ -127,7 +135,8 @@ async fn handle_record(
                 max_duration_ns: split_s.map(|s| (s * 1e9) as u64),
                 ..SplitPolicy::default()
             };
-            let r = Recording::start(session, keys.namespace(), exprs, out, policy).await?;
+            let r = Recording::start(session, keys.namespace(), exprs, out, policy, scene.clone())
+                .await?;
             let s = r.status();
             *recording = Some(r);
             Ok(s)

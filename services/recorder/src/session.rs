@@ -12,6 +12,8 @@ use paul_common::dataset::{
     DatasetError, RawChannel, RecordingSummary, RecordingWriter, WriterOptions,
 };
 
+use paul_common::scene::SceneBuilder;
+
 use crate::channels::{self, Incoming, Schema};
 
 /// When to start a new file and how often to flush.
@@ -48,6 +50,8 @@ struct OpenFile {
 /// A recording being written.
 pub struct Session {
     ns: String,
+    /// The live view's scene, written beside what was received.
+    scene: SceneBuilder,
     prefix: PathBuf,
     policy: SplitPolicy,
     next_part: u32,
@@ -87,6 +91,11 @@ impl Session {
     ) -> Result<Self, DatasetError> {
         let mut s = Self {
             ns: ns.to_owned(),
+            scene: SceneBuilder::new(
+                &paul_common::Keys::new(ns),
+                paul_common::scene::RigGeometry::default(),
+                Vec::new(),
+            ),
             prefix: prefix.into(),
             policy,
             next_part: 0,
@@ -97,6 +106,13 @@ impl Session {
         };
         s.open_next(now_ns)?;
         Ok(s)
+    }
+
+    /// Draws the scene with this builder (the rig file's geometry and
+    /// calibration) instead of the default one.
+    pub fn with_scene(mut self, scene: SceneBuilder) -> Self {
+        self.scene = scene;
+        self
     }
 
     fn open_next(&mut self, now_ns: u64) -> Result<(), DatasetError> {
@@ -157,7 +173,8 @@ impl Session {
         if self.split_due(now_ns) {
             self.split(now_ns)?;
         }
-        let records = channels::records(&self.ns, msg);
+        let mut records = channels::records(&self.ns, msg);
+        records.extend(channels::scene_records(&mut self.scene, &self.ns, msg));
         let is_sample = records
             .iter()
             .any(|r| r.schema.name == paul_common::dataset::DATASET_SAMPLE_SCHEMA);

@@ -15,4 +15,5 @@ mod sim_and_valves;
 mod sim_rig;
 mod solver;
 mod systemd_notify;
+mod viz;
 mod zenoh_modes;
