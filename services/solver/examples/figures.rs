@@ -6,7 +6,10 @@
 //!
 //! `cargo run --release -p paul-solver --example figures [-- quick]`, or only
 //! the adaptive-sampling comparison: `... --example figures -- adaptive [seeds=0,1,2]`
-//! (options: see [`AdaptiveRun`]).
+//! (options: see [`AdaptiveRun`]), or the error floor of the adaptive
+//! comparison's held-out set: `... -- floor [sizes=1200,2400,4800,9600]
+//! [repeats=6] [seed=0]` (see [`floor`]), or where the 1 200-uniform model
+//! errs: `... -- diag` (see [`diag`]).
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use paul_common::config::SimParams;
@@ -91,6 +94,14 @@ fn figures(solver: &Solver, test: &[DatasetSample], t_max_ms: f64) -> [f64; 4] {
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "diag") {
+        diag();
+        return;
+    }
+    if std::env::args().any(|a| a == "floor") {
+        floor();
+        return;
+    }
     if std::env::args().any(|a| a == "adaptive") {
         adaptive(&AdaptiveRun::from_args());
         return;
@@ -150,7 +161,7 @@ fn noise_free_truth(test: &[DatasetSample], t_max_ms: f64) -> Vec<DatasetSample>
 }
 
 /// How the adaptive comparison runs: `adaptive [seeds=0,1,2] [init=300]
-/// [round=150] [total=1200] [cal=1] [near=0] [spread=0.5] [pool=10] [ref=1000]`.
+/// [round=150] [total=1200] [pool=10] [poolmin=64]`.
 struct AdaptiveRun {
     seeds: Vec<u64>,
     init: usize,
@@ -178,12 +189,8 @@ impl AdaptiveRun {
                 "init" => r.init = f() as usize,
                 "round" => r.round = f() as usize,
                 "total" => r.total = f() as usize,
-                "cal" => r.opts.calibration = f(),
-                "calk" => r.opts.calibration_k = f() as usize,
-                "near" => r.opts.near_share = f(),
-                "spread" => r.opts.near_spread = f(),
                 "pool" => r.opts.pool_per_pick = f() as usize,
-                "ref" => r.opts.reference = f() as usize,
+                "poolmin" => r.opts.pool_min = f() as usize,
                 _ => panic!("unknown option {k}"),
             }
         }
@@ -264,4 +271,206 @@ fn adaptive(run: &AdaptiveRun) {
             .map(|r| (r * 1000.0).round() / 1000.0)
             .collect::<Vec<_>>()
     );
+}
+
+/// Mean and root mean square of `e`.
+fn mean_rms(e: &[f64]) -> (f64, f64) {
+    let n = e.len().max(1) as f64;
+    (
+        e.iter().sum::<f64>() / n,
+        (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// The floor of the adaptive comparison (its held-out set of seed `seed`:
+/// 300 uniform samples): (a) the FK `default` error with more and more
+/// uniform samples (the adaptive comparison's uniform stream, extended),
+/// against the measured held-out poses and against the noise-free physics;
+/// (b) repeatability: the held-out time vectors run `repeats` times more, each
+/// after 1 to 3 random samples (fresh sphere noise, flow noise and history),
+/// the mean distance of a run from the per-vector mean of the runs (and
+/// that scaled by √(R/(R−1)), the distance from the true mean), and of the
+/// held-out measurement itself from the runs' mean.
+fn floor() {
+    use rand::{Rng, SeedableRng};
+    let t_max = 1000.0;
+    let mut sizes = vec![1200usize, 2400, 4800, 9600];
+    let (mut repeats, mut seed) = (6usize, 0u64);
+    for a in std::env::args().skip(1) {
+        let Some((k, v)) = a.split_once('=') else {
+            continue;
+        };
+        match k {
+            "sizes" => sizes = v.split(',').map(|s| s.parse().expect("size")).collect(),
+            "repeats" => repeats = v.parse().expect("repeats"),
+            "seed" => seed = v.parse().expect("seed"),
+            _ => panic!("unknown option {k}"),
+        }
+    }
+    println!("== floor: the adaptive comparison's 300 held-out samples (seed {seed})");
+    let test = generate(300, t_max, 4242 + seed);
+    let truth = noise_free_truth(&test, t_max);
+    // (b) repeatability
+    let r = repeats.max(2);
+    let mut runs: Vec<Vec<[f64; 3]>> = vec![Vec::new(); test.len()];
+    for k in 0..r {
+        let mut g = generator(t_max, 7000 + k as u64, 0.3);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8000 + k as u64);
+        for (i, s) in test.iter().enumerate() {
+            for _ in 0..rng.gen_range(1..=3) {
+                let t = g.draw_times();
+                g.measure(&t);
+            }
+            runs[i].push(g.measure(&eval::times_of(s).expect("times")).position_mm);
+        }
+    }
+    let d = paul_common::geometry::distance_mm;
+    let mean_of = |v: &[[f64; 3]]| -> [f64; 3] {
+        let n = v.len() as f64;
+        std::array::from_fn(|c| v.iter().map(|p| p[c]).sum::<f64>() / n)
+    };
+    let mut spread = Vec::new();
+    let (mut held, mut bias) = (Vec::new(), Vec::new());
+    for (i, v) in runs.iter().enumerate() {
+        let m = mean_of(v);
+        spread.extend(v.iter().map(|p| d(*p, m)));
+        held.push(d(test[i].position_mm, m));
+        bias.push(d(truth[i].position_mm, m));
+    }
+    let (sm, sr) = mean_rms(&spread);
+    let f = (r as f64 / (r as f64 - 1.0)).sqrt();
+    let (hm, hr) = mean_rms(&held);
+    let (bm, br) = mean_rms(&bias);
+    println!(
+        "  repeatability ({r} runs a vector): a run from the runs' mean: mean {sm:.3} mm, rms {sr:.3}; \
+         x√(R/(R−1)) (from the true mean): mean {:.3}, rms {:.3}",
+        sm * f,
+        sr * f
+    );
+    println!(
+        "  the held-out measurement from the runs' mean: mean {hm:.3} mm, rms {hr:.3}; \
+         the noise-free pose from the runs' mean: mean {bm:.3} mm, rms {br:.3}"
+    );
+    // (a) data scaling
+    let all = generate(*sizes.iter().max().expect("a size"), t_max, 31 + seed);
+    println!("samples | vs measured: mean  rms | vs noise-free: mean  rms  (FK default, mm)");
+    let mut rows = Vec::new();
+    for &n in &sizes {
+        let s = fit(&all[..n], t_max);
+        let (mm, mr) = mean_rms(&eval::fk_errors(&s, &test, Method::Default));
+        let (tm, tr) = mean_rms(&eval::fk_errors(&s, &truth, Method::Default));
+        println!("{n:7} | {mm:17.3} {mr:5.3} | {tm:19.3} {tr:5.3}");
+        rows.push((n, mm, mr, tm, tr));
+    }
+    let (_, m0, r0, _, _) = rows[0];
+    for (n, mm, mr, tm, tr) in &rows {
+        println!(
+            "  {n}: vs measured {:.3}x (rms {:.3}x) the {} uniform; noise-free mean {tm:.3} rms {tr:.3}",
+            mm / m0,
+            mr / r0,
+            rows[0].0
+        );
+    }
+}
+
+/// Where the 1 200-uniform model errs (against the noise-free physics), by
+/// features of the held-out time vectors, quartile bins.
+fn diag() {
+    let t_max = 1000.0;
+    let test = generate(300, t_max, 4242);
+    let truth = noise_free_truth(&test, t_max);
+    let train = generate(1200, t_max, 31);
+    let s = fit(&train, t_max);
+    let e = eval::fk_errors(&s, &truth, Method::Default);
+    let gp = s.model().unwrap();
+    let xs: Vec<_> = train
+        .iter()
+        .map(|t| gp.scaled(&eval::times_of(t).unwrap()))
+        .collect();
+    let feats: Vec<(&str, Vec<f64>)> = vec![
+        (
+            "sum t",
+            test.iter()
+                .map(|t| eval::times_of(t).unwrap().iter().sum())
+                .collect(),
+        ),
+        (
+            "max t",
+            test.iter()
+                .map(|t| {
+                    eval::times_of(t)
+                        .unwrap()
+                        .iter()
+                        .cloned()
+                        .fold(0.0, f64::max)
+                })
+                .collect(),
+        ),
+        (
+            "min t>0",
+            test.iter()
+                .map(|t| {
+                    eval::times_of(t)
+                        .unwrap()
+                        .iter()
+                        .cloned()
+                        .filter(|v| *v > 0.0)
+                        .fold(1e9, f64::min)
+                })
+                .collect(),
+        ),
+        (
+            "seg1 sum",
+            test.iter()
+                .map(|t| eval::times_of(t).unwrap()[..3].iter().sum())
+                .collect(),
+        ),
+        (
+            "seg3 sum",
+            test.iter()
+                .map(|t| eval::times_of(t).unwrap()[6..].iter().sum())
+                .collect(),
+        ),
+        (
+            "nn dist",
+            test.iter()
+                .map(|t| {
+                    let u = gp.scaled(&eval::times_of(t).unwrap());
+                    xs.iter()
+                        .map(|x| (0..9).map(|d| (x[d] - u[d]).powi(2)).sum::<f64>())
+                        .fold(1e9, f64::min)
+                        .sqrt()
+                })
+                .collect(),
+        ),
+        (
+            "tip radius",
+            truth
+                .iter()
+                .map(|t| (t.position_mm[0].powi(2) + t.position_mm[1].powi(2)).sqrt())
+                .collect(),
+        ),
+    ];
+    println!("length scales {:?}", gp.params());
+    for (name, f) in feats {
+        let mut idx: Vec<usize> = (0..f.len()).collect();
+        idx.sort_by(|a, b| f[*a].total_cmp(&f[*b]));
+        let q = idx.len() / 4;
+        let bins: Vec<String> = (0..4)
+            .map(|b| {
+                let part = &idx[b * q..if b == 3 { idx.len() } else { (b + 1) * q }];
+                let m = part.iter().map(|&i| e[i]).sum::<f64>() / part.len() as f64;
+                format!(
+                    "[{:.0}..{:.0}] {m:.2}",
+                    f[part[0]],
+                    f[*part.last().unwrap()]
+                )
+            })
+            .collect();
+        println!("  {name:10}: {}", bins.join(" | "));
+    }
+    let mut es = e.clone();
+    es.sort_by(f64::total_cmp);
+    let top: f64 = es[es.len() * 9 / 10..].iter().sum::<f64>() / es.iter().sum::<f64>();
+    println!("  mean {:.2}, median {:.2}, p90 {:.2}, max {:.2}, share of the total from the worst 10%: {top:.2}", es.iter().sum::<f64>() / es.len() as f64, es[es.len()/2], es[es.len()*9/10], es[es.len()-1]);
 }

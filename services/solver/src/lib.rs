@@ -9,7 +9,8 @@
 //!   hyper-parameters come from the marginal likelihood of the data it is given;
 //! - [`ik`]: the `default` inverse, one solution branch at a time, bounded
 //!   least squares on the forward model, always inside the rig policy;
-//! - [`suggest`]: where the next samples would teach the model most;
+//! - [`suggest`]: the next samples to measure, even over the bladder
+//!   patterns and filling the table's holes;
 //! - [`eval`]: the paper's validation (held-out FK error; IK answers run on a
 //!   rig or on the simulated physics, reached pose measured).
 //!

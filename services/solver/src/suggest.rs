@@ -1,36 +1,45 @@
 //! `<ns>/solver/suggest`: the next time vectors worth measuring.
 //!
-//! The model learns most where a new sample removes the most expected error
-//! from the region the user cares about: the whole workspace under the paper's
-//! rules, drawn uniformly (what campaigns and held-out evaluations sample).
-//! - A *reference set* of uniform draws (below the request's `t_max`) stands
-//!   for that region; a *pool* of candidates is drawn the same way.
-//! - The `default` model's kernel (the hyper-parameters it learnt, so the
-//!   directions the pose is sensitive to count more) gives the exact GP
-//!   posterior covariance between candidates and reference points, given every
-//!   table sample (live ones too, before any refit). A candidate's score is
-//!   how much the variance summed over the reference set would fall if it
-//!   were measured (integrated variance reduction, Cohn's "ALC").
-//! - The GP's variance is the same wherever the data are equally dense, its
-//!   real errors are not: each reference point's variance is weighted by how
-//!   the model errs nearby, the mean over its nearest table samples of
-//!   (leave-one-out error / leave-one-out standard deviation)². A GP's
-//!   leave-one-out residuals are exact and cheap, `r_i = [K⁻¹y]_i / [K⁻¹]_ii`.
-//! - Picks are greedy; each one is conditioned on before the next (a rank-one
-//!   update of the covariances), which keeps the batch spread out.
+//! The region the user cares about is the whole workspace under the paper's
+//! rules, drawn uniformly (what campaigns and held-out evaluations sample):
+//! 27 bladder patterns (which bladder of each segment stays at zero), equally
+//! likely, the six inflated times uniform below `t_max`. The suggestions fill
+//! that region evenly, given what the table already holds:
+//! - *Stratified over the patterns*: each pick goes to the pattern the table
+//!   and the picks so far hold fewest samples of, so that together they are
+//!   as even over the 27 patterns as the count allows.
+//! - *Space-filling within a pattern*: candidates are a randomly shifted
+//!   Halton sequence over its six inflated times; picks are greedy max-min,
+//!   each the candidate farthest from every table sample and earlier pick in
+//!   the `default` model's length-scaled time space (the directions the pose
+//!   is sensitive to count more). Holes the table left are filled first.
 //!
 //! Measured (`examples/figures.rs adaptive`: 300 uniform samples, then rounds
-//! of 150 to 1 200, FK `default` error on 300 uniform held-out samples, three
-//! seeds): 0.96× the error of 1 200 uniform samples (the variance-greedy picks
-//! this replaces: 1.01×). The `default` model's error falls slowly with data
-//! (2 400 uniform samples: 0.86× the error of 1 200), which bounds what any
-//! choice of 1 200 samples can gain.
+//! of 150 to 1 200, FK `default` error on 300 uniform held-out samples, seeds
+//! 0, 1, 2): 0.950× the error of 1 200 uniform samples (0.966, 0.964, 0.921).
+//! In the same run, the strategies tried before or beside it:
+//! leave-one-out-weighted integrated variance reduction (ALC) 0.959× (0.941,
+//! 0.983, 0.953) at about 5 s a request, and draws around the samples with the
+//! largest leave-one-out errors 1.008× (1.027, 1.033, 0.965); this one takes
+//! milliseconds.
 //!
-//! Cost: one Cholesky factorisation of the table's kernel matrix (at most
-//! [`SuggestOptions::max_rows`] rows: a random subset of larger tables) and a
-//! few dense products, about a second for a 1 200-sample table. Beyond
-//! [`SuggestOptions::max_picks`] vectors a request's remainder is uniform
-//! draws. With no model yet: uniform draws.
+//! The target of 0.8× is not reached, and no choice of samples is likely to
+//! reach it with this model (`figures -- floor` and `-- diag`, seed 0). The
+//! measurement floor is low: a repeat of the same times lies 1.40 mm (mean)
+//! from the mean pose, so a perfect model would err about 1.4 mm against
+//! measured poses, against 4.63 mm for the 1 200-uniform model (4.34 mm
+//! against the noise-free physics); about 90 % of its squared error is the
+//! model's. But that error falls slowly with data: 2 400 uniform samples give
+//! 0.857× the 1 200-uniform error, 4 800 0.902× (the local GP), 9 600 0.792×,
+//! so 0.8× at 1 200 samples would take a design worth about eight times as
+//! many uniform samples. The learnt length scales are long (1.4–3.1 `t_max`)
+//! and the error is largest where the shortest inflated time is short (held-out
+//! quartiles by it, against the noise-free physics: below 49 ms 4.87 mm,
+//! 49–103 ms 5.18, 103–188 ms 4.03, above 189 ms 3.27): structure a
+//! stationary kernel of that length scale does not follow, wherever the
+//! samples are.
+//!
+//! With no model yet: uniform draws.
 
 use nalgebra::{DMatrix, DVector};
 use paul_common::msg::{ErrorReply, SuggestReply, SuggestRequest};
@@ -39,56 +48,35 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::gp::Gp;
+use crate::paper::TimesIndex;
 use crate::table::{Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 use crate::Solver;
 
 /// The label of the adaptive strategy in replies (`uniform` with no model).
-pub const STRATEGY: &str = "alc_loo";
+pub const STRATEGY: &str = "stratified_maximin";
 /// Most time vectors one request may ask for.
 pub const MAX_COUNT: usize = 10_000;
 /// Neighbours of the local variance estimate.
 const NEIGHBOURS: usize = 24;
+/// Bladder patterns under the paper's rules (one bladder of each segment at zero).
+const PATTERNS: usize = 27;
+/// Halton bases of the six inflated times of a pattern.
+const BASES: [u64; 2 * SEGMENTS] = [2, 3, 5, 7, 11, 13];
 
-/// Knobs of the adaptive strategy (the defaults are what the service uses).
+/// Knobs of the strategy (the defaults are what the service uses).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SuggestOptions {
-    /// Reference points the variance is summed over.
-    pub reference: usize,
-    /// Candidates drawn per requested vector, within `pool_min..=pool_max`.
+    /// Candidates per pick of a pattern.
     pub pool_per_pick: usize,
-    /// Fewest candidates.
+    /// Fewest candidates of a pattern that gets picks.
     pub pool_min: usize,
-    /// Most candidates (but never fewer than the vectors asked for).
-    pub pool_max: usize,
-    /// Most table rows conditioned on (a random subset beyond).
-    pub max_rows: usize,
-    /// Most vectors chosen adaptively per request (the rest: uniform).
-    pub max_picks: usize,
-    /// Weight of the leave-one-out calibration: a reference point's variance
-    /// counts `(1 − c) + c · z̄²` times (0: plain integrated variance).
-    pub calibration: f64,
-    /// Table samples whose leave-one-out errors calibrate a reference point.
-    pub calibration_k: usize,
-    /// Share of the pool drawn around table samples, chosen in proportion to
-    /// their squared leave-one-out z-score (the rest: uniform).
-    pub near_share: f64,
-    /// Spread of those draws, in length scales.
-    pub near_spread: f64,
 }
 
 impl Default for SuggestOptions {
     fn default() -> Self {
         Self {
-            reference: 1000,
             pool_per_pick: 10,
-            pool_min: 1000,
-            pool_max: 3000,
-            max_rows: 1500,
-            max_picks: 1000,
-            calibration: 1.0,
-            calibration_k: 16,
-            near_share: 0.0,
-            near_spread: 0.5,
+            pool_min: 64,
         }
     }
 }
@@ -142,7 +130,7 @@ pub fn suggest(
     suggest_with(solver, req, seed, &SuggestOptions::default())
 }
 
-/// Answers a suggest request with the strategy `opts`.
+/// Answers a suggest request with the strategy's knobs `opts`.
 pub fn suggest_with(
     solver: &Solver,
     req: &SuggestRequest,
@@ -167,226 +155,130 @@ pub fn suggest_with(
         )));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let uniform = |rng: &mut ChaCha8Rng, n: usize| -> Vec<Vec<f64>> {
-        (0..n).map(|_| draw(rng, t_max).to_vec()).collect()
-    };
-    let adaptive = req.count.min(opts.max_picks);
-    let picked = solver
-        .model()
-        .and_then(|gp| Alc::new(solver, gp, t_max, opts, adaptive, &mut rng))
-        .map(|alc| alc.pick(adaptive));
-    let Some(mut times_ms) = picked else {
+    let Some(gp) = solver.model() else {
         return Ok(SuggestReply {
-            times_ms: uniform(&mut rng, req.count),
+            times_ms: (0..req.count)
+                .map(|_| draw(&mut rng, t_max).to_vec())
+                .collect(),
             strategy: "uniform".into(),
         });
     };
-    let rest = req.count - times_ms.len();
-    times_ms.extend(uniform(&mut rng, rest));
     Ok(SuggestReply {
-        times_ms,
+        times_ms: stratified(solver, gp, t_max, req.count, opts, &mut rng),
         strategy: STRATEGY.into(),
     })
 }
 
-/// The integrated-variance criterion over one pool.
-struct Alc {
-    /// Candidates (ms).
-    pool: Vec<Times>,
-    /// Posterior covariance candidates × reference points.
-    cov: DMatrix<f64>,
-    /// Posterior variance of each candidate.
-    var: Vec<f64>,
-    /// Weight of each reference point.
-    weight: Vec<f64>,
-    /// Everything needed for a new pick's covariance column: the scaled
-    /// candidates then reference points, `L⁻¹ K(X, Z)`, the picks' rank-one
-    /// factors so far.
-    z: Vec<Times>,
-    v: DMatrix<f64>,
-    factors: Vec<DVector<f64>>,
-    signal_var: f64,
-    noise_var: f64,
-}
-
-impl Alc {
-    fn new(
-        solver: &Solver,
-        gp: &Gp,
-        t_max: f64,
-        opts: &SuggestOptions,
-        count: usize,
-        rng: &mut ChaCha8Rng,
-    ) -> Option<Alc> {
-        let entries = solver.table().entries();
-        let p = *gp.params();
-        let (sf, sn) = (p.signal_var, p.noise_var);
-        let kern = |a: &Times, b: &Times| sf * (-0.5 * sq(a, b)).exp();
-        // The conditioning rows: every table sample (or a random subset).
-        let rows: Vec<usize> = if entries.len() > opts.max_rows {
-            let mut r = sample(rng, entries.len(), opts.max_rows).into_vec();
-            r.sort_unstable();
-            r
-        } else {
-            (0..entries.len()).collect()
+/// The pattern of `t` (`0..PATTERNS`: the zero bladder of each segment, base
+/// 3), `None` off the paper's rules.
+fn pattern_of(t: &Times) -> Option<usize> {
+    let mut p = 0;
+    for seg in t.chunks(PER_SEGMENT) {
+        let mut zeros = (0..PER_SEGMENT).filter(|&b| seg[b] == 0.0);
+        let (Some(z), None) = (zeros.next(), zeros.next()) else {
+            return None;
         };
-        let n = rows.len();
-        if n < 2 {
-            return None;
-        }
-        let x: Vec<Times> = rows
-            .iter()
-            .map(|&r| gp.scaled(&entries[r].times_ms))
-            .collect();
-        let mut k = DMatrix::<f64>::zeros(n, n);
-        for a in 0..n {
-            k[(a, a)] = sf + sn;
-            for b in 0..a {
-                let v = kern(&x[a], &x[b]);
-                k[(a, b)] = v;
-                k[(b, a)] = v;
-            }
-        }
-        let chol = k.cholesky()?;
-        let mut linv = DMatrix::<f64>::identity(n, n);
-        if !chol.l_dirty().solve_lower_triangular_mut(&mut linv) {
-            return None;
-        }
-        // Leave-one-out z² of every row, positions only, mm-weighted.
-        let (mean, sd) = gp.output_scale();
-        let y = DMatrix::from_fn(n, 3, |i, c| {
-            (entries[rows[i]].position_mm[c] - mean[c]) / sd[c]
-        });
-        let alpha = chol.solve(&y);
-        let w2: Vec<f64> = (0..3).map(|c| sd[c] * sd[c]).collect();
-        let w2sum: f64 = w2.iter().sum();
-        let z2: Vec<f64> = (0..n)
-            .map(|i| {
-                let d: f64 = linv.column(i).norm_squared(); // [K⁻¹]_ii
-                let e: f64 = (0..3).map(|c| w2[c] * alpha[(i, c)].powi(2)).sum();
-                e / (d * w2sum)
-            })
-            .collect();
-        // Reference set and its weights.
-        let reference: Vec<Times> = (0..opts.reference)
-            .map(|_| gp.scaled(&draw(rng, t_max)))
-            .collect();
-        let ck = opts.calibration_k.clamp(1, n);
-        let weight: Vec<f64> = reference
-            .iter()
-            .map(|r| {
-                let mut d: Vec<(f64, usize)> =
-                    x.iter().enumerate().map(|(i, xi)| (sq(xi, r), i)).collect();
-                d.select_nth_unstable_by(ck - 1, |a, b| a.0.total_cmp(&b.0));
-                let zbar = d[..ck].iter().map(|v| z2[v.1]).sum::<f64>() / ck as f64;
-                (1.0 - opts.calibration) + opts.calibration * zbar
-            })
-            .collect();
-        // The pool: uniform draws, and some around the samples the model errs on.
-        let np = (count * opts.pool_per_pick)
-            .max(opts.pool_min)
-            .min(opts.pool_max)
-            .max(count);
-        let near = ((np as f64) * opts.near_share.clamp(0.0, 1.0)) as usize;
-        let total_z2: f64 = z2.iter().sum();
-        let t_hi = t_max * (1.0 - f64::EPSILON);
-        let mut pool: Vec<Times> = Vec::with_capacity(np);
-        for _ in 0..near {
-            let mut pick = rng.gen::<f64>() * total_z2;
-            let mut i = 0;
-            while i + 1 < n && pick > z2[i] {
-                pick -= z2[i];
-                i += 1;
-            }
-            let base = entries[rows[i]].times_ms;
-            let mut t = [0.0; CHANNELS];
-            for d in 0..CHANNELS {
-                if base[d] > 0.0 {
-                    let sd = opts.near_spread * p.length[d] * solver.table().t_max_ms();
-                    t[d] = (base[d] + sd * gaussian(rng)).clamp(0.0, t_hi);
-                }
-            }
-            pool.push(t);
-        }
-        while pool.len() < np {
-            pool.push(draw(rng, t_max));
-        }
-        let nc = pool.len();
-        let mut z: Vec<Times> = pool.iter().map(|t| gp.scaled(t)).collect();
-        z.extend(reference.iter().copied());
-        let m = z.len();
-        let kxz = DMatrix::from_fn(n, m, |i, j| kern(&x[i], &z[j]));
-        let v = &linv * &kxz;
-        drop((linv, kxz));
-        let var: Vec<f64> = (0..nc)
-            .map(|c| (sf - v.column(c).norm_squared()).max(0.0))
-            .collect();
-        let nr = reference.len();
-        let mut cov = DMatrix::from_fn(nc, nr, |c, r| kern(&z[c], &z[nc + r]));
-        let vct = v.columns(0, nc).transpose();
-        cov.gemm(-1.0, &vct, &v.columns(nc, nr), 1.0);
-        Some(Alc {
-            pool,
-            cov,
-            var,
-            weight,
-            z,
-            v,
-            factors: Vec::new(),
-            signal_var: sf,
-            noise_var: sn,
-        })
+        p = p * PER_SEGMENT + z;
     }
-
-    /// Greedy picks, each conditioned on before the next.
-    fn pick(mut self, count: usize) -> Vec<Vec<f64>> {
-        let nc = self.pool.len();
-        let nr = self.weight.len();
-        let mut taken = vec![false; nc];
-        let mut out = Vec::with_capacity(count);
-        let mut score = vec![0.0; nc];
-        for _ in 0..count.min(nc) {
-            score.iter_mut().for_each(|s| *s = 0.0);
-            for r in 0..nr {
-                let w = self.weight[r];
-                for (s, c) in score.iter_mut().zip(self.cov.column(r).iter()) {
-                    *s += w * c * c;
-                }
-            }
-            let best = (0..nc)
-                .filter(|&c| !taken[c])
-                .map(|c| (c, score[c] / (self.var[c] + self.noise_var)))
-                .filter(|s| s.1.is_finite())
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            let Some((best, _)) = best else { break };
-            taken[best] = true;
-            out.push(self.pool[best].to_vec());
-            // Posterior covariance of every point of Z with the pick.
-            let zb = self.z[best];
-            let sf = self.signal_var;
-            let mut col =
-                DVector::from_fn(self.z.len(), |j, _| sf * (-0.5 * sq(&self.z[j], &zb)).exp());
-            col.gemv_tr(-1.0, &self.v, &self.v.column(best), 1.0);
-            for f in &self.factors {
-                col.axpy(-f[best], f, 1.0);
-            }
-            let f = col / (self.var[best] + self.noise_var).sqrt();
-            let (fc, fr) = (f.rows(0, nc), f.rows(nc, nr));
-            self.cov.ger(-1.0, &fc, &fr, 1.0);
-            for (v, x) in self.var.iter_mut().zip(fc.iter()) {
-                *v = (*v - x * x).max(0.0);
-            }
-            self.factors.push(f);
-        }
-        out
-    }
+    Some(p)
 }
 
-/// A standard normal draw (Box–Muller).
-fn gaussian(rng: &mut impl Rng) -> f64 {
-    let u1: f64 = 1.0 - rng.gen::<f64>(); // (0, 1]
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+/// The `i`-th radical inverse in base `b`.
+fn halton(mut i: u64, b: u64) -> f64 {
+    let (mut f, mut r) = (1.0, 0.0);
+    while i > 0 {
+        f /= b as f64;
+        r += f * (i % b) as f64;
+        i /= b;
+    }
+    r
+}
+
+/// Picks per pattern: each of `count` to the pattern with the fewest of
+/// `have` and the picks so far (ties at random).
+fn quotas(have: &[usize; PATTERNS], count: usize, rng: &mut ChaCha8Rng) -> [usize; PATTERNS] {
+    let mut quota = [0usize; PATTERNS];
+    for _ in 0..count {
+        let p = (0..PATTERNS)
+            .min_by_key(|&p| (have[p] + quota[p], rng.gen::<u32>()))
+            .unwrap_or(0);
+        quota[p] += 1;
+    }
+    quota
+}
+
+/// The strategy (see the module doc): `count` vectors (ms).
+fn stratified(
+    solver: &Solver,
+    gp: &Gp,
+    t_max: f64,
+    count: usize,
+    opts: &SuggestOptions,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Vec<f64>> {
+    let mut have = [0usize; PATTERNS];
+    for e in solver.table().entries() {
+        if let Some(p) = pattern_of(&e.times_ms) {
+            have[p] += 1;
+        }
+    }
+    let quota = quotas(&have, count, rng);
+    // Every table sample, then every pick, in the scaled space.
+    let mut taken: Vec<Times> = solver
+        .table()
+        .entries()
+        .iter()
+        .map(|e| gp.scaled(&e.times_ms))
+        .collect();
+    let t_lo = f64::MIN_POSITIVE;
+    let t_hi = t_max * (1.0 - f64::EPSILON);
+    let mut out = Vec::with_capacity(count);
+    for (p, &q) in quota.iter().enumerate() {
+        if q == 0 {
+            continue;
+        }
+        let zero = [p / 9, (p / 3) % 3, p % 3];
+        let shift: [f64; 2 * SEGMENTS] = std::array::from_fn(|_| rng.gen());
+        let start: u64 = rng.gen_range(0..1 << 20);
+        let n = (opts.pool_per_pick * q).max(opts.pool_min).max(q);
+        let pool: Vec<Times> = (0..n as u64)
+            .map(|i| {
+                let mut t = [0.0; CHANNELS];
+                let mut d = 0;
+                for (s, &z) in zero.iter().enumerate() {
+                    for b in (0..PER_SEGMENT).filter(|&b| b != z) {
+                        let h = (halton(start + i + 1, BASES[d]) + shift[d]).fract();
+                        t[s * PER_SEGMENT + b] = (h * t_max).clamp(t_lo, t_hi);
+                        d += 1;
+                    }
+                }
+                t
+            })
+            .collect();
+        let z: Vec<Times> = pool.iter().map(|t| gp.scaled(t)).collect();
+        let index = TimesIndex::from_points(&taken);
+        let mut dmin: Vec<f64> = z
+            .iter()
+            .map(|u| index.nearest(u, 1).first().map_or(f64::INFINITY, |n| n.1))
+            .collect();
+        for _ in 0..q {
+            let best = (0..n)
+                .filter(|&c| dmin[c] > 0.0)
+                .max_by(|&a, &b| dmin[a].total_cmp(&dmin[b]));
+            let Some(best) = best else { break };
+            out.push(pool[best].to_vec());
+            let zb = z[best];
+            taken.push(zb);
+            for (d, u) in dmin.iter_mut().zip(&z) {
+                *d = d.min(sq(u, &zb).sqrt());
+            }
+        }
+    }
+    // Only if a pattern's pool ran out (duplicate candidates): uniform draws.
+    while out.len() < count {
+        out.push(draw(rng, t_max).to_vec());
+    }
+    out
 }
 
 #[cfg(test)]
@@ -420,32 +312,25 @@ mod tests {
         s
     }
 
-    /// Mean posterior variance over `reference` given the table and `extra`.
-    fn integrated_variance(s: &Solver, extra: &[Times], reference: &[Times]) -> f64 {
+    /// Mean scaled distance of `picks` from the table's nearest sample.
+    fn mean_gap(s: &Solver, picks: &[Times]) -> f64 {
         let gp = s.model().expect("model");
-        let p = gp.params();
-        let mut x: Vec<Times> = s.table().entries().iter().map(|e| e.times_ms).collect();
-        x.extend_from_slice(extra);
-        let x: Vec<Times> = x.iter().map(|t| gp.scaled(t)).collect();
-        let kern = |a: &Times, b: &Times| p.signal_var * (-0.5 * sq(a, b)).exp();
-        let n = x.len();
-        let k = DMatrix::from_fn(n, n, |a, b| {
-            kern(&x[a], &x[b]) + if a == b { p.noise_var } else { 0.0 }
-        });
-        let chol = k.cholesky().expect("positive definite");
-        let total: f64 = reference
+        let xs: Vec<Times> = s
+            .table()
+            .entries()
             .iter()
-            .map(|t| {
-                let u = gp.scaled(t);
-                let ks = DVector::from_fn(n, |a, _| kern(&x[a], &u));
-                p.signal_var - ks.dot(&chol.solve(&ks))
-            })
+            .map(|e| gp.scaled(&e.times_ms))
+            .collect();
+        let index = TimesIndex::from_points(&xs);
+        let total: f64 = picks
+            .iter()
+            .map(|t| index.nearest(&gp.scaled(t), 1)[0].1)
             .sum();
-        total / reference.len() as f64
+        total / picks.len() as f64
     }
 
     #[test]
-    fn picks_follow_the_rules_and_beat_uniform_picks_on_integrated_variance() {
+    fn picks_follow_the_rules_even_out_the_patterns_and_fill_holes() {
         let s = solver(150);
         let req = SuggestRequest {
             count: 40,
@@ -464,34 +349,44 @@ mod tests {
             assert!(t.iter().all(|v| (0.0..800.0).contains(v)), "{t:?}");
             assert!(picks[..i].iter().all(|o| o != t), "a duplicate pick");
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(99);
-        let reference: Vec<Times> = (0..400).map(|_| draw(&mut rng, 800.0)).collect();
-        let uniform: Vec<Times> = (0..40).map(|_| draw(&mut rng, 800.0)).collect();
-        let before = integrated_variance(&s, &[], &reference);
-        let adaptive = integrated_variance(&s, &picks, &reference);
-        let random = integrated_variance(&s, &uniform, &reference);
+        // Water-filling: no pattern holds more than one sample more than any
+        // pattern that got no pick.
+        let mut have = [0usize; PATTERNS];
+        for e in s.table().entries() {
+            have[pattern_of(&e.times_ms).expect("the rules")] += 1;
+        }
+        let mut got = [0usize; PATTERNS];
+        for t in &picks {
+            got[pattern_of(t).expect("the rules")] += 1;
+        }
+        let top = (0..PATTERNS)
+            .filter(|&p| got[p] > 0)
+            .map(|p| have[p] + got[p])
+            .max()
+            .expect("picks");
         assert!(
-            adaptive < random && random < before,
-            "integrated variance: before {before:.4}, uniform picks {random:.4}, adaptive {adaptive:.4}"
+            (0..PATTERNS).all(|p| have[p] + got[p] + 1 >= top),
+            "table {have:?}, picks {got:?}"
         );
+        // Farther from the table than uniform draws.
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        let uniform: Vec<Times> = (0..40).map(|_| draw(&mut rng, 800.0)).collect();
+        let (a, u) = (mean_gap(&s, &picks), mean_gap(&s, &uniform));
+        assert!(a > u, "mean scaled gap: picks {a:.4}, uniform {u:.4}");
     }
 
     #[test]
-    fn large_requests_fill_up_with_uniform_draws_and_no_model_means_uniform() {
+    fn large_requests_and_no_model() {
         let s = solver(60);
-        let opts = SuggestOptions {
-            max_picks: 5,
-            ..SuggestOptions::default()
-        };
         let req = SuggestRequest {
-            count: 12,
+            count: 600,
             t_max_ms: None,
         };
-        let r = suggest_with(&s, &req, 1, &opts).expect("suggest");
-        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (12, STRATEGY));
+        let r = suggest(&s, &req, 1).expect("suggest");
+        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (600, STRATEGY));
         let bare = Solver::new(SolverConfig::new(1000.0), s.table().clone());
         let r = suggest(&bare, &req, 1).expect("suggest");
-        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (12, "uniform"));
+        assert_eq!((r.times_ms.len(), r.strategy.as_str()), (600, "uniform"));
         for t in [0, MAX_COUNT + 1] {
             let bad = SuggestRequest {
                 count: t,
@@ -499,5 +394,25 @@ mod tests {
             };
             assert!(suggest(&s, &bad, 1).is_err());
         }
+    }
+
+    #[test]
+    fn patterns_and_quotas() {
+        let mut t = [0.0; CHANNELS];
+        t[1] = 5.0;
+        t[2] = 5.0; // segment 1: bladder 0 at zero
+        t[3] = 5.0;
+        t[5] = 5.0; // segment 2: bladder 1
+        t[6] = 5.0;
+        t[7] = 5.0; // segment 3: bladder 2
+        assert_eq!(pattern_of(&t), Some(5));
+        t[0] = 1.0;
+        assert_eq!(pattern_of(&t), None);
+        let mut have = [3usize; PATTERNS];
+        have[4] = 0;
+        let q = quotas(&have, 5, &mut ChaCha8Rng::seed_from_u64(1));
+        assert!(q[4] >= 3, "{q:?}");
+        assert_eq!(q.iter().sum::<usize>(), 5);
+        assert!((0..PATTERNS).all(|p| have[p] + q[p] <= 4));
     }
 }
