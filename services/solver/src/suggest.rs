@@ -32,7 +32,8 @@
 //! model's. But that error falls slowly with data: 2 400 uniform samples give
 //! 0.857× the 1 200-uniform error, 4 800 0.902× (the local GP), 9 600 0.792×,
 //! so 0.8× at 1 200 samples would take a design worth about eight times as
-//! many uniform samples. The learnt length scales are long (1.4–3.1 `t_max`)
+//! many uniform samples (seed 1, 10 repeats: floor 1.39 mm, 1 200 uniform
+//! 4.33 mm; 2 400 0.858×, 4 800 0.960×, 9 600 0.844×: not even that). The learnt length scales are long (1.4–3.1 `t_max`)
 //! and the error is largest where the shortest inflated time is short (held-out
 //! quartiles by it, against the noise-free physics: below 49 ms 4.87 mm,
 //! 49–103 ms 5.18, 103–188 ms 4.03, above 189 ms 3.27): structure a
