@@ -4,7 +4,11 @@
 //! than at a whole multiple of its own period. Plain and deterministic (the
 //! caller passes the clock).
 
-/// Lets at most one message through per `period_ns`.
+/// Slots behind the schedule that are still caught up (input that comes in
+/// bursts, as zenoh batches it); further behind, the schedule starts over.
+const CATCH_UP: u64 = 3;
+
+/// Lets at most one message through per `period_ns` on average.
 #[derive(Debug, Clone)]
 pub struct Throttle {
     period_ns: u64,
@@ -22,13 +26,13 @@ impl Throttle {
     }
 
     /// Whether a message at `now_ns` goes through (and if so, it takes the
-    /// slot). Behind by more than a period (a quiet input), or a clock that
-    /// went back, starts the schedule over from `now_ns`.
+    /// slot). Behind by more than [`CATCH_UP`] periods (a quiet input), or a
+    /// clock that went back, starts the schedule over from `now_ns`.
     pub fn ready(&mut self, now_ns: u64) -> bool {
         let p = self.period_ns;
         match self.next_ns {
             Some(next) if now_ns < next && now_ns + p >= next => false,
-            Some(next) if now_ns >= next && now_ns < next + p => {
+            Some(next) if now_ns >= next && now_ns < next + CATCH_UP * p => {
                 self.next_ns = Some(next + p);
                 true
             }
@@ -51,6 +55,15 @@ mod tests {
         // period), not 25 (every fifth).
         let passed = (0..500).filter(|i| t.ready(i * 8_000_000)).count();
         assert!((119..=121).contains(&passed), "{passed}");
+    }
+
+    #[test]
+    fn bursts_are_caught_up() {
+        let mut t = Throttle::per_second(30.0);
+        // 125 Hz arriving in bursts of five every 40 ms: still 30 a second.
+        let stamps = (0..500u64).map(|i| (i / 5) * 40_000_000 + (i % 5) * 1_000);
+        let passed = stamps.filter(|s| t.ready(*s)).count();
+        assert!((118..=122).contains(&passed), "{passed}");
     }
 
     #[test]

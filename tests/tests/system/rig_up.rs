@@ -12,7 +12,7 @@ fn paulctl_up_brings_the_rig_up_and_down() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
     let expected = paul_ctl::up::launch_list(&paul_common::RigConfig::load(&cfg).unwrap()).unwrap();
-    assert_eq!(expected.len(), 6, "the sim rig launches every service");
+    assert_eq!(expected.len(), 7, "the sim rig launches every service");
 
     let log = std::fs::File::create(dir.path().join("up.log")).unwrap();
     let up = Command::new(bin("paulctl"))
@@ -124,7 +124,7 @@ fn paulctl_up_names_a_service_that_dies() {
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&solver, std::fs::Permissions::from_mode(0o755)).unwrap();
     let text = std::fs::read_to_string(&cfg).unwrap().replace(
-        "services = [\"sim\", \"valves\", \"camera\", \"triangulator\", \"recorder\", \"solver\"]",
+        "services = [\"sim\", \"valves\", \"camera\", \"triangulator\", \"recorder\", \"solver\", \"viz\"]",
         "services = [\"camera\", \"triangulator\", \"recorder\", \"solver\"]",
     );
     std::fs::write(&cfg, text).unwrap();

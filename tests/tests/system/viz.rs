@@ -234,7 +234,8 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
         })
         .await
         .unwrap();
-        let cpu = (cpu_s(viz_pid) - cpu0) / t0.elapsed().as_secs_f64();
+        let window_s = t0.elapsed().as_secs_f64();
+        let cpu = (cpu_s(viz_pid) - cpu0) / window_s;
         let _ = staller.kill();
         let _ = staller.wait();
         assert!(measured.status.success(), "client: {measured:?}\n{}", logs(d));
@@ -314,11 +315,12 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
         rates.sort();
         println!(
             "FIGURES paul-viz over {:.1} s, one reading client and one stuck client: {:.1} % of one core; \
-             {:.0} kB/s to the reading client ({:.0} kB/s of it both camera images); {} scenes matched the truth, worst {worst:.3} mm; rates: {}; statuses: {:?}",
+             {:.0} kB/s to the reading client ({:.0} kB/s of it both camera images); truth at {:.1} Hz; {} scenes matched the truth, worst {worst:.3} mm; rates: {}; statuses: {:?}",
             report.seconds,
             cpu * 100.0,
             report.total_bytes_per_s / 1e3,
             image_bps / 1e3,
+            truths.len() as f64 / window_s,
             matched,
             rates.join(", "),
             report.statuses,
