@@ -15,6 +15,9 @@
 //! - `<ns>/camera/<cam>/annotations` (`foxglove.ImageAnnotations`): the
 //!   detected blobs as circles on that camera's image.
 //!
+//! A campaign file draws the measured arm at each dataset sample
+//! ([`SceneBuilder::on_sample`]).
+//!
 //! Foxglove works in metres: the rig's millimetres are divided by 1000.
 //! [`encode`] gives the protobuf bytes and schema an MCAP channel needs.
 
@@ -30,7 +33,7 @@ use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3 as V3};
 
 use crate::config::LoadedConfig;
 use crate::keys::Keys;
-use crate::msg::{BeaconPose, CameraBlobs, SimTruth, Spheres, Vec3};
+use crate::msg::{BeaconPose, CameraBlobs, DatasetSample, SimTruth, Spheres, Vec3};
 
 /// The frame id of everything in the rig frame (origin at the arm's base, z up).
 pub const RIG_FRAME: &str = "rig";
@@ -462,6 +465,22 @@ impl SceneBuilder {
             out.extend(self.transforms_due(pose.stamp_ns));
         }
         out
+    }
+
+    /// The measured pose and scene of one dataset sample (a campaign file
+    /// draws the arm at each settled sample).
+    pub fn on_sample(&mut self, sample: &DatasetSample) -> Vec<SceneOutput> {
+        self.on_pose(&BeaconPose {
+            stamp_ns: sample.stamp_ns,
+            seq: sample.index,
+            valid: true,
+            reason: None,
+            position_mm: sample.position_mm,
+            quaternion_wxyz: sample.quaternion_wxyz,
+            euler_zyx_deg: sample.euler_zyx_deg,
+            spheres_mm: sample.spheres_mm,
+            reprojection_px: sample.reprojection_px,
+        })
     }
 
     /// The blobs of one camera frame as circles (and labels) on its image.

@@ -1,10 +1,13 @@
 //! A campaign's MCAP file: a dataset (`paul.dataset` metadata, samples on
 //! `<ns>/dataset/sample`) plus what resuming it needs: the request as a
 //! `paul.campaign` metadata record and the discarded indices as
-//! `paul.CampaignEvent` messages. Every write is flushed, so a killed
-//! recorder loses at most the sample in flight. Plain and synchronous.
+//! `paul.CampaignEvent` messages, and beside each sample the live view's
+//! scene (`paul_common::scene`: the measured pose and arm, the cameras'
+//! transforms), so the file opens in Foxglove with the rig's layout. Every
+//! write is flushed, so a killed recorder loses at most the sample in flight.
+//! Plain and synchronous.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use paul_common::dataset::{
@@ -12,6 +15,8 @@ use paul_common::dataset::{
     WriterOptions, DATASET_METADATA, DATASET_SAMPLE_SCHEMA,
 };
 use paul_common::msg::{CampaignEvent, CampaignRequest, DatasetSample};
+use paul_common::scene::{self, RigGeometry, SceneBuilder};
+use paul_common::Keys;
 
 use crate::RecorderError;
 
@@ -38,6 +43,9 @@ pub struct CampaignFile {
     writer: RecordingWriter,
     samples: Channel<DatasetSample>,
     events: RawChannel,
+    scene: SceneBuilder,
+    /// The scene's channels, by topic, added as they first come.
+    scene_channels: HashMap<String, RawChannel>,
 }
 
 fn bad(path: &Path, what: impl std::fmt::Display) -> RecorderError {
@@ -66,19 +74,55 @@ impl CampaignFile {
         );
         let events = writer.add_raw_channel(event_topic, Some(schema), "json")?;
         writer.flush()?;
+        let ns = sample_topic
+            .strip_suffix("/dataset/sample")
+            .unwrap_or(sample_topic);
         Ok(Self {
             writer,
             samples,
             events,
+            scene: SceneBuilder::new(&Keys::new(ns), RigGeometry::default(), Vec::new()),
+            scene_channels: HashMap::new(),
         })
+    }
+
+    /// Draws the scene with this builder (the rig file's geometry and
+    /// calibration) instead of the default one.
+    pub fn with_scene(mut self, scene: SceneBuilder) -> Self {
+        self.scene = scene;
+        self
     }
 
     pub fn path(&self) -> &Path {
         self.writer.path()
     }
 
-    /// Writes and flushes one sample.
+    /// Writes and flushes one sample, its scene first.
     pub fn write_sample(&mut self, sample: &DatasetSample) -> Result<(), DatasetError> {
+        for out in self.scene.on_sample(sample) {
+            let Some(e) = scene::encode(&out.message) else {
+                continue;
+            };
+            let channel = match self.scene_channels.get(&out.topic) {
+                Some(c) => *c,
+                None => {
+                    let schema = (
+                        e.schema_name.as_str(),
+                        e.schema_encoding.as_str(),
+                        e.schema_data.as_slice(),
+                    );
+                    let c = self.writer.add_raw_channel(
+                        &out.topic,
+                        Some(schema),
+                        &e.message_encoding,
+                    )?;
+                    self.scene_channels.insert(out.topic.clone(), c);
+                    c
+                }
+            };
+            self.writer
+                .write_raw(channel, out.stamp_ns, out.stamp_ns, &e.data)?;
+        }
         self.writer.write(self.samples, sample)
     }
 

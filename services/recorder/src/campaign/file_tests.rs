@@ -97,3 +97,28 @@ fn a_campaign_never_replaces_a_file_and_a_foreign_file_is_named() {
     let err = CampaignFile::recover(&path).unwrap_err().to_string();
     assert!(err.contains("x.mcap"), "{err}");
 }
+
+#[test]
+fn each_sample_carries_the_live_views_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("scene.mcap");
+    let mut f = CampaignFile::create(&path, &info(), &request(&path), T, E).unwrap();
+    for i in 0..2 {
+        f.write_sample(&sample(i)).unwrap();
+    }
+    f.finish().unwrap();
+    let raw = read_raw(&path).unwrap();
+    let of = |topic: &str| {
+        raw.messages
+            .iter()
+            .filter(|m| m.topic == topic)
+            .map(|m| m.schema.as_str())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(of("paul/viz/scene"), ["foxglove.SceneUpdate"; 2]);
+    assert_eq!(of("paul/viz/pose"), ["foxglove.PoseInFrame"; 2]);
+    // The dataset reads as before.
+    let rec = CampaignFile::recover(&path).unwrap();
+    assert_eq!(rec.samples.len(), 2);
+    assert_eq!(read_dataset(&path).unwrap().samples.len(), 2);
+}

@@ -17,6 +17,7 @@ use paul_common::msg::{
     CampaignProgress, CampaignRequest, CampaignState, ErrorKind, ErrorReply, PoseSource,
     SampleMeta, SampleSource, SimControl,
 };
+use paul_common::scene::SceneBuilder;
 use paul_common::{Keys, LoadedConfig};
 use tokio::sync::watch;
 use zenoh::bytes::Encoding;
@@ -200,7 +201,8 @@ impl Campaigns {
             &self.keys.dataset_sample(),
             &self.keys.recorder_progress(),
         )
-        .map_err(|e| refuse(ErrorKind::Internal, e.to_string()))?;
+        .map_err(|e| refuse(ErrorKind::Internal, e.to_string()))?
+        .with_scene(SceneBuilder::from_config(&self.config).0);
         self.launch(request, info, file, BTreeSet::new(), (0, 0))
             .await
     }
@@ -223,6 +225,7 @@ impl Campaigns {
             &self.keys.recorder_progress(),
         )
         .map_err(|e| refuse(ErrorKind::BadRequest, e.to_string()))?;
+        let file = file.with_scene(SceneBuilder::from_config(&self.config).0);
         let mut done: BTreeSet<u64> = rec.samples.iter().map(|s| s.index).collect();
         let recorded = done.len() as u64;
         let mut failures = 0;
