@@ -40,6 +40,8 @@ const HEALTH_PERIOD: Duration = Duration::from_millis(500);
 const STATS_PERIOD: Duration = Duration::from_secs(10);
 /// The status message's id (replaced, not stacked, as health changes).
 const STATUS_ID: &str = "rig-health";
+/// How often a standing problem is said again, for clients that came later.
+const STATUS_REPEAT: Duration = Duration::from_secs(3);
 
 /// Why the viewer stopped.
 #[derive(Debug, thiserror::Error)]
@@ -255,6 +257,7 @@ pub async fn run(
     }
     let mut health = Health::new(settings.expected.clone(), streams, now_ns());
     let mut last_status: Option<String> = None;
+    let mut status_at = std::time::Instant::now();
     let mut throttle = Throttle::per_second(settings.scene_hz);
     let mut stats = Stats::default();
     let mut health_tick = tokio::time::interval(HEALTH_PERIOD);
@@ -274,10 +277,16 @@ pub async fn run(
                 let report = health.report(now);
                 log_json(&channels.health, &report, now);
                 let line = status_line(&report);
-                if line != last_status {
+                let changed = line != last_status;
+                // Repeated while it holds, so a client that connects later
+                // sees it too (same id: Foxglove replaces, not stacks).
+                let repeat = line.is_some() && status_at.elapsed() >= STATUS_REPEAT;
+                if changed || repeat {
                     match &line {
                         Some(text) => {
-                            tracing::warn!("rig: {text}");
+                            if changed {
+                                tracing::warn!("rig: {text}");
+                            }
                             server.publish_status(Status::warning(text.clone()).with_id(STATUS_ID));
                         }
                         None => {
@@ -285,6 +294,7 @@ pub async fn run(
                             server.remove_status(vec![STATUS_ID.to_owned()]);
                         }
                     }
+                    status_at = std::time::Instant::now();
                     last_status = line;
                 }
             }

@@ -1,12 +1,14 @@
 //! The live view end to end: `paul-viz` on the simulated rig (`paul-sim`,
-//! `paul-valves`, both `paul-camera`s, `paul-triangulator`), with a Foxglove
-//! WebSocket client written in Python (`tests/python/foxglove_client.py`,
-//! the `websockets` package, subprotocol `foxglove.websocket.v1`). The scene's
-//! sphere centres match `<ns>/sim/truth` within 2 mm, the scene comes at
-//! ≥ 20 Hz while a second client never reads, malformed client messages are
-//! ignored, and the recorder's MCAP holds the same scene topics with
-//! Foxglove's schema names (read by Python `mcap`). A port in use gives a
-//! one-line error naming it and exit status 2.
+//! `paul-valves`, both `paul-camera`s, `paul-triangulator`, the recorder),
+//! with a Foxglove WebSocket client written in Python
+//! (`tests/python/foxglove_client.py`, the `websockets` package, subprotocol
+//! `foxglove.sdk.v1`). The scene's sphere centres match `<ns>/sim/truth`
+//! within 2 mm, the scene comes at >= 20 Hz while a second client never
+//! reads, malformed client messages are ignored (logged, and answered with a
+//! status), a service that is down shows as a status message, and the
+//! recorder's MCAP holds the same scene topics with Foxglove's schema names
+//! (read by Python `mcap`). A port in use gives a one-line error naming it
+//! and exit status 2.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::{BTreeMap, HashMap};
@@ -301,7 +303,19 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
             truths.len()
         );
         assert!(worst <= 2.0, "a scene sphere {worst:.3} mm off the truth");
-        // 5. The stuck client did not stop the viewer, nor the malformed messages.
+        // 5. A service that is down (the solver is not started) shows as a
+        // status message, and so do the malformed messages; the stuck client
+        // did not stop the viewer, nor did those messages.
+        assert!(
+            report.statuses.iter().any(|s| s.contains("down: solver")),
+            "no status names the solver: {:?}",
+            report.statuses
+        );
+        assert!(
+            report.statuses.iter().any(|s| s.starts_with("Invalid message")),
+            "malformed messages not answered: {:?}",
+            report.statuses
+        );
         assert!(is_running(viz_pid), "paul-viz died\n{}", logs(d));
         let viz_log = std::fs::read_to_string(d.join("viz.log")).unwrap();
 
