@@ -176,6 +176,34 @@ fn shipped_paths_absolute(line: &str) -> String {
     }
 }
 
+/// Starts `args[0]` (a built binary of the workspace) with the rig file
+/// `cfg` and the other `args`, its stdout and stderr into `log`.
+pub fn spawn_service(cfg: &Path, args: &[&str], log: &Path) -> Guard {
+    let log = std::fs::File::create(log).unwrap();
+    Guard(
+        Command::new(bin(args[0]))
+            .arg("--config")
+            .arg(cfg)
+            .args(&args[1..])
+            .stdout(std::process::Stdio::from(log.try_clone().unwrap()))
+            .stderr(std::process::Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
+pub fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    let rest = &stat[stat.rfind(')').unwrap() + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap();
+    let per_s = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
+        .unwrap()
+        .unwrap();
+    ticks / per_s as f64
+}
+
 /// A child process killed (SIGKILL) and reaped when dropped.
 pub struct Guard(pub Child);
 

@@ -19,7 +19,7 @@ pub struct SuggestRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SuggestReply {
     pub times_ms: Vec<Vec<f64>>,
-    /// How they were chosen (`gp_variance`, or `uniform` with no model yet).
+    /// How they were chosen (`stratified_maximin`, or `uniform` with no model yet).
     pub strategy: String,
 }
 
@@ -91,10 +91,10 @@ mod tests {
             },
         );
         round_trip(
-            r#"{"times_ms":[[0.0,1.0,2.0,0.0,1.0,2.0,0.0,1.0,2.0]],"strategy":"gp_variance"}"#,
+            r#"{"times_ms":[[0.0,1.0,2.0,0.0,1.0,2.0,0.0,1.0,2.0]],"strategy":"stratified_maximin"}"#,
             SuggestReply {
                 times_ms: vec![vec![0.0, 1.0, 2.0, 0.0, 1.0, 2.0, 0.0, 1.0, 2.0]],
-                strategy: "gp_variance".into(),
+                strategy: "stratified_maximin".into(),
             },
         );
         assert!(serde_json::from_str::<SuggestRequest>(r#"{"cout":2}"#).is_err());

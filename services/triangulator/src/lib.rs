@@ -4,6 +4,7 @@
 //! - [`matcher`]: frames of every camera grouped by capture stamp;
 //! - [`triangulate`]: one point from N ≥ 2 views (DLT, then Gauss–Newton);
 //! - [`kabsch`]: the beacon's known geometry fitted to the three centres;
+//! - [`rigid`]: that fit refined on the pixels of every view;
 //! - [`pose`]: one frame set to one `BeaconPose`, with the gates and reasons;
 //! - [`service`]: the zenoh process around them.
 //!
@@ -15,6 +16,7 @@ pub mod calibrate;
 pub mod kabsch;
 pub mod matcher;
 pub mod pose;
+pub mod rigid;
 pub mod service;
 pub mod triangulate;
 pub mod undistort;

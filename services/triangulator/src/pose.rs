@@ -2,7 +2,8 @@
 //! blobs, triangulate each sphere over the cameras that saw it (trying every
 //! combination when a camera saw several candidates of one colour), gate on
 //! the reprojection error, fit the beacon's known geometry (Kabsch) for the
-//! orientation and check the fit. An invalid pose says why, naming the
+//! orientation and check the fit, then refine the rigid beacon on the pixels
+//! of every view ([`crate::rigid`]). An invalid pose says why, naming the
 //! camera and the sphere.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -12,6 +13,7 @@ use paul_common::msg::{BeaconPose, Spheres};
 use crate::calib::{CalibError, Calibration, CameraCalibration};
 use crate::kabsch;
 use crate::matcher::FrameSet;
+use crate::rigid::{self, Observation};
 use crate::triangulate::{triangulate, Triangulated, View};
 use crate::undistort::undistort_pixels;
 
@@ -97,7 +99,8 @@ struct Seen<'a> {
 
 /// The outcome for one sphere.
 enum SphereResult {
-    Ok(Triangulated),
+    /// Triangulated from these views (one candidate of each camera).
+    Ok(Triangulated, Vec<View>),
     Bad(String, Option<Triangulated>),
 }
 
@@ -185,6 +188,7 @@ impl PoseSolver {
             }
         }
         let mut centres: [Option<Triangulated>; 3] = [None, None, None];
+        let mut observations: Vec<Observation> = Vec::new();
         for (s, key) in SPHERES.iter().enumerate() {
             if seen[s].len() < 2 {
                 let who = match seen[s].first() {
@@ -200,7 +204,14 @@ impl PoseSolver {
                 continue;
             }
             match self.sphere(key, &seen[s]) {
-                SphereResult::Ok(t) => centres[s] = Some(t),
+                SphereResult::Ok(t, views) => {
+                    centres[s] = Some(t);
+                    observations.extend(
+                        views
+                            .into_iter()
+                            .map(|view| Observation { sphere: s, view }),
+                    );
+                }
                 SphereResult::Bad(why, t) => {
                     reasons.push(why);
                     centres[s] = t;
@@ -208,7 +219,7 @@ impl PoseSolver {
             }
         }
         let point = |s: usize| centres[s].as_ref().map(|t| t.point);
-        let spheres = Spheres {
+        let mut spheres = Spheres {
             green: point(0).map_or([0.0; 3], Into::into),
             red: point(1).map_or([0.0; 3], Into::into),
             blue: point(2).map_or([0.0; 3], Into::into),
@@ -218,15 +229,33 @@ impl PoseSolver {
             .flatten()
             .flat_map(|t| t.residuals_px.iter().copied())
             .collect();
-        let reprojection_px = if all_res.is_empty() {
+        let mut reprojection_px = if all_res.is_empty() {
             0.0
         } else {
             (all_res.iter().map(|r| r * r).sum::<f64>() / all_res.len() as f64).sqrt()
         };
         let mut orientation = UnitQuaternion::identity();
         if let (Some(g), Some(r), Some(b)) = (point(0), point(1), point(2)) {
-            match kabsch::fit(&self.beacon.model(), &[g, r, b]) {
-                Some(fit) if fit.rms_mm <= self.gates.geometry_mm => orientation = fit.rotation,
+            let model = self.beacon.model();
+            match kabsch::fit(&model, &[g, r, b]) {
+                Some(fit) if fit.rms_mm <= self.gates.geometry_mm => {
+                    orientation = fit.rotation;
+                    // The rigid beacon on the pixels, when that fits too.
+                    let start = (fit.rotation, fit.translation);
+                    if let Some(rigid) = rigid::refine(&model, &observations, start)
+                        .filter(|p| p.rms_px <= self.gates.reprojection_px)
+                    {
+                        orientation = rigid.rotation;
+                        let place =
+                            |m: &Vector3<f64>| (rigid.rotation * m + rigid.translation).into();
+                        spheres = Spheres {
+                            green: place(&model[0]),
+                            red: place(&model[1]),
+                            blue: place(&model[2]),
+                        };
+                        reprojection_px = rigid.rms_px;
+                    }
+                }
                 Some(fit) => {
                     orientation = fit.rotation;
                     reasons.push(format!(
@@ -261,7 +290,7 @@ impl PoseSolver {
                 .collect();
             return SphereResult::Bad(format!("{key}: ambiguous ({})", many.join(", ")), None);
         }
-        let mut fits: Vec<Triangulated> = Vec::new();
+        let mut fits: Vec<(Triangulated, Vec<View>)> = Vec::new();
         for i in 0..combos {
             let mut rest = i;
             let views: Vec<View> = seen
@@ -277,12 +306,12 @@ impl PoseSolver {
                     }
                 })
                 .collect();
-            if let Some(t) = self.best_subset(&views) {
-                fits.push(t);
+            if let Some(fit) = self.best_subset(views) {
+                fits.push(fit);
             }
         }
-        fits.sort_by(|a, b| a.rms_px.total_cmp(&b.rms_px));
-        let Some(best) = fits.first().cloned() else {
+        fits.sort_by(|a, b| a.0.rms_px.total_cmp(&b.0.rms_px));
+        let Some((best, best_views)) = fits.first().cloned() else {
             let cams: Vec<&str> = seen.iter().map(|s| s.cam).collect();
             return SphereResult::Bad(
                 format!(
@@ -308,9 +337,9 @@ impl PoseSolver {
                 Some(best),
             );
         }
-        let rival = fits[1..]
-            .iter()
-            .find(|t| t.rms_px <= gate && (t.point - best.point).norm() > self.gates.ambiguity_mm);
+        let rival = fits[1..].iter().find(|(t, _)| {
+            t.rms_px <= gate && (t.point - best.point).norm() > self.gates.ambiguity_mm
+        });
         if rival.is_some() {
             let many: Vec<String> = seen
                 .iter()
@@ -322,15 +351,16 @@ impl PoseSolver {
                 Some(best),
             );
         }
-        SphereResult::Ok(best)
+        SphereResult::Ok(best, best_views)
     }
 
     /// The triangulation of all views; with three or more views over the
-    /// gate, the best one leaving one camera out, when that passes.
-    fn best_subset(&self, views: &[View]) -> Option<Triangulated> {
-        let all = triangulate(views)?;
+    /// gate, the best one leaving one camera out, when that passes. With the
+    /// views it used.
+    fn best_subset(&self, views: Vec<View>) -> Option<(Triangulated, Vec<View>)> {
+        let all = triangulate(&views)?;
         if all.rms_px <= self.gates.reprojection_px || views.len() < 3 {
-            return Some(all);
+            return Some((all, views));
         }
         let best = (0..views.len())
             .filter_map(|skip| {
@@ -340,18 +370,18 @@ impl PoseSolver {
                     .filter(|(i, _)| *i != skip)
                     .map(|(_, v)| *v)
                     .collect();
-                triangulate(&sub).map(|t| (skip, t))
+                triangulate(&sub).map(|t| (skip, t, sub))
             })
             .min_by(|a, b| a.1.rms_px.total_cmp(&b.1.rms_px));
         match best {
-            Some((skip, t)) if t.rms_px <= self.gates.reprojection_px => {
+            Some((skip, t, sub)) if t.rms_px <= self.gates.reprojection_px => {
                 tracing::debug!(
                     skipped = skip,
                     "one view left out of a sphere over the gate"
                 );
-                Some(t)
+                Some((t, sub))
             }
-            _ => Some(all),
+            _ => Some((all, views)),
         }
     }
 }

@@ -1,11 +1,9 @@
 //! Every multi-process test of the rig, one module per capability, in one
 //! test binary: each binary links zenoh, OpenCV and the services' libraries,
 //! so one binary instead of one per file saves a link (and its disk) each.
-//! Run one module with `cargo test -p paul-integration --test system camera`.
+//! Run one module with `cargo test -p paul-integration --test system recorder`.
 
 mod bad_input;
-mod calibrate;
-mod camera;
 mod dataset_cli;
 mod deploy;
 mod kinematics_cli;

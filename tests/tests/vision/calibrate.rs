@@ -6,24 +6,11 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 use paul_integration::*;
 use paul_sim::render::default_camera;
-
-fn start(cfg: &Path, args: &[&str], log: &Path) -> Guard {
-    Guard(
-        Command::new(bin(args[0]))
-            .arg("--config")
-            .arg(cfg)
-            .args(&args[1..])
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap())
-            .spawn()
-            .unwrap(),
-    )
-}
 
 fn paulctl(cfg: &Path, args: &[&str]) -> Output {
     run_with_timeout(
@@ -38,6 +25,7 @@ fn paulctl(cfg: &Path, args: &[&str]) -> Output {
 
 #[test]
 fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
+    let _alone = crate::alone();
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = sim_config(d);
@@ -55,13 +43,13 @@ fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
         .collect::<Vec<_>>()
         .join("\n");
     std::fs::write(&cfg, text).unwrap();
-    let _sim = start(&cfg, &["paul-sim"], &d.join("sim.log"));
-    let _cam0 = start(
+    let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
+    let _cam0 = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam0"],
         &d.join("cam0.log"),
     );
-    let _cam1 = start(
+    let _cam1 = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam1"],
         &d.join("cam1.log"),

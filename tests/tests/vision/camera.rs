@@ -6,8 +6,6 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::HashMap;
-use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use paul_common::config::RigConfig;
@@ -19,32 +17,6 @@ use paul_common::query::query;
 use paul_common::session::{open, Participant, ZenohArgs};
 use paul_common::Keys;
 use paul_integration::*;
-
-fn start(cfg: &Path, args: &[&str], log: &Path) -> Guard {
-    let log = std::fs::File::create(log).unwrap();
-    Guard(
-        Command::new(bin(args[0]))
-            .args(&args[1..])
-            .arg("--config")
-            .arg(cfg)
-            .stdout(Stdio::from(log.try_clone().unwrap()))
-            .stderr(Stdio::from(log))
-            .spawn()
-            .unwrap(),
-    )
-}
-
-/// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
-fn cpu_s(pid: u32) -> f64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
-    let rest = &stat[stat.rfind(')').unwrap() + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap();
-    let per_s = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
-        .unwrap()
-        .unwrap();
-    ticks / per_s as f64
-}
 
 /// The blobs of `cam` received until `until` holds or `within` passes.
 async fn collect(
@@ -69,12 +41,13 @@ fn has(b: &CameraBlobs, s: Sphere) -> bool {
 
 #[test]
 fn a_simulated_camera_publishes_blobs_on_the_projected_truth() {
+    let _alone = crate::alone();
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
-    let _sim = start(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
+    let _sim = spawn_service(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
     // The bench starts with the beacon's LEDs off: the gateway lights them.
-    let _valves = start(&cfg, &["paul-valves"], &dir.path().join("valves.log"));
-    let camera = start(
+    let _valves = spawn_service(&cfg, &["paul-valves"], &dir.path().join("valves.log"));
+    let camera = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam0"],
         &dir.path().join("camera.log"),
@@ -150,10 +123,10 @@ fn a_simulated_camera_publishes_blobs_on_the_projected_truth() {
         assert!(info.calibration.file.is_some(), "{:?}", info.calibration);
 
         // CPU share of the camera process over 10 s, and drops meanwhile.
-        let (c0, t0, d0, f0) = (cpu_s(cam_pid), Instant::now(), info.dropped, info.frames);
+        let (c0, t0, d0, f0) = (cpu_seconds(cam_pid), Instant::now(), info.dropped, info.frames);
         tokio::time::sleep(Duration::from_secs(10)).await;
         while let Ok(Some(_)) = blobs.try_recv() {}
-        let share = (cpu_s(cam_pid) - c0) / t0.elapsed().as_secs_f64();
+        let share = (cpu_seconds(cam_pid) - c0) / t0.elapsed().as_secs_f64();
         let info: CameraInfo = query(&session, &info_key, &(), Duration::from_secs(5)).await.unwrap();
         println!(
             "FIGURES camera cam0 (sim, {} fps): {:.1} % of one core over 10 s; {} frames, {} dropped in that time ({} dropped since start); detect p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} tracking / {} full frames; worst blob error vs projected truth {worst:.2} px",

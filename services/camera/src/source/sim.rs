@@ -1,9 +1,16 @@
-//! The simulated rig's camera: at the configured frame rate it takes the
-//! latest `<ns>/sim/truth`, builds the scene (spheres, the arm body from the
+//! The simulated rig's camera: at the configured frame rate it takes a
+//! `<ns>/sim/truth`, builds the scene (spheres, the arm body from the
 //! segments' bends, LEDs, this camera's occlusions) and renders it with the
 //! virtual camera; while the calibration board is shown, the board alone.
 //! The frame carries the truth's `stamp_ns`.
+//!
+//! The simulated cameras are triggered together, as a lab triggers its
+//! stereo cameras from one line: each exposes on the ticks of one shared
+//! grid (multiples of the frame period on the wall clock) the newest truth
+//! stamped at or before the tick, so cameras at one rate render the same
+//! truth and their frames pair exactly in the triangulator.
 
+use std::collections::VecDeque;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -14,25 +21,58 @@ use paul_sim::physics::dynamics::{chain, Body};
 use paul_sim::physics::kinematics::arc;
 use paul_sim::render::{occluded_for, BoardPose, CameraRenderer, Checkerboard, Frame, Scene};
 
-use super::video::Pacer;
-use super::{Captured, Image, Source, SourceError};
+use super::{sleep_unless, Captured, Image, Source, SourceError};
 
 /// No truth for this long: the simulator is gone (the source fails and is
 /// reopened with back-off).
 pub const TRUTH_SILENCE: Duration = Duration::from_secs(1);
 
-/// The latest truth and when it arrived, filled by the zenoh subscriber.
+/// How long after a tick the camera exposes: the truth published just
+/// before the tick has reached every camera by then, even on a loaded
+/// machine (cameras that choose from different sets of truths would render
+/// different instants).
+pub const TRUTH_DELIVERY: Duration = Duration::from_millis(5);
+/// Truths kept to choose from (0.3 s at the simulator's 100 Hz).
+const KEPT: usize = 32;
+
+/// The recent truths and when the newest arrived, filled by the zenoh
+/// subscriber.
 #[derive(Default)]
-pub struct TruthSlot(Mutex<Option<(SimTruth, Instant)>>);
+pub struct TruthSlot(Mutex<(VecDeque<SimTruth>, Option<Instant>)>);
 
 impl TruthSlot {
     pub fn put(&self, truth: SimTruth) {
-        *self.0.lock().unwrap_or_else(|e| e.into_inner()) = Some((truth, Instant::now()));
+        let mut kept = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if kept.0.len() == KEPT {
+            kept.0.pop_front();
+        }
+        kept.0.push_back(truth);
+        kept.1 = Some(Instant::now());
     }
 
-    fn latest(&self) -> Option<(SimTruth, Instant)> {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    /// When the newest truth arrived.
+    fn arrived(&self) -> Option<Instant> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).1
     }
+
+    /// The newest truth stamped at or before `tick_ns` (the oldest kept
+    /// when all are newer).
+    fn at(&self, tick_ns: u64) -> Option<SimTruth> {
+        let kept = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        kept.0
+            .iter()
+            .rev()
+            .find(|t| t.stamp_ns <= tick_ns)
+            .or(kept.0.front())
+            .cloned()
+    }
+}
+
+/// The next tick of the shared grid of period `period_ns` whose exposure
+/// (tick + [`TRUTH_DELIVERY`]) is after `now_ns`.
+fn next_tick(now_ns: u64, period_ns: u64) -> u64 {
+    let delivery = TRUTH_DELIVERY.as_nanos() as u64;
+    (now_ns.saturating_sub(delivery) / period_ns + 1) * period_ns
 }
 
 /// Renders the truth through one virtual camera.
@@ -41,7 +81,7 @@ pub struct SimSource {
     renderer: Arc<CameraRenderer>,
     body: Body,
     truth: Arc<TruthSlot>,
-    pace: Pacer,
+    period_ns: u64,
     opened: Instant,
     last_stamp: Option<u64>,
     seq: u64,
@@ -60,7 +100,7 @@ impl SimSource {
             renderer,
             body: Body::new(params),
             truth,
-            pace: Pacer::new(fps),
+            period_ns: (1e9 / fps.max(0.1)) as u64,
             opened: Instant::now(),
             last_stamp: None,
             seq: 0,
@@ -79,12 +119,14 @@ impl Source for SimSource {
             _ => Frame::new(0, 0),
         };
         loop {
-            self.pace.wait(stop);
+            let now = paul_common::now_ns();
+            let tick = next_tick(now, self.period_ns);
+            let expose = tick + TRUTH_DELIVERY.as_nanos() as u64;
+            sleep_unless(stop, Duration::from_nanos(expose.saturating_sub(now)));
             if stop.load(std::sync::atomic::Ordering::Relaxed) {
                 return Ok(None);
             }
-            let latest = self.truth.latest();
-            let since = latest.as_ref().map_or(self.opened, |(_, at)| *at);
+            let since = self.truth.arrived().unwrap_or(self.opened);
             if since.elapsed() > TRUTH_SILENCE {
                 return Err(SourceError::Lost {
                     what: format!("simulated camera {}", self.cam),
@@ -94,7 +136,24 @@ impl Source for SimSource {
                     ),
                 });
             }
-            let Some((truth, _)) = latest else { continue };
+            // A truth for this tick that is late on this machine is waited
+            // for (up to half a period): skipping the tick would leave the
+            // other cameras' frames of it without a partner.
+            let late = tick + self.period_ns / 2;
+            let truth = loop {
+                let truth = self.truth.at(tick);
+                let fresh = truth
+                    .as_ref()
+                    .is_some_and(|t| self.last_stamp != Some(t.stamp_ns));
+                if fresh
+                    || paul_common::now_ns() >= late
+                    || stop.load(std::sync::atomic::Ordering::Relaxed)
+                {
+                    break truth;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            };
+            let Some(truth) = truth else { continue };
             if self.last_stamp == Some(truth.stamp_ns) {
                 continue; // the simulator has not moved on: no new frame
             }
@@ -209,5 +268,26 @@ mod tests {
         let rod =
             ((g[0] - end[0]).powi(2) + (g[1] - end[1]).powi(2) + (g[2] - end[2]).powi(2)).sqrt();
         assert!((rod - params.rod_length_mm).abs() < 1e-6, "{rod}");
+    }
+
+    #[test]
+    fn cameras_on_one_grid_pick_the_same_truth() {
+        let period = 33_333_333;
+        // Two cameras waking a few ms apart aim at the same tick.
+        let (a, b) = (
+            next_tick(1_000_012_000_000, period),
+            next_tick(1_000_019_000_000, period),
+        );
+        assert_eq!(a, b);
+        assert_eq!(a % period, 0);
+        assert!(a + TRUTH_DELIVERY.as_nanos() as u64 > 1_000_019_000_000);
+        // Of the truths kept, the newest at or before the tick.
+        let slot = TruthSlot::default();
+        let arm = Arm::new(&SimParams::default(), 3).unwrap();
+        for stamp in [a - 25_000_000, a - 15_000_000, a - 5_000_000, a + 5_000_000] {
+            slot.put(arm.truth(stamp));
+        }
+        assert_eq!(slot.at(a).unwrap().stamp_ns, a - 5_000_000);
+        assert_eq!(slot.at(a - 30_000_000).unwrap().stamp_ns, a - 25_000_000);
     }
 }

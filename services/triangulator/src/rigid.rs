@@ -1,0 +1,219 @@
+//! The beacon's pose refined on the pixels: its six degrees of freedom moved
+//! (Levenberg–Marquardt, started from the Kabsch fit of the triangulated
+//! centres) until its three spheres, placed by the known geometry and
+//! projected into every camera that saw them, land on the blob centres.
+//! Fitting the rigid beacon to the pixels weighs each camera's depth
+//! uncertainty as the pixels do, where a 3-D fit of three separately
+//! triangulated centres counts every direction alike; so the orientation,
+//! fixed by points only 25 mm apart, comes out nearer the truth.
+
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
+
+use crate::triangulate::View;
+
+/// One blob used by the fit: which model point (sphere) it shows, and in
+/// which view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub sphere: usize,
+    pub view: View,
+}
+
+/// A rigid pose `p_rig = rotation * p_model + translation` and its residuals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigidPose {
+    pub rotation: UnitQuaternion<f64>,
+    pub translation: Vector3<f64>,
+    /// Reprojection error of each observation, px, in their order.
+    pub residuals_px: Vec<f64>,
+    pub rms_px: f64,
+}
+
+/// Iterations at most.
+const ITERATIONS: usize = 20;
+
+fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// Residuals (2 per observation) of a pose, `None` when a point lands
+/// behind its camera.
+fn residuals(
+    model: &[Vector3<f64>],
+    obs: &[Observation],
+    q: &UnitQuaternion<f64>,
+    t: &Vector3<f64>,
+) -> Option<Vec<[f64; 2]>> {
+    obs.iter()
+        .map(|o| {
+            let p = o.view.project(&(q * model[o.sphere] + t))?;
+            Some([p.x - o.view.px[0], p.y - o.view.px[1]])
+        })
+        .collect()
+}
+
+fn cost(r: &[[f64; 2]]) -> f64 {
+    r.iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum()
+}
+
+/// Refines `start` (rotation, translation) so that the `model` points
+/// project onto the observations. Needs at least four observations (eight
+/// residuals for six unknowns, and some slack); `None` when there are fewer,
+/// or a point ends behind a camera.
+pub fn refine(
+    model: &[Vector3<f64>],
+    obs: &[Observation],
+    start: (UnitQuaternion<f64>, Vector3<f64>),
+) -> Option<RigidPose> {
+    if obs.len() < 4 || obs.iter().any(|o| o.sphere >= model.len()) {
+        return None;
+    }
+    let (mut q, mut t) = start;
+    let mut r = residuals(model, obs, &q, &t)?;
+    let mut lambda = 1e-3;
+    for _ in 0..ITERATIONS {
+        let mut jtj = Matrix6::zeros();
+        let mut jtr = Vector6::zeros();
+        for (o, e) in obs.iter().zip(&r) {
+            let a = q * model[o.sphere];
+            let c = o.view.r * (a + t) + o.view.t;
+            let p = o.view.k * c;
+            // d(u, v)/d(camera point): (K_row - pixel * K_row2) / p_z.
+            let (u, v) = (p.x / p.z, p.y / p.z);
+            let du = (o.view.k.row(0) - u * o.view.k.row(2)) / p.z;
+            let dv = (o.view.k.row(1) - v * o.view.k.row(2)) / p.z;
+            // d(camera point)/d(omega, tau) = R_c [-[a]x | I].
+            let d_omega = o.view.r * -skew(&a);
+            let d_tau = o.view.r;
+            for (row, res) in [(du, e[0]), (dv, e[1])] {
+                let jo = row * d_omega;
+                let jt = row * d_tau;
+                let j = Vector6::new(jo[0], jo[1], jo[2], jt[0], jt[1], jt[2]);
+                jtj += j * j.transpose();
+                jtr += j * res;
+            }
+        }
+        let before = cost(&r);
+        let mut improved = false;
+        while lambda < 1e6 {
+            let mut damped = jtj;
+            for i in 0..6 {
+                damped[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
+            }
+            let Some(step) = damped.cholesky().map(|c| c.solve(&-jtr)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let omega = Vector3::new(step[0], step[1], step[2]);
+            let nq = UnitQuaternion::from_scaled_axis(omega) * q;
+            let nt = t + Vector3::new(step[3], step[4], step[5]);
+            match residuals(model, obs, &nq, &nt) {
+                Some(nr) if cost(&nr) < before => {
+                    let small = step.norm() < 1e-10;
+                    (q, t, r) = (nq, nt, nr);
+                    lambda = (lambda * 0.1).max(1e-9);
+                    improved = !small;
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    let residuals_px: Vec<f64> = r.iter().map(|e| e[0].hypot(e[1])).collect();
+    let rms_px = (cost(&r) / r.len() as f64).sqrt();
+    Some(RigidPose {
+        rotation: q,
+        translation: t,
+        residuals_px,
+        rms_px,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::BeaconGeometry;
+
+    fn model() -> [Vector3<f64>; 3] {
+        BeaconGeometry {
+            sphere_offset_mm: 25.0,
+        }
+        .model()
+    }
+
+    /// Two cameras 400 mm apart looking at the origin from 600 mm.
+    fn cams() -> Vec<(Matrix3<f64>, Vector3<f64>)> {
+        [-200.0f64, 200.0]
+            .iter()
+            .map(|&x| {
+                let eye = Vector3::new(x, 0.0, 600.0);
+                let r = nalgebra::Rotation3::look_at_lh(&(-eye), &Vector3::y());
+                let r = *r.matrix();
+                (r, -(r * eye))
+            })
+            .collect()
+    }
+
+    fn observe(q: &UnitQuaternion<f64>, t: &Vector3<f64>, noise: f64) -> Vec<Observation> {
+        let k = Matrix3::new(1400.0, 0.0, 960.0, 0.0, 1400.0, 540.0, 0.0, 0.0, 1.0);
+        let mut out = Vec::new();
+        for (i, (r, ct)) in cams().into_iter().enumerate() {
+            for (s, m) in model().iter().enumerate() {
+                let mut v = View {
+                    k,
+                    r,
+                    t: ct,
+                    px: [0.0; 2],
+                };
+                let p = v.project(&(q * m + t)).unwrap();
+                // A deterministic wobble standing in for detection noise.
+                let w = noise * (((i * 3 + s) as f64) * 1.7).sin();
+                v.px = [p.x + w, p.y - w];
+                out.push(Observation { sphere: s, view: v });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn exact_pixels_give_the_true_pose_from_a_rough_start() {
+        let q = UnitQuaternion::from_euler_angles(0.4, -0.3, 1.2);
+        let t = Vector3::new(10.0, -20.0, 30.0);
+        let start = (
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.3),
+            t + Vector3::new(3.0, -2.0, 5.0),
+        );
+        let fit = refine(&model(), &observe(&q, &t, 0.0), start).unwrap();
+        assert!(fit.rotation.angle_to(&q).to_degrees() < 1e-6, "{fit:?}");
+        assert!((fit.translation - t).norm() < 1e-6, "{fit:?}");
+        assert!(fit.rms_px < 1e-6, "{fit:?}");
+    }
+
+    #[test]
+    fn a_pixel_off_its_epipolar_line_shows_in_the_residuals() {
+        // The cameras sit side by side: a blob moved up in one view cannot
+        // be explained by any pose (moved sideways, it could: a depth).
+        let q = UnitQuaternion::identity();
+        let t = Vector3::zeros();
+        let mut obs = observe(&q, &t, 0.0);
+        obs[4].view.px[1] += 30.0;
+        let fit = refine(&model(), &obs, (q, t)).unwrap();
+        assert!(fit.rms_px > 2.0, "{fit:?}");
+        let clean = refine(&model(), &observe(&q, &t, 0.5), (q, t)).unwrap();
+        assert!(clean.rms_px < 1.0, "{clean:?}");
+    }
+
+    #[test]
+    fn too_few_observations_give_none() {
+        let obs = observe(&UnitQuaternion::identity(), &Vector3::zeros(), 0.0);
+        assert!(refine(
+            &model(),
+            &obs[..3],
+            (UnitQuaternion::identity(), Vector3::zeros())
+        )
+        .is_none());
+    }
+}

@@ -1,0 +1,18 @@
+//! The multi-process tests of the vision pipeline: cameras rendering,
+//! detecting and encoding at their frame rate, the triangulator, the
+//! calibration procedure. They need the CPU to keep that rate, so they have
+//! their own test binary (cargo runs binaries one after another) and take
+//! turns inside it ([`alone`]).
+//! Run one with `cargo test -p paul-integration --test vision pose`.
+
+use std::sync::{Mutex, MutexGuard};
+
+mod calibrate;
+mod camera;
+mod pose;
+
+/// The machine to this test alone among the vision tests, until dropped.
+fn alone() -> MutexGuard<'static, ()> {
+    static TURN: Mutex<()> = Mutex::new(());
+    TURN.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
