@@ -18,4 +18,7 @@ pub mod health;
 pub mod service;
 pub mod throttle;
 
+#[cfg(test)]
+mod arm_check;
+
 pub use service::{run, summary, Settings, VizError};

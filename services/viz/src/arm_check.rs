@@ -1,0 +1,56 @@
+//! Checks the scene's arm against the simulated rig's own body: the backbone
+//! `paul_common::scene` draws from a simulated truth runs through the
+//! physics' segment ends (the sim's `Arm::backbone`), bent or straight.
+
+use std::time::Duration;
+
+use paul_common::config::SimParams;
+use paul_common::msg::ChannelMode;
+use paul_common::scene::{backbone_mm, RigGeometry};
+use paul_sim::physics::Arm;
+
+fn geometry(p: &SimParams) -> RigGeometry {
+    RigGeometry {
+        cube_side_mm: p.cube_side_mm,
+        segment_length_mm: p.segment_length_mm,
+        connector_length_mm: p.connector_length_mm,
+        ..RigGeometry::default()
+    }
+}
+
+fn compare(arm: &Arm) -> f64 {
+    const PER_SEGMENT: usize = 9;
+    let truth = arm.truth(1);
+    let drawn = backbone_mm(&truth, &geometry(arm.params()));
+    let body = arm.backbone(PER_SEGMENT);
+    let mut worst = 0.0f64;
+    for j in 0..arm.segments() {
+        // Each connector's end: the body's last point of segment j, and the
+        // scene's (base, then 8 arc points and a connector per segment).
+        let b = body[j * (PER_SEGMENT + 1) + PER_SEGMENT];
+        let d = drawn[(j + 1) * 9];
+        let err = (0..3).map(|i| (b[i] - d[i]).powi(2)).sum::<f64>().sqrt();
+        worst = worst.max(err);
+    }
+    worst
+}
+
+#[test]
+fn the_drawn_arm_follows_the_simulated_body() {
+    let params = SimParams::default();
+    let mut arm = Arm::new(&params, 3).unwrap();
+    arm.set_quasi_static(true);
+    assert!(compare(&arm) < 1e-6, "at rest: {}", compare(&arm));
+    for c in [0, 4, 8] {
+        arm.set_valve(c, ChannelMode::Inflate).unwrap();
+    }
+    arm.advance(Duration::from_millis(300));
+    arm.set_valve(4, ChannelMode::Hold).unwrap();
+    arm.advance(Duration::from_millis(300));
+    arm.set_valves(&[ChannelMode::Hold; 9]).unwrap();
+    arm.relax();
+    let bend: f64 = arm.truth(1).segments.iter().map(|s| s.bend_deg.abs()).sum();
+    assert!(bend > 10.0, "the arm bent: {bend} deg");
+    let worst = compare(&arm);
+    assert!(worst < 1.0, "the drawn arm is {worst:.3} mm off the body");
+}
