@@ -13,5 +13,4 @@ mod sim_and_valves;
 mod sim_rig;
 mod solver;
 mod systemd_notify;
-mod viz;
 mod zenoh_modes;

@@ -1,8 +1,8 @@
 //! The multi-process tests of the vision pipeline: cameras rendering,
 //! detecting and encoding at their frame rate, the triangulator, the
-//! calibration procedure. They need the CPU to keep that rate, so they have
-//! their own test binary (cargo runs binaries one after another) and take
-//! turns inside it ([`alone`]).
+//! calibration procedure, the live view streaming them. They need the CPU to
+//! keep that rate, so they have their own test binary (cargo runs binaries
+//! one after another) and take turns inside it ([`alone`]).
 //! Run one with `cargo test -p paul-integration --test vision pose`.
 
 use std::sync::{Mutex, MutexGuard};
@@ -10,6 +10,7 @@ use std::sync::{Mutex, MutexGuard};
 mod calibrate;
 mod camera;
 mod pose;
+mod viz;
 
 /// The machine to this test alone among the vision tests, until dropped.
 fn alone() -> MutexGuard<'static, ()> {

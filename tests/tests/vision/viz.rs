@@ -47,32 +47,6 @@ struct SceneSpheres {
     blue: [f64; 3],
 }
 
-fn start(cfg: &Path, args: &[&str], log: &Path) -> Guard {
-    let log = std::fs::File::create(log).unwrap();
-    Guard(
-        Command::new(bin(args[0]))
-            .args(&args[1..])
-            .arg("--config")
-            .arg(cfg)
-            .stdout(Stdio::from(log.try_clone().unwrap()))
-            .stderr(Stdio::from(log))
-            .spawn()
-            .unwrap(),
-    )
-}
-
-/// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
-fn cpu_s(pid: u32) -> f64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
-    let rest = &stat[stat.rfind(')').unwrap() + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap();
-    let per_s = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
-        .unwrap()
-        .unwrap();
-    ticks / per_s as f64
-}
-
 fn client() -> PathBuf {
     root().join("tests/python/foxglove_client.py")
 }
@@ -128,6 +102,7 @@ fn mcap_schemas(file: &Path) -> BTreeMap<String, String> {
 
 #[test]
 fn foxglove_sees_the_simulated_rig_live_and_recorded() {
+    let _alone = crate::alone();
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = sim_config(d);
@@ -136,21 +111,21 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
     let port = loaded.rig.viz.port;
     let url = format!("ws://127.0.0.1:{port}");
 
-    let _sim = start(&cfg, &["paul-sim"], &d.join("sim.log"));
-    let _valves = start(&cfg, &["paul-valves"], &d.join("valves.log"));
-    let _cam0 = start(
+    let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
+    let _valves = spawn_service(&cfg, &["paul-valves"], &d.join("valves.log"));
+    let _cam0 = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam0"],
         &d.join("cam0.log"),
     );
-    let _cam1 = start(
+    let _cam1 = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam1"],
         &d.join("cam1.log"),
     );
-    let _tri = start(&cfg, &["paul-triangulator"], &d.join("triangulator.log"));
-    let _recorder = start(&cfg, &["paul-recorder"], &d.join("recorder.log"));
-    let viz = start(&cfg, &["paul-viz"], &d.join("viz.log"));
+    let _tri = spawn_service(&cfg, &["paul-triangulator"], &d.join("triangulator.log"));
+    let _recorder = spawn_service(&cfg, &["paul-recorder"], &d.join("recorder.log"));
+    let viz = spawn_service(&cfg, &["paul-viz"], &d.join("viz.log"));
     let viz_pid = viz.0.id();
 
     let rt = tokio::runtime::Runtime::new().unwrap();
@@ -221,7 +196,7 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        let cpu0 = cpu_s(viz_pid);
+        let cpu0 = cpu_seconds(viz_pid);
         let t0 = Instant::now();
         let measured = tokio::task::spawn_blocking({
             let url = url.clone();
@@ -237,7 +212,7 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
         .await
         .unwrap();
         let window_s = t0.elapsed().as_secs_f64();
-        let cpu = (cpu_s(viz_pid) - cpu0) / window_s;
+        let cpu = (cpu_seconds(viz_pid) - cpu0) / window_s;
         let _ = staller.kill();
         let _ = staller.wait();
         assert!(measured.status.success(), "client: {measured:?}\n{}", logs(d));
@@ -361,6 +336,7 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
 
 #[test]
 fn the_port_in_use_is_a_one_line_error() {
+    let _alone = crate::alone();
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
     let port = RigConfig::load(&cfg).unwrap().rig.viz.port;
