@@ -2,6 +2,7 @@
 //! test binary: each binary links zenoh, OpenCV and the services' libraries,
 //! so one binary instead of one per file saves a link (and its disk) each.
 //! Run one module with `cargo test -p paul-integration --test system recorder`.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 mod bad_input;
 mod dataset_cli;

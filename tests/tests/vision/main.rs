@@ -4,6 +4,7 @@
 //! keep that rate, so they have their own test binary (cargo runs binaries
 //! one after another) and take turns inside it ([`alone`]).
 //! Run one with `cargo test -p paul-integration --test vision pose`.
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::sync::{Mutex, MutexGuard};
 
