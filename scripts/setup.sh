@@ -12,6 +12,7 @@ APT_PACKAGES=(
   libopencv-dev                # OpenCV, for the camera and triangulator services
   socat                        # named pseudo-terminals for manual bench tests
   systemd                      # systemd-analyze, which checks the shipped units
+  fonts-dejavu-core            # DejaVuSans.ttf, the font of the experiment report plots
 )
 
 as_root() {
