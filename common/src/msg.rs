@@ -7,10 +7,12 @@
 
 use serde::{Deserialize, Serialize};
 
+mod moves;
 mod recorder;
 mod solver;
 mod vision;
 mod viz;
+pub use moves::*;
 pub use recorder::*;
 pub use solver::*;
 pub use vision::*;

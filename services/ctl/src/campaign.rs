@@ -93,10 +93,20 @@ pub enum ProtocolArg {
     Paper,
 }
 
+/// Where poses come from: the cameras (`beacon`) or the simulated truth.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum PoseArg {
     Beacon,
     Truth,
+}
+
+impl From<PoseArg> for PoseSource {
+    fn from(a: PoseArg) -> Self {
+        match a {
+            PoseArg::Beacon => PoseSource::Beacon,
+            PoseArg::Truth => PoseSource::Truth,
+        }
+    }
 }
 
 /// Runs one `paulctl campaign` command.
@@ -124,10 +134,7 @@ pub async fn run(a: CampaignArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode
                     ProtocolArg::Ours => Protocol::Ours,
                     ProtocolArg::Paper => Protocol::Paper,
                 },
-                pose_source: match pose_source {
-                    PoseArg::Beacon => PoseSource::Beacon,
-                    PoseArg::Truth => PoseSource::Truth,
-                },
+                pose_source: pose_source.into(),
                 dataset,
                 settle: None,
                 wait_s,

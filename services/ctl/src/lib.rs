@@ -15,18 +15,24 @@
 //! - [`query`]: one JSON query to a service, errors made readable;
 //! - [`valves`]: drive the valve bench by hand (`paulctl valves`);
 //! - [`record`], [`campaign`], [`replay`]: recordings, campaigns and replay
-//!   through the recorder; [`export`]: `paulctl dataset merge|export`.
+//!   through the recorder; [`export`]: `paulctl dataset merge|export`;
+//! - [`experiment`]: `paulctl experiment NAME`, the paper's experiments with reports;
+//! - [`moves`]: `paulctl move|path`, open- and closed-loop moves;
+//! - [`report`]: experiment reports (PNG plots, CSV, `report.md`).
 
 pub mod alive;
 pub mod calibrate;
 pub mod campaign;
 pub mod dataset;
+pub mod experiment;
 pub mod export;
 pub mod kinematics;
 pub mod launcher;
+pub mod moves;
 pub mod query;
 pub mod record;
 pub mod replay;
+pub mod report;
 pub mod sim;
 pub mod status;
 pub mod up;

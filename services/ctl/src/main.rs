@@ -53,6 +53,13 @@ enum Cmd {
     /// Calibrate the cameras from their images: lenses (intrinsics), then
     /// their poses in the rig frame (extrinsics); writes `[calibration] file`.
     Calibrate(paul_ctl::calibrate::CalibrateArgs),
+    /// Move the tip to a position (and orientation): IK, the valves, the
+    /// settled pose measured; `--closed-loop` corrects from the cameras.
+    Move(paul_ctl::moves::MoveArgs),
+    /// Move through a file of targets (CSV or JSON) without returning to zero.
+    Path(paul_ctl::moves::PathArgs),
+    /// Rerun one of the paper's experiments; writes a report folder (plots, CSV, report.md).
+    Experiment(paul_ctl::experiment::ExperimentArgs),
 }
 
 #[derive(clap::Args)]
@@ -127,6 +134,9 @@ fn main() -> ExitCode {
         Cmd::Campaign(a) => &a.service.config,
         Cmd::Calibrate(a) => &a.service.config,
         Cmd::Replay(a) => &a.service.config,
+        Cmd::Move(a) => &a.service.config,
+        Cmd::Path(a) => &a.service.config,
+        Cmd::Experiment(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
         Ok(c) => c,
@@ -170,6 +180,9 @@ fn main() -> ExitCode {
             Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,
             Cmd::Campaign(a) => paul_ctl::campaign::run(a, &loaded).await,
             Cmd::Replay(a) => paul_ctl::replay::run(a, &loaded).await,
+            Cmd::Move(a) => paul_ctl::moves::run_move(a, &loaded).await,
+            Cmd::Path(a) => paul_ctl::moves::run_path(a, &loaded).await,
+            Cmd::Experiment(a) => paul_ctl::experiment::run(a, &loaded).await,
             Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
                 .await
                 .map(|()| ExitCode::SUCCESS),

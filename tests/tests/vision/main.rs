@@ -1,6 +1,7 @@
 //! The multi-process tests of the vision pipeline: cameras rendering,
 //! detecting and encoding at their frame rate, the triangulator, the
-//! calibration procedure, the live view streaming them. They need the CPU to
+//! calibration procedure, the live view streaming them, and the README's
+//! main job (the arm moved where the cameras say). They need the CPU to
 //! keep that rate, so they have their own test binary (cargo runs binaries
 //! one after another) and take turns inside it ([`alone`]).
 //! Run one with `cargo test -p paul-integration --test vision pose`.
@@ -10,6 +11,7 @@ use std::sync::{Mutex, MutexGuard};
 
 mod calibrate;
 mod camera;
+mod main_job;
 mod pose;
 mod viz;
 

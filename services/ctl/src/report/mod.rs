@@ -41,6 +41,8 @@ pub enum ReportError {
     },
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
+    #[error("{}: cannot encode JSON: {message}", path.display())]
+    Json { path: PathBuf, message: String },
     #[error(
         "cannot read the plot font {path}: {message} \
          (install the Debian package fonts-dejavu-core)"
@@ -104,6 +106,15 @@ impl Report {
     /// Writes `report.md`.
     pub fn markdown(&self, md: &Markdown) -> Result<PathBuf, ReportError> {
         self.write_file("report.md", md.to_string().as_bytes())
+    }
+
+    /// Writes `value` as pretty JSON (the raw results, for a program to read).
+    pub fn json(&self, name: &str, value: &impl serde::Serialize) -> Result<PathBuf, ReportError> {
+        let text = serde_json::to_string_pretty(value).map_err(|e| ReportError::Json {
+            path: self.dir.join(name),
+            message: e.to_string(),
+        })?;
+        self.write_file(name, text.as_bytes())
     }
 
     /// The path of `name` in the folder; `name` must be a plain file name.

@@ -11,7 +11,9 @@ use paul_common::query::{query, QueryError};
 use paul_common::Keys;
 use tokio::sync::{mpsc, watch};
 
-use crate::settle::Obs;
+use paul_common::msg::SettleParams;
+
+use crate::settle::{Obs, Settled, Settler, Unsettled};
 
 /// Why a campaign step did not complete.
 #[derive(Debug, Clone, PartialEq)]
@@ -233,6 +235,21 @@ impl Rig {
                         self.waiting.send_replace(Some(what));
                     }
                 }
+            }
+        }
+    }
+    /// Waits for the poses stamped at or after `after_ns` to settle (the
+    /// rule of `params`): the settled pose, or why it did not settle.
+    pub async fn settle(
+        &mut self,
+        params: SettleParams,
+        after_ns: u64,
+    ) -> Result<Result<Settled, Unsettled>, Abort> {
+        let mut settler = Settler::new(params);
+        loop {
+            let obs = self.next_pose(after_ns).await?;
+            if let Some(decided) = settler.push(obs) {
+                return Ok(decided);
             }
         }
     }

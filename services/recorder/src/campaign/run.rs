@@ -199,13 +199,7 @@ async fn settle(
     plan: &Plan,
     after_ns: u64,
 ) -> Result<Result<Settled, Unsettled>, Abort> {
-    let mut settler = Settler::new(plan.settle);
-    loop {
-        let obs = rig.next_pose(after_ns).await?;
-        if let Some(decided) = settler.push(obs) {
-            return Ok(decided);
-        }
-    }
+    rig.settle(plan.settle, after_ns).await
 }
 
 /// The paper's capture: the next valid pose, up to ten tries.
