@@ -29,6 +29,16 @@ pub enum AliveError {
         namespace: String,
         secs: f64,
     },
+    #[error(
+        "poses need at least {needed} cameras, and only {} of paul-camera is alive on \
+         namespace {namespace}: start the others (`paulctl status` lists who is alive)",
+        if alive.is_empty() { "none".to_string() } else { alive.join(", ") }
+    )]
+    TooFewCameras {
+        needed: usize,
+        alive: Vec<String>,
+        namespace: String,
+    },
     #[error("service {service} did not come alive within {secs} s")]
     Timeout { service: String, secs: u64 },
     #[error("cannot watch liveliness: {0}")]
@@ -146,4 +156,34 @@ pub async fn require_alive(
         }),
         Err(e) => Err(e),
     }
+}
+
+/// Fails within [`REQUIRE_TIMEOUT`] unless `needed` instances of
+/// `paul-camera` are alive (triangulated poses need two views).
+pub async fn require_cameras(
+    session: &zenoh::Session,
+    keys: &Keys,
+    needed: usize,
+) -> Result<(), AliveError> {
+    let mut watch = AliveWatch::new(session, keys).await?;
+    let cameras = |w: &AliveWatch| -> Vec<String> {
+        w.live
+            .iter()
+            .filter(|(s, _)| s == "camera")
+            .map(|(_, i)| i.clone())
+            .collect()
+    };
+    let _ = tokio::time::timeout(REQUIRE_TIMEOUT, async {
+        while cameras(&watch).len() < needed && watch.next().await {}
+    })
+    .await;
+    let alive = cameras(&watch);
+    if alive.len() >= needed {
+        return Ok(());
+    }
+    Err(AliveError::TooFewCameras {
+        needed,
+        alive,
+        namespace: keys.namespace().to_string(),
+    })
 }

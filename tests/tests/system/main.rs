@@ -8,6 +8,7 @@ mod bad_input;
 mod dataset_cli;
 mod deploy;
 mod kinematics_cli;
+mod moves;
 mod recorder;
 mod rig_up;
 mod sim_and_valves;

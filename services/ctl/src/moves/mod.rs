@@ -126,6 +126,10 @@ pub async fn open_mover(
     for service in ["valves", "solver"] {
         crate::alive::require_alive(&session, &keys, service).await?;
     }
+    if matches!(steer.pose_source, PoseArg::Beacon) {
+        crate::alive::require_alive(&session, &keys, "triangulator").await?;
+        crate::alive::require_cameras(&session, &keys, 2).await?;
+    }
     let mut mover = Mover::open(
         session,
         cfg,
