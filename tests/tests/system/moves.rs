@@ -2,8 +2,9 @@
 //! (`--pose-source truth`): a closed-loop move lands near its target, by the
 //! truth; an unreachable target is refused with the nearest reachable pose
 //! and nothing is driven; a path file with a malformed line is refused,
-//! naming the line, before anything moves; and a move that needs the cameras
-//! says which service is missing.
+//! naming the line, before anything moves; a move that needs the cameras
+//! says which service is missing; and a move whose pose stream stops (the
+//! simulated rig frozen) stops where it is and says why.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -44,7 +45,7 @@ fn times(cfg: &Path) -> Vec<f64> {
 fn moves_land_where_they_say_and_bad_targets_move_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
-    let _sim = spawn_service(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
+    let sim = spawn_service(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
     let _valves = spawn_service(&cfg, &["paul-valves"], &dir.path().join("valves.log"));
     let _solver = spawn_service(&cfg, &["paul-solver"], &dir.path().join("solver.log"));
     let started = Instant::now();
@@ -135,4 +136,37 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
         text(&o)
     );
     assert_eq!(times(&cfg), before);
+
+    // The pose stream lost in the middle of a closed-loop move (the
+    // simulated rig frozen): the move stops and says why, then the rig
+    // carries on once it runs again.
+    let pid = nix::unistd::Pid::from_raw(sim.0.id() as i32);
+    let mover = std::thread::spawn({
+        let cfg = cfg.clone();
+        move || {
+            paulctl(
+                &cfg,
+                &[
+                    "move",
+                    "--position",
+                    "30,20,-375",
+                    "--closed-loop",
+                    "--pose-source",
+                    "truth",
+                    "--wait-s",
+                    "2",
+                ],
+            )
+        }
+    });
+    std::thread::sleep(Duration::from_millis(1500));
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();
+    let o = mover.join().unwrap();
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGCONT).unwrap();
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("stopped: "), "{}", text(&o));
+    println!(
+        "frozen rig: {}",
+        text(&o).lines().find(|l| l.contains("stopped")).unwrap()
+    );
 }
