@@ -12,7 +12,10 @@
 //! frame from its rest orientation (the angle between the two z axes, the
 //! beacon plane's normal); the paper's formula
 //! `φ = atan(√((x−x0)²+(y−y0)²) / |z − z_base|)` is written beside it, with
-//! `z_base` the height of the tested segment's base.
+//! `z_base` the height of the tested segment's base. `--from-zero` measures
+//! each point from a vented arm with one inflation of its whole time instead
+//! (each valve opening loses some air to the flow's rise, so ten 100 ms
+//! openings bend less than one of 1000 ms).
 
 use anyhow::Context as _;
 use nalgebra::Vector3;
@@ -49,26 +52,24 @@ pub struct Args {
     pub from_zero: bool,
 }
 
-/// Joins the rig for an experiment that moves the arm: the valve gateway
-/// and the solver must be alive (`open_mover` checks), and, when poses come
-/// from the cameras, the triangulator.
+/// Joins the rig for an experiment that moves the arm: `open_mover` checks
+/// the valve gateway, the solver and, for the beacon's poses, the cameras
+/// and the triangulator; the simulated truth needs the simulated rig.
 pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mover> {
     let how = format!(
-        "experiment {experiment} drives the arm: start the rig first \
-         (`paulctl up --config {}`)",
+        "experiment {experiment} drives the arm of the rig in {}",
         ctx.cfg.path.display()
     );
     let mover = crate::moves::open_mover(ctx.service, ctx.cfg, ctx.steer)
         .await
         .context(how.clone())?;
-    if matches!(ctx.steer.pose_source, PoseArg::Beacon) {
-        crate::alive::require_alive(mover.session(), mover.keys(), "triangulator")
+    if matches!(ctx.steer.pose_source, PoseArg::Truth) {
+        crate::alive::require_alive(mover.session(), mover.keys(), "sim")
             .await
             .with_context(|| {
                 format!(
-                    "{how}; the poses come from the cameras' beacon (--pose-source beacon), \
-                     so the cameras and the triangulator must run (on the simulated rig \
-                     `--pose-source truth` measures without them)"
+                    "{how}: the poses come from the simulated truth (--pose-source truth), \
+                     which only the simulated rig (paul-sim) publishes"
                 )
             })?;
     }
@@ -138,6 +139,8 @@ struct Curve {
     points: Vec<Point>,
     /// Why the curve ended before the last step, if it did.
     ended: Option<String>,
+    /// Why the first attempt ended early, when the curve was measured again.
+    retried: Option<String>,
 }
 
 impl Curve {
@@ -189,66 +192,33 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let bar = progress((segments.len() * totals.len()) as u64, "bending");
     let mut curves = Vec::new();
     let mut failure = None;
-    for &k in &segments {
-        let channel = k * arm.bladders_per_segment + a.bladder;
+    for (i, &k) in segments.iter().enumerate() {
         let mut curve = Curve {
             segment: k,
             below: arm.segments - 1 - k,
             points: Vec::new(),
             ended: None,
+            retried: None,
         };
-        let rest = match mover.vent().await {
-            Ok(p) => p,
-            Err(why) => {
-                failure = Some(format!("venting before segment {k}: {why}"));
-                break;
-            }
-        };
-        let base = base_z_mm(ctx.cfg, k, rest.position_mm[2]);
-        curve.points.push(Point {
-            total_ms: 0.0,
-            tilt_deg: 0.0,
-            paper_deg: 0.0,
-            pose: rest,
-        });
-        let mut done = 0.0;
-        for &total in &totals {
-            if a.from_zero {
-                if let Err(why) = mover.empty().await {
-                    curve.ended = Some(format!("venting before {total} ms: {why}"));
-                    break;
-                }
-                done = 0.0;
-            }
-            let ms = (total - done).round();
-            if let Err(why) = mover.command(&ValveCommand::Inflate { channel, ms }).await {
-                curve.ended = Some(format!("inflating channel {channel} to {total} ms: {why}"));
-                break;
-            }
-            done = total;
-            let measured = match mover.measure().await {
-                Ok(pose) => match bench_trouble(&mover, None).await {
-                    Some(why) => Err(why),
-                    None => Ok(pose),
-                },
-                Err(why) => Err(why),
+        // A curve cut short (the bench latched, the beacon lost, ...) is
+        // measured once more from the start; a refused step is not retried.
+        for attempt in 0..2 {
+            let channel = k * arm.bladders_per_segment + a.bladder;
+            bar.set_position((i * totals.len()) as u64);
+            let (points, ended) =
+                measure_curve(&mut mover, a, ctx, (k, channel), &totals, &bar).await;
+            curve.points = points;
+            curve.ended = ended;
+            let retry = match &curve.ended {
+                Some(why) => attempt == 0 && !ends_the_run(why) && !why.contains("refused"),
+                None => false,
             };
-            match measured {
-                Ok(pose) => curve.points.push(Point {
-                    total_ms: total,
-                    tilt_deg: tilt_deg(rest.quaternion_wxyz, pose.quaternion_wxyz),
-                    paper_deg: paper_angle_deg(rest.position_mm, pose.position_mm, base),
-                    pose,
-                }),
-                Err(why) => {
-                    curve.ended = Some(format!("measuring at {total} ms: {why}"));
-                    break;
-                }
+            if !retry {
+                break;
             }
-            bar.inc(1);
+            curve.retried = curve.ended.take();
         }
-        // Ctrl-C or a silent service ends the run; a refused step or an
-        // unsettled pose ends this curve only.
+        // Ctrl-C or a silent service ends the run.
         let stop = curve.ended.as_deref().is_some_and(ends_the_run);
         if stop {
             failure = curve.ended.clone();
@@ -276,6 +246,76 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     }
     vented.map_err(|why| anyhow::anyhow!("venting at the end: {why}"))?;
     Ok(summary)
+}
+
+/// One curve of segment `k` through `channel`: vent (the rest pose), then
+/// the steps; the points measured and why the curve ended early, if it did.
+async fn measure_curve(
+    mover: &mut Mover,
+    a: &Args,
+    ctx: &Context<'_>,
+    (k, channel): (usize, usize),
+    totals: &[f64],
+    bar: &indicatif::ProgressBar,
+) -> (Vec<Point>, Option<String>) {
+    let rest = match mover.vent().await {
+        Ok(p) => p,
+        Err(why) => {
+            return (
+                Vec::new(),
+                Some(format!("venting before segment {k}: {why}")),
+            )
+        }
+    };
+    let base = base_z_mm(ctx.cfg, k, rest.position_mm[2]);
+    let mut points = vec![Point {
+        total_ms: 0.0,
+        tilt_deg: 0.0,
+        paper_deg: 0.0,
+        pose: rest,
+    }];
+    let mut done = 0.0;
+    for &total in totals {
+        if a.from_zero {
+            if let Err(why) = mover.empty().await {
+                return (points, Some(format!("venting before {total} ms: {why}")));
+            }
+            done = 0.0;
+        }
+        // the air of the steps before must still be there (a latched bench vents)
+        if done > 0.0 {
+            if let Some(why) = bench_trouble(mover, None).await {
+                return (
+                    points,
+                    Some(format!("before the step to {total} ms: {why}")),
+                );
+            }
+        }
+        let ms = (total - done).round();
+        if let Err(why) = mover.command(&ValveCommand::Inflate { channel, ms }).await {
+            let why = format!("inflating channel {channel} to {total} ms: {why}");
+            return (points, Some(why));
+        }
+        done = total;
+        let measured = match mover.measure().await {
+            Ok(pose) => match bench_trouble(mover, None).await {
+                Some(why) => Err(why),
+                None => Ok(pose),
+            },
+            Err(why) => Err(why),
+        };
+        match measured {
+            Ok(pose) => points.push(Point {
+                total_ms: total,
+                tilt_deg: tilt_deg(rest.quaternion_wxyz, pose.quaternion_wxyz),
+                paper_deg: paper_angle_deg(rest.position_mm, pose.position_mm, base),
+                pose,
+            }),
+            Err(why) => return (points, Some(format!("measuring at {total} ms: {why}"))),
+        }
+        bar.inc(1);
+    }
+    (points, None)
 }
 
 /// Whether a mover's failure ends the whole run (interrupted, or a service
@@ -389,25 +429,31 @@ fn write_report(
             },
             paper::BENDING_MAX_DEG
         );
+        if let Some(why) = &c.ended {
+            summary += &format!("bending, segment {}: ended early: {why}\n", c.segment);
+        }
     }
+    // only the curves that reached the last step are compared
     let maxima: Vec<f64> = curves
         .iter()
+        .filter(|c| c.ended.is_none())
         .map(Curve::max_deg)
         .filter(|m| m.is_finite())
         .collect();
     let spread = if maxima.len() > 1 {
         let hi = maxima.iter().copied().fold(f64::MIN, f64::max);
         let lo = maxima.iter().copied().fold(f64::MAX, f64::min);
-        let s = format!(
-            "From the lightest to the heaviest load below, the maximum bend changes by {:.1} deg ({:.0} % of the largest).",
-            hi - lo,
-            100.0 * (hi - lo) / hi
-        );
         summary += &format!(
-            "bending: maxima differ by {:.1} deg (paper: adding segments barely changes it)\n",
+            "bending: the maxima of the complete curves differ by {:.1} deg \
+             (paper: adding segments barely changes it)\n",
             hi - lo
         );
-        s
+        format!(
+            "Among the complete curves the maximum bends span {lo:.1}–{hi:.1}°: {:.1}°, {:.0} % \
+             of the largest.",
+            hi - lo,
+            100.0 * (hi - lo) / hi
+        )
     } else {
         String::new()
     };
@@ -472,6 +518,12 @@ fn write_report(
         md.paragraph(&spread);
     }
     for c in curves {
+        if let Some(why) = &c.retried {
+            md.paragraph(&format!(
+                "Segment {}'s first attempt ended early ({why}); the curve shown is the second.",
+                c.segment
+            ));
+        }
         if let Some(why) = &c.ended {
             md.paragraph(&format!("Segment {} ended early: {why}.", c.segment));
         }

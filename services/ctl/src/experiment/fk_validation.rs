@@ -104,7 +104,7 @@ pub async fn bench_trouble(mover: &Mover, expect: Option<&[f64]>) -> Option<Stri
 pub fn state_trouble(v: &ValveState, expect: Option<&[f64]>) -> Option<String> {
     if let Some(f) = &v.latched_fault {
         return Some(format!(
-            "the bench latched a fault ({f}) and vented while the pose settled"
+            "the bench latched a fault ({f}) and vented the arm"
         ));
     }
     let expect = expect?;
