@@ -13,7 +13,7 @@ use paul_common::msg::{BeaconPose, Spheres};
 use crate::calib::{CalibError, Calibration, CameraCalibration};
 use crate::kabsch;
 use crate::matcher::FrameSet;
-use crate::rigid::{self, Observation};
+use crate::rigid::{self, Observation, RigidPose};
 use crate::triangulate::{triangulate, Triangulated, View};
 use crate::undistort::undistort_pixels;
 
@@ -23,12 +23,27 @@ pub const SPHERES: [&str; 3] = ["green", "red", "blue"];
 /// Most candidate combinations tried for one sphere.
 const MAX_COMBINATIONS: usize = 64;
 
+/// Radius of the beacon's LED spheres, mm (the simulator's
+/// `SPHERE_RADIUS_MM`, the paper's 20 mm balls).
+pub const DEFAULT_SPHERE_RADIUS_MM: f64 = 10.0;
+
 /// The beacon's geometry in its own frame (geometry.rs's convention: origin
 /// at green, x toward red, blue in the x-y plane on +y).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BeaconGeometry {
     /// Distance of red and blue from green, mm (at right angles).
     pub sphere_offset_mm: f64,
+    /// Radius of each sphere, mm (to tell where one hides another).
+    pub sphere_radius_mm: f64,
+}
+
+impl Default for BeaconGeometry {
+    fn default() -> Self {
+        BeaconGeometry {
+            sphere_offset_mm: 25.0,
+            sphere_radius_mm: DEFAULT_SPHERE_RADIUS_MM,
+        }
+    }
 }
 
 impl BeaconGeometry {
@@ -189,8 +204,10 @@ impl PoseSolver {
         }
         let mut centres: [Option<Triangulated>; 3] = [None, None, None];
         let mut observations: Vec<Observation> = Vec::new();
+        let mut short = Vec::new();
         for (s, key) in SPHERES.iter().enumerate() {
             if seen[s].len() < 2 {
+                short.push(s);
                 let who = match seen[s].first() {
                     None => "seen by no camera".to_string(),
                     Some(one) => format!("seen by {} only", one.cam),
@@ -217,6 +234,27 @@ impl PoseSolver {
                     centres[s] = t;
                 }
             }
+        }
+        // One sphere seen by one camera only, the rest fine: the rigid
+        // beacon on the pixels, the missing views explained by occlusion.
+        let mut lone_fit = None;
+        if let ([s], [_]) = (short.as_slice(), reasons.as_slice()) {
+            let known = centres.each_ref().map(|c| c.as_ref().map(|t| t.point));
+            match self.recover_lone(*s, &seen, &missing, known, &observations, &reasons[0]) {
+                Ok(fit) => lone_fit = Some(fit),
+                Err(why) => reasons[0] = why,
+            }
+        }
+        if let Some(fit) = lone_fit {
+            let orientation = fit.rotation;
+            return pose_of(
+                set,
+                seq,
+                &[],
+                placed(&self.beacon.model(), &fit),
+                &orientation,
+                fit.rms_px,
+            );
         }
         let point = |s: usize| centres[s].as_ref().map(|t| t.point);
         let mut spheres = Spheres {
@@ -246,13 +284,7 @@ impl PoseSolver {
                         .filter(|p| p.rms_px <= self.gates.reprojection_px)
                     {
                         orientation = rigid.rotation;
-                        let place =
-                            |m: &Vector3<f64>| (rigid.rotation * m + rigid.translation).into();
-                        spheres = Spheres {
-                            green: place(&model[0]),
-                            red: place(&model[1]),
-                            blue: place(&model[2]),
-                        };
+                        spheres = placed(&model, &rigid);
                         reprojection_px = rigid.rms_px;
                     }
                 }
@@ -266,17 +298,7 @@ impl PoseSolver {
                 None => reasons.push("beacon: the three centres are collinear".into()),
             }
         }
-        BeaconPose {
-            stamp_ns: set.stamp_ns,
-            seq,
-            valid: reasons.is_empty(),
-            reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
-            position_mm: spheres.green,
-            quaternion_wxyz: quat_wxyz(&orientation),
-            euler_zyx_deg: euler_zyx_deg(&orientation),
-            spheres_mm: spheres,
-            reprojection_px,
-        }
+        pose_of(set, seq, &reasons, spheres, &orientation, reprojection_px)
     }
 
     /// Triangulates one sphere over the cameras that saw it.
@@ -386,5 +408,38 @@ impl PoseSolver {
     }
 }
 
+/// The spheres of the beacon `model` placed by a rigid pose.
+fn placed(model: &[Vector3<f64>; 3], fit: &RigidPose) -> Spheres {
+    let place = |m: &Vector3<f64>| (fit.rotation * m + fit.translation).into();
+    Spheres {
+        green: place(&model[0]),
+        red: place(&model[1]),
+        blue: place(&model[2]),
+    }
+}
+
+/// The published pose: valid when there is no reason against it.
+fn pose_of(
+    set: &FrameSet,
+    seq: u64,
+    reasons: &[String],
+    spheres: Spheres,
+    orientation: &UnitQuaternion<f64>,
+    reprojection_px: f64,
+) -> BeaconPose {
+    BeaconPose {
+        stamp_ns: set.stamp_ns,
+        seq,
+        valid: reasons.is_empty(),
+        reason: (!reasons.is_empty()).then(|| reasons.join("; ")),
+        position_mm: spheres.green,
+        quaternion_wxyz: quat_wxyz(orientation),
+        euler_zyx_deg: euler_zyx_deg(orientation),
+        spheres_mm: spheres,
+        reprojection_px,
+    }
+}
+
+mod recover;
 #[cfg(test)]
 mod tests;

@@ -140,6 +140,7 @@ mod tests {
     fn model() -> [Vector3<f64>; 3] {
         BeaconGeometry {
             sphere_offset_mm: 25.0,
+            ..BeaconGeometry::default()
         }
         .model()
     }

@@ -102,6 +102,7 @@ fn load_solver(s: &Settings) -> Current {
                 &s.cameras,
                 BeaconGeometry {
                     sphere_offset_mm: s.sphere_offset_mm,
+                    ..BeaconGeometry::default()
                 },
                 Gates::default(),
             )

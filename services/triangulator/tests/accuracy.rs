@@ -43,7 +43,7 @@ fn calibration_from_rendered_images_recovers_the_cameras() {
 }
 
 #[test]
-#[ignore = "not met yet (accuracy example, 200 poses, camera detector, rigid refinement on the pixels): bright 105/200 valid, 0.32 mm, 1.15 deg; dimmed 48/200 valid, 0.48 mm, 1.45 deg; the default cameras see the spheres overlapping even at rest, a sphere mostly hidden behind another in one view leaves its pose invalid"]
+#[ignore = "not met yet (accuracy example, 200 poses, camera detector, rigid refinement on the pixels): bright 150/200 valid, 0.41 mm, 1.25 deg; dimmed 135/200 valid, 0.75 mm, 2.33 deg; the default cameras see the spheres overlapping even at rest: a sphere hidden behind another in one view is recovered from the rigid beacon (less accurate than a triangulated one), a sphere missing for another reason leaves its pose invalid"]
 fn calibrated_rig_meets_the_accuracy_targets_bright_and_dimmed() {
     let cams = paul_sim::render::default_cameras().to_vec();
     let (cal, _) = calibrate_rig(&cams, 12, 3);

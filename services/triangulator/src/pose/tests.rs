@@ -59,6 +59,7 @@ fn solver(n: usize) -> PoseSolver {
         &names,
         BeaconGeometry {
             sphere_offset_mm: 25.0,
+            ..BeaconGeometry::default()
         },
         Gates::default(),
     )
@@ -71,6 +72,7 @@ fn beacon(green: [f64; 3], euler: [f64; 3]) -> Spheres {
     let g = Vector3::from(green);
     let m = BeaconGeometry {
         sphere_offset_mm: 25.0,
+        ..BeaconGeometry::default()
     }
     .model();
     Spheres {
@@ -284,6 +286,7 @@ fn a_camera_without_extrinsics_is_refused_by_name() {
         &names[..2],
         BeaconGeometry {
             sphere_offset_mm: 25.0,
+            ..BeaconGeometry::default()
         },
         Gates::default(),
     )
@@ -298,6 +301,7 @@ fn a_camera_without_extrinsics_is_refused_by_name() {
         &names[2..],
         BeaconGeometry {
             sphere_offset_mm: 25.0,
+            ..BeaconGeometry::default()
         },
         Gates::default(),
     )
@@ -307,3 +311,5 @@ fn a_camera_without_extrinsics_is_refused_by_name() {
         "{e}"
     );
 }
+
+mod hidden;

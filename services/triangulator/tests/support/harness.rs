@@ -254,6 +254,7 @@ pub fn measure(
         &names,
         BeaconGeometry {
             sphere_offset_mm: params.beacon_sphere_offset_mm,
+            ..BeaconGeometry::default()
         },
         Gates::default(),
     )
