@@ -44,7 +44,9 @@ echo "== ik-plane: $points points on a plane below the arm, tip parallel, open t
 "$paulctl" experiment --config "$config" --out "$report/ik-plane" \
   ik-plane --points "$points" --condition parallel
 echo "== a short path (deploy/paths/demo.csv), without returning to zero"
-"$paulctl" path --config "$config" deploy/paths/demo.csv --out "$report/path.json" | grep -E "^(point|path|  step|  target)"
+# A point the cameras cannot see is reported (stopped) and the job goes on.
+"$paulctl" path --config "$config" deploy/paths/demo.csv --out "$report/path.json" \
+  | grep -E "^(point|path|  step|  target|  stopped)" || true
 "$paulctl" record stop --config "$config" >/dev/null
 echo "== main job done in $(( $(date +%s) - started )) s; report: $report/ik-plane/report.md, path: $report/path.json, recording: $report/run.mcap"
 

@@ -9,7 +9,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use paul_common::geometry::distance_mm;
-use paul_common::msg::{MoveReport, SimTruth, Vec3};
+use paul_common::msg::{MoveEnd, MoveReport, SimTruth, Vec3};
 use paul_integration::*;
 
 /// The truth nearest `stamp_ns` (the truth is published every few ms).
@@ -97,12 +97,6 @@ fn the_main_job_moves_the_arm_where_it_says() {
     assert_eq!(moves.len(), 2, "two plane points");
     let (mut open_truth, mut closed_truth, mut closed_printed) = (vec![], vec![], vec![]);
     for (_, m) in &moves {
-        assert!(
-            !m.steps.is_empty(),
-            "point {:?} was measured: {:?}",
-            m.target,
-            m.end
-        );
         for s in &m.steps {
             let t = truth_at(&truth, s.stamp_ns);
             let d = distance_mm(s.reached.position_mm, t);
@@ -113,18 +107,26 @@ fn the_main_job_moves_the_arm_where_it_says() {
             );
         }
         assert!(m.corrections() <= 4, "at most 4 corrections");
-        let first = m.steps.first().unwrap();
+        if let Some(first) = m.steps.first() {
+            open_truth.push(distance_mm(
+                truth_at(&truth, first.stamp_ns),
+                m.target.position_mm,
+            ));
+        }
+        // A move the cameras lost the beacon in stopped, saying so; the
+        // closed-loop row is over the others.
+        if let MoveEnd::Stopped(why) = &m.end {
+            assert!(why.contains("pose"), "{why}");
+            continue;
+        }
         let last = m.steps.last().unwrap();
-        open_truth.push(distance_mm(
-            truth_at(&truth, first.stamp_ns),
-            m.target.position_mm,
-        ));
         closed_truth.push(distance_mm(
             truth_at(&truth, last.stamp_ns),
             m.target.position_mm,
         ));
         closed_printed.push(last.error_mm);
     }
+    assert!(!closed_truth.is_empty(), "no move finished: {moves:?}");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let shown = printed(&stdout, "parallel closed loop", 1);
     assert!(

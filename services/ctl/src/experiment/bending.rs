@@ -17,15 +17,13 @@
 //! (each valve opening loses some air to the flow's rise, so ten 100 ms
 //! openings bend less than one of 1000 ms).
 
-use anyhow::Context as _;
 use nalgebra::Vector3;
 use paul_common::geometry::quat_from_wxyz;
 use paul_common::msg::{Pose, QuatWxyz, ValveCommand, Vec3};
 use paul_common::LoadedConfig;
 
-use super::fk_validation::bench_trouble;
+use super::rig::{ends_the_run, open_rig, pose_source_text};
 use super::{paper, progress, Context};
-use crate::campaign::PoseArg;
 use crate::moves::Mover;
 use crate::report::{Markdown, Series};
 
@@ -50,38 +48,6 @@ pub struct Args {
     /// flow's rise, so the two protocols differ).
     #[arg(long)]
     pub from_zero: bool,
-}
-
-/// Joins the rig for an experiment that moves the arm: `open_mover` checks
-/// the valve gateway, the solver and, for the beacon's poses, the cameras
-/// and the triangulator; the simulated truth needs the simulated rig.
-pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mover> {
-    let how = format!(
-        "experiment {experiment} drives the arm of the rig in {}",
-        ctx.cfg.path.display()
-    );
-    let mover = crate::moves::open_mover(ctx.service, ctx.cfg, ctx.steer)
-        .await
-        .context(how.clone())?;
-    if matches!(ctx.steer.pose_source, PoseArg::Truth) {
-        crate::alive::require_alive(mover.session(), mover.keys(), "sim")
-            .await
-            .with_context(|| {
-                format!(
-                    "{how}: the poses come from the simulated truth (--pose-source truth), \
-                     which only the simulated rig (paul-sim) publishes"
-                )
-            })?;
-    }
-    Ok(mover)
-}
-
-/// Where the experiment's measured poses came from, for a report.
-pub fn pose_source_text(ctx: &Context<'_>) -> &'static str {
-    match ctx.steer.pose_source {
-        PoseArg::Beacon => "the cameras' beacon (--pose-source beacon)",
-        PoseArg::Truth => "the simulated truth (--pose-source truth)",
-    }
 }
 
 /// Tilt of orientation `q` from `rest`: the angle between the two frames'
@@ -284,7 +250,7 @@ async fn measure_curve(
         }
         // the air of the steps before must still be there (a latched bench vents)
         if done > 0.0 {
-            if let Some(why) = bench_trouble(mover, None).await {
+            if let Some(why) = mover.held(None).await.err() {
                 return (
                     points,
                     Some(format!("before the step to {total} ms: {why}")),
@@ -298,7 +264,7 @@ async fn measure_curve(
         }
         done = total;
         let measured = match mover.measure().await {
-            Ok(pose) => match bench_trouble(mover, None).await {
+            Ok(pose) => match mover.held(None).await.err() {
                 Some(why) => Err(why),
                 None => Ok(pose),
             },
@@ -316,12 +282,6 @@ async fn measure_curve(
         bar.inc(1);
     }
     (points, None)
-}
-
-/// Whether a mover's failure ends the whole run (interrupted, or a service
-/// or stream gone silent), not just the curve it happened in.
-pub fn ends_the_run(why: &str) -> bool {
-    why.contains("interrupted") || why.contains("no answer from")
 }
 
 fn channel_note(a: &Args, bladders: usize) -> String {

@@ -14,8 +14,9 @@ use paul_recorder::times::{times_for, TimeRules};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::rig::{drive_from_zero, ends_the_run};
 use super::{paper, progress, stats, Context};
-use crate::moves::{open_mover, Mover};
+use crate::moves::Mover;
 use crate::report::Markdown;
 
 /// Options of `factors`.
@@ -127,7 +128,9 @@ async fn arrive(mover: &mut Mover, pair: &Pair, cmds: &[ValveCommand]) -> anyhow
     for c in cmds {
         mover.command(c).await.map_err(fail)?;
     }
-    Ok(mover.measure().await.map_err(fail)?.position_mm)
+    let at = mover.measure().await.map_err(fail)?.position_mm;
+    mover.held(None).await.map_err(fail)?;
+    Ok(at)
 }
 
 /// One sweep: `(factor, errors over the pairs)`.
@@ -141,19 +144,21 @@ async fn sweep(
 ) -> anyhow::Result<Vec<(f64, Vec<f64>)>> {
     let mut errors: Vec<(f64, Vec<f64>)> = factors.iter().map(|&f| (f, Vec::new())).collect();
     for pair in pairs {
-        mover.empty().await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        let (reference, _) = mover
-            .drive(&pair.b)
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let reference = match drive_from_zero(mover, &pair.b).await {
+            Ok((pose, _)) => pose.position_mm,
+            Err(why) if ends_the_run(&why) => anyhow::bail!("{why}"),
+            // Not measured: this pair's trials count as missing.
+            Err(_) => [f64::NAN; 3],
+        };
         bar.inc(1);
         for (f, errs) in errors.iter_mut() {
             let cmds = moves(pair, which, *f, &ctx.cfg.rig.safety);
-            let at = arrive(mover, pair, &cmds).await?;
-            errs.push(paul_common::geometry::distance_mm(
-                at,
-                reference.position_mm,
-            ));
+            let at = match arrive(mover, pair, &cmds).await {
+                Ok(at) => at,
+                Err(e) if ends_the_run(&e.to_string()) => return Err(e),
+                Err(_) => [f64::NAN; 3],
+            };
+            errs.push(paul_common::geometry::distance_mm(at, reference));
             bar.inc(1);
         }
     }
@@ -163,8 +168,8 @@ async fn sweep(
 /// Runs `factors`.
 pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let cfg = &ctx.cfg.rig;
-    let rules = super::fk_validation::paper_rules(cfg);
-    let mut mover = open_mover(ctx.service, ctx.cfg, ctx.steer).await?;
+    let rules = super::rig::paper_rules(cfg);
+    let mut mover = super::rig::open_rig(ctx, "factors").await?;
     let total = a.pairs * (2 + a.transition.len() + a.deflation.len());
     let bar = progress(total as u64, "factors");
     let tp = pairs(&rules, Sweep::Transition, a.pairs, a.seed);

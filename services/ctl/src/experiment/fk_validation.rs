@@ -7,22 +7,13 @@
 //! paper's three-neighbour table and the project's default model). The
 //! paper's figure on 40 points: mean 4.27, median 2.72, std 1.99 mm.
 
-use std::time::Duration;
-
-use anyhow::Context as _;
 use paul_common::geometry::distance_mm;
-use paul_common::msg::{ErrorStats, FkReply, FkRequest, Method, Pose, ValveState, Vec3};
-use paul_common::RigConfig;
-use paul_recorder::times::{times_for, TimeRules};
+use paul_common::msg::{ErrorStats, Method, Vec3};
+use paul_recorder::times::times_for;
 
-use super::bending::{ends_the_run, pose_source_text};
+use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, stats, Context};
-use crate::moves::Mover;
-use crate::query::query;
 use crate::report::Markdown;
-
-/// How long the solver may take to answer one FK request.
-const SOLVER_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// The two methods, in report order.
 const METHODS: [(Method, &str); 2] = [(Method::Paper, "paper"), (Method::Default, "default")];
@@ -57,91 +48,6 @@ impl Point {
     }
 }
 
-/// The paper's rules for random time vectors on this rig: every segment,
-/// below `t_max_ms`, at most `max_inflated_per_segment` bladders of a segment.
-pub fn paper_rules(rig: &RigConfig) -> TimeRules {
-    TimeRules {
-        segments: rig.arm.segments,
-        bladders_per_segment: rig.arm.bladders_per_segment,
-        per_segment: rig.safety.max_inflated_per_segment,
-        t_max_ms: rig.rig.t_max_ms,
-    }
-}
-
-/// One point from zero, as the dataset's samples were measured: vent, set
-/// `times`, the settled pose; an error when the bench did not hold the
-/// times while the pose settled (see [`bench_trouble`]).
-pub async fn drive_from_zero(mover: &mut Mover, times: &[f64]) -> Result<(Pose, u64), String> {
-    mover.empty().await?;
-    let reached = mover.drive(times).await?;
-    match bench_trouble(mover, Some(times)).await {
-        Some(why) => Err(why),
-        None => Ok(reached),
-    }
-}
-
-/// Why the pose just measured is not the pose of the times asked, if it is
-/// not: the bench latched a fault (and vented), or the gateway says the arm
-/// is at other times than `expect`. `None` when the valve state says nothing
-/// is wrong (or cannot be read: the next command finds out).
-pub async fn bench_trouble(mover: &Mover, expect: Option<&[f64]>) -> Option<String> {
-    let key = mover.keys().valves_state();
-    let sub = mover.session().declare_subscriber(&key).await.ok()?;
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
-    loop {
-        let sample = tokio::time::timeout_at(deadline, sub.recv_async())
-            .await
-            .ok()?
-            .ok()?;
-        let Ok(v) = serde_json::from_slice::<ValveState>(&sample.payload().to_bytes()) else {
-            continue;
-        };
-        return state_trouble(&v, expect);
-    }
-}
-
-/// [`bench_trouble`] on one valve state.
-pub fn state_trouble(v: &ValveState, expect: Option<&[f64]>) -> Option<String> {
-    if let Some(f) = &v.latched_fault {
-        return Some(format!(
-            "the bench latched a fault ({f}) and vented the arm"
-        ));
-    }
-    let expect = expect?;
-    let off = v.times_ms.len() == expect.len()
-        && v.times_ms
-            .iter()
-            .zip(expect)
-            .any(|(a, b)| (a - b).abs() > 1.0);
-    off.then(|| {
-        format!(
-            "the gateway says the arm is at {:?} ms, not the times set (the bench vented?)",
-            v.times_ms
-        )
-    })
-}
-
-/// The solver's FK prediction of `times` by `method`.
-async fn predict(mover: &Mover, times: &[f64], method: Method) -> anyhow::Result<FkReply> {
-    let req = FkRequest {
-        times_ms: times.to_vec(),
-        method: Some(method),
-    };
-    query(
-        mover.session(),
-        &mover.keys().solver_fk(),
-        &req,
-        SOLVER_TIMEOUT,
-    )
-    .await
-    .with_context(|| {
-        format!(
-            "asking the solver ({}) for the forward kinematics of {times:?}",
-            mover.keys().solver_fk()
-        )
-    })
-}
-
 /// The errors of one method over the points, mm.
 fn errors_of(points: &[Point], m: usize) -> Vec<f64> {
     points.iter().map(|p| p.errors()[m]).collect()
@@ -153,7 +59,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         anyhow::bail!("--points 0: nothing to validate");
     }
     let rules = paper_rules(&ctx.cfg.rig);
-    let mut mover = super::bending::open_rig(ctx, "fk-validation").await?;
+    let mut mover = open_rig(ctx, "fk-validation").await?;
     let bar = progress(a.points as u64, "fk-validation");
     let mut points = Vec::new();
     let mut stopped = None;
@@ -163,7 +69,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         // the solver first: a solver that cannot answer stops before anything moves
         let mut predicted = [[f64::NAN; 3]; 2];
         for (k, (m, _)) in METHODS.iter().enumerate() {
-            predicted[k] = predict(&mover, &times, *m).await?.position_mm;
+            predicted[k] = mover.predict(&times, *m).await?.position_mm;
         }
         let measured = match drive_from_zero(&mut mover, &times).await {
             Ok((pose, _)) => pose.position_mm,
@@ -327,35 +233,6 @@ fn write_report(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn state(latched: Option<&str>, times: Vec<f64>) -> ValveState {
-        ValveState {
-            stamp_ns: 0,
-            connected: true,
-            latched_fault: latched.map(String::from),
-            channels: Vec::new(),
-            times_ms: times,
-            port: String::new(),
-            problem: None,
-            faults: Vec::new(),
-            bench: None,
-            link: Default::default(),
-        }
-    }
-
-    #[test]
-    fn a_latched_or_vented_bench_spoils_the_point() {
-        let set = [100.0, 0.0, 250.0];
-        assert_eq!(state_trouble(&state(None, set.to_vec()), Some(&set)), None);
-        assert_eq!(
-            state_trouble(&state(None, vec![100.4, 0.0, 250.0]), Some(&set)),
-            None
-        );
-        assert!(state_trouble(&state(None, vec![0.0; 3]), Some(&set)).is_some());
-        let latched = state_trouble(&state(Some("heartbeat lost"), set.to_vec()), None);
-        assert!(latched.is_some_and(|w| w.contains("heartbeat lost")));
-        assert_eq!(state_trouble(&state(None, vec![0.0; 3]), None), None);
-    }
 
     #[test]
     fn errors_are_distances_per_method() {

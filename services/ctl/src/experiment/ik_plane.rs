@@ -8,7 +8,7 @@
 use paul_common::msg::{MoveEnd, MoveReport, MoveTarget, Vec3};
 
 use super::{paper, progress, spread, stats, Context};
-use crate::moves::{open_mover, MoveOptions, Mover};
+use crate::moves::{MoveOptions, Mover};
 use crate::report::Markdown;
 
 /// Which orientation constraint.
@@ -56,19 +56,32 @@ impl Run {
             .filter_map(|r| r.open_loop().map(|s| s.error_mm))
             .collect()
     }
-    fn closed_errors(&self) -> Vec<f64> {
+    /// Moves the closed loop finished (not stopped by a missing pose).
+    fn finished(&self) -> impl Iterator<Item = &MoveReport> {
         self.reports
             .iter()
+            .filter(|r| !matches!(r.end, MoveEnd::Stopped(_)) && !r.steps.is_empty())
+    }
+    fn closed_errors(&self) -> Vec<f64> {
+        self.finished()
             .filter_map(|r| r.last().map(|s| s.error_mm))
             .collect()
     }
     fn mean_corrections(&self) -> f64 {
-        let n = self.reports.iter().filter(|r| r.last().is_some()).count();
+        let n = self.finished().count();
+        self.finished().map(MoveReport::corrections).sum::<usize>() as f64 / n.max(1) as f64
+    }
+    fn stopped(&self) -> Vec<String> {
         self.reports
             .iter()
-            .map(MoveReport::corrections)
-            .sum::<usize>() as f64
-            / n.max(1) as f64
+            .filter_map(|r| match &r.end {
+                MoveEnd::Stopped(why) => Some(format!(
+                    "{} ({why})",
+                    crate::moves::show3(r.target.position_mm)
+                )),
+                _ => None,
+            })
+            .collect()
     }
 }
 
@@ -130,7 +143,7 @@ async fn choose_points(
 
 /// Runs `ik-plane`.
 pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
-    let mut mover = open_mover(ctx.service, ctx.cfg, ctx.steer).await?;
+    let mut mover = super::rig::open_rig(ctx, "ik-plane").await?;
     let mut opts = ctx.steer.options(true);
     opts.closed_loop = !a.open_loop_only;
     mover
@@ -170,9 +183,10 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
                 euler_zyx_deg: euler,
             };
             let r = mover.move_to(target, &opts).await?;
-            let stop = matches!(r.end, MoveEnd::Stopped(_));
+            let mut stop = false;
             if let MoveEnd::Stopped(why) = &r.end {
                 bar.println(format!("point {}: stopped: {why}", crate::moves::show3(*p)));
+                stop = super::rig::ends_the_run(why);
             }
             reports.push(r);
             bar.inc(1);
@@ -229,10 +243,7 @@ fn write_report(
         points.len(),
         ctx.steer.max_steps,
         ctx.steer.tol_mm,
-        match ctx.steer.pose_source {
-            crate::campaign::PoseArg::Beacon => "the cameras (the triangulated beacon)",
-            crate::campaign::PoseArg::Truth => "the simulated truth",
-        }
+        super::rig::pose_source_text(ctx)
     ));
     for run in runs {
         let (open, closed_e) = (run.open_errors(), run.closed_errors());
@@ -318,6 +329,19 @@ fn write_report(
     report.json("moves.json", &moves)?;
     md.heading(2, "Results");
     md.table(&header, &table);
+    for run in runs {
+        let stopped = run.stopped();
+        if !stopped.is_empty() {
+            md.paragraph(&format!(
+                "{}: {} of {} points stopped before the closed loop finished, left out of its \
+                 row (their open-loop landing, when measured, is in the open-loop row): {}.",
+                run.name,
+                stopped.len(),
+                run.reports.len(),
+                stopped.join("; ")
+            ));
+        }
+    }
     md.paragraph(&format!(
         "The paper (section 5.3): with the tip held parallel every point within {} mm; without \
          the constraint about {} mm; its inverse model's mean error {} mm (median {} mm).",

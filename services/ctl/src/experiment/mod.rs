@@ -9,7 +9,8 @@
 //! - [`ik_plane`]: points on a horizontal plane, open and closed loop;
 //! - [`payload`]: 10 points under each of the paper's payloads;
 //! - [`factors`]: the deflation and transition factors swept;
-//! - [`paper`]: the paper's figures.
+//! - [`paper`]: the paper's figures;
+//! - [`rig`]: what the experiments that drive the arm share.
 
 pub mod bending;
 pub mod factors;
@@ -17,6 +18,7 @@ pub mod fk_validation;
 pub mod ik_plane;
 pub mod paper;
 pub mod payload;
+pub mod rig;
 pub mod workspace;
 
 use std::path::PathBuf;

@@ -10,8 +10,8 @@ use std::time::Duration;
 use paul_common::msg::{Method, SimControl, SimFaults, Vec3};
 use paul_recorder::times::{times_for, TimeRules};
 
+use super::rig::{drive_from_zero, ends_the_run};
 use super::{paper, progress, stats, Context};
-use crate::moves::open_mover;
 use crate::query::query;
 use crate::report::Markdown;
 
@@ -60,12 +60,12 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let cfg = &ctx.cfg.rig;
     let rules = TimeRules {
         t_max_ms: a.t_max_ms.unwrap_or(cfg.rig.t_max_ms),
-        ..super::fk_validation::paper_rules(cfg)
+        ..super::rig::paper_rules(cfg)
     };
     let vectors: Vec<Vec<f64>> = (0..a.points as u64)
         .map(|i| times_for(&rules, a.seed, i))
         .collect();
-    let mut mover = open_mover(ctx.service, ctx.cfg, ctx.steer).await?;
+    let mut mover = super::rig::open_rig(ctx, "payload").await?;
     let (session, keys) = (mover.session().clone(), mover.keys().clone());
     let mut predicted = Vec::new();
     for t in &vectors {
@@ -80,16 +80,15 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         bar.set_message(format!("payload {g} g"));
         hang(&session, &keys, g).await?;
         let mut at = Vec::new();
-        for t in &vectors {
-            mover
-                .empty()
-                .await
-                .map_err(|e| anyhow::anyhow!("venting: {e}"))?;
-            let (pose, _) = mover
-                .drive(t)
-                .await
-                .map_err(|e| anyhow::anyhow!("driving {t:?}: {e}"))?;
-            at.push(pose.position_mm);
+        for (i, t) in vectors.iter().enumerate() {
+            match drive_from_zero(&mut mover, t).await {
+                Ok((pose, _)) => at.push(pose.position_mm),
+                Err(why) if ends_the_run(&why) => anyhow::bail!("payload {g} g, point {i}: {why}"),
+                Err(why) => {
+                    bar.println(format!("payload {g} g, point {i}: not measured: {why}"));
+                    at.push([f64::NAN; 3]);
+                }
+            }
             bar.inc(1);
         }
         reached.push(at);
@@ -178,7 +177,7 @@ fn write_report(
     md.heading(1, "Weight carrying (payload)");
     md.paragraph(&format!(
         "{} random time vectors under the paper's rules, each driven from zero unloaded and then \
-         under each payload. The error of a loaded point is its distance from the point the \
+         under each payload (a point whose pose could not be measured is left out). The error of a loaded point is its distance from the point the \
          unloaded arm reached with the same times; \"vs model\" is the distance from the solver's \
          forward prediction (the paper's comparison; at 0 g it is the model's own error).",
         vectors.len()

@@ -15,8 +15,7 @@ use anyhow::Context as _;
 use paul_common::msg::{DatasetSample, EulerZyxDeg, Vec3};
 use paul_recorder::times::{times_for, TimeRules};
 
-use super::bending::{ends_the_run, pose_source_text};
-use super::fk_validation::{drive_from_zero, paper_rules};
+use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, Context};
 use crate::report::Markdown;
 
@@ -225,7 +224,7 @@ fn show_files(files: &[PathBuf]) -> String {
 /// Segment 0's workspace measured on the live rig: random times of its
 /// bladders only, each from zero; the rest pose as the centre point.
 async fn measure_segment(a: &Args, ctx: &Context<'_>, in_data: usize) -> SegmentPart {
-    let mut mover = match super::bending::open_rig(ctx, "workspace").await {
+    let mut mover = match open_rig(ctx, "workspace").await {
         Ok(m) => m,
         Err(e) => {
             return SegmentPart::Missing(format!(

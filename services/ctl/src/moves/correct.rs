@@ -1,23 +1,45 @@
 //! The closed-loop rule, plain and synchronous. Every step drives the arm
-//! from zero (as the dataset's samples were measured) to the solver's times
-//! for an aim point; the measured landing minus the aim is the model's
-//! offset there. The next aim is the target less the mean offset measured so
-//! far, so a model that is off by a smooth bias lands on the target, and the
-//! arm's own scatter from one landing to the next averages out. Stops within
-//! the tolerance, at the step limit, or when two steps running did no
-//! better than the best one.
+//! from zero (as the dataset's samples were measured). Near the times of
+//! the last step the forward model is off by a bias that changes slowly, so
+//! the rule estimates that bias (the measured tip less the model's, averaged
+//! over the steps, which also averages the arm's own scatter from one
+//! landing to the next) and moves the times along the model's local
+//! Jacobian until model plus bias reaches the target: small changes of the
+//! same bladders, never a jump to another solution of the redundant arm.
+//! It stops within the tolerance, at the step limit, or when two steps
+//! running did no better than the best one.
 
+use nalgebra::{DMatrix, DVector, UnitQuaternion};
 use paul_common::msg::{MoveEnd, Vec3};
+
+/// The model's view of the times of one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Local {
+    pub times_ms: Vec<f64>,
+    /// The forward model's tip for these times.
+    pub model_mm: Vec3,
+    /// d tip / d time for each channel in `channels`, mm per ms.
+    pub jacobian: Vec<Vec3>,
+    /// The model's orientation for these times.
+    pub model_rotation: UnitQuaternion<f64>,
+    /// Its rotation per ms of each channel in `channels` (a rotation
+    /// vector in the rig frame), degrees per ms.
+    pub rotation_jacobian: Vec<Vec3>,
+    /// The channels the step may change (the inflated ones: the others stay
+    /// at zero, so the rule never inflates a third bladder of a segment).
+    pub channels: Vec<usize>,
+}
 
 /// The closed loop of one move.
 #[derive(Debug, Clone)]
 pub struct Corrector {
     target: Vec3,
-    aim: Vec3,
+    /// An orientation to hold, and the mm one degree of it counts as.
+    orientation: Option<(UnitQuaternion<f64>, f64)>,
     tol_mm: f64,
     max_corrections: usize,
     corrections: usize,
-    offsets: Vec<Vec3>,
+    biases: Vec<Vec3>,
     best_error: f64,
     worse_in_a_row: usize,
 }
@@ -25,27 +47,38 @@ pub struct Corrector {
 /// What to do after a measured step.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Next {
-    /// Ask the solver for this position.
-    Aim(Vec3),
+    /// Drive these times next.
+    Times(Vec<f64>),
     End(MoveEnd),
 }
+
+/// Relative damping of the least-squares step (keeps a badly conditioned
+/// Jacobian from asking for huge times).
+const DAMPING: f64 = 1e-3;
 
 impl Corrector {
     pub fn new(target: Vec3, tol_mm: f64, max_corrections: usize) -> Self {
         Self {
             target,
-            aim: target,
+            orientation: None,
             tol_mm,
             max_corrections,
             corrections: 0,
-            offsets: Vec::new(),
+            biases: Vec::new(),
             best_error: f64::INFINITY,
             worse_in_a_row: 0,
         }
     }
 
-    /// Feeds the position the last step reached (aimed at the last [`Next::Aim`]).
-    pub fn after(&mut self, reached: Vec3) -> Next {
+    /// Holds `orientation` too (the model's, as the solver does), one degree
+    /// of error counting as `mm_per_deg` mm.
+    pub fn holding(mut self, orientation: UnitQuaternion<f64>, mm_per_deg: f64) -> Self {
+        self.orientation = Some((orientation, mm_per_deg));
+        self
+    }
+
+    /// Whether the loop goes on after a step that reached `reached`.
+    pub fn decide(&mut self, reached: Vec3) -> Option<MoveEnd> {
         let error = paul_common::geometry::distance_mm(reached, self.target);
         if error < self.best_error {
             self.best_error = error;
@@ -54,22 +87,56 @@ impl Corrector {
             self.worse_in_a_row += 1;
         }
         if error <= self.tol_mm {
-            return Next::End(MoveEnd::Tolerance);
+            return Some(MoveEnd::Tolerance);
         }
         if self.worse_in_a_row >= 2 {
-            return Next::End(MoveEnd::NoImprovement);
+            return Some(MoveEnd::NoImprovement);
         }
         if self.corrections >= self.max_corrections {
-            return Next::End(MoveEnd::StepLimit);
+            return Some(MoveEnd::StepLimit);
         }
-        self.offsets
-            .push(std::array::from_fn(|i| reached[i] - self.aim[i]));
-        let n = self.offsets.len() as f64;
-        self.corrections += 1;
-        self.aim = std::array::from_fn(|i| {
-            self.target[i] - self.offsets.iter().map(|o| o[i]).sum::<f64>() / n
+        None
+    }
+
+    /// The next times, from the step that reached `reached` at `local`;
+    /// each time kept within `0..=t_max_ms`.
+    pub fn next_times(&mut self, reached: Vec3, local: &Local, t_max_ms: f64) -> Vec<f64> {
+        self.biases
+            .push(std::array::from_fn(|i| reached[i] - local.model_mm[i]));
+        let n = self.biases.len() as f64;
+        let bias: Vec3 = std::array::from_fn(|i| self.biases.iter().map(|b| b[i]).sum::<f64>() / n);
+        // Where the model must go so that model + bias is the target (and,
+        // held, the model's orientation the target's).
+        let mut rows: Vec<f64> = (0..3)
+            .map(|i| self.target[i] - bias[i] - local.model_mm[i])
+            .collect();
+        if let Some((q, w)) = self.orientation {
+            // The turn from the model's orientation to the target's, weighted.
+            let turn = (q * local.model_rotation.inverse()).scaled_axis();
+            rows.extend(turn.iter().map(|r| r.to_degrees() * w));
+        }
+        let w = self.orientation.map_or(0.0, |o| o.1);
+        let k = local.channels.len();
+        let want = DVector::from_vec(rows);
+        let j = DMatrix::from_fn(want.len(), k, |r, c| {
+            if r < 3 {
+                local.jacobian[c][r]
+            } else {
+                local.rotation_jacobian[c][r - 3] * w
+            }
         });
-        Next::Aim(self.aim)
+        let jtj = j.transpose() * &j;
+        let lambda = DAMPING * jtj.trace().max(1e-12) / k.max(1) as f64;
+        let step = (jtj + DMatrix::identity(k, k) * lambda)
+            .lu()
+            .solve(&(j.transpose() * want))
+            .unwrap_or_else(|| DVector::zeros(k));
+        self.corrections += 1;
+        let mut times = local.times_ms.clone();
+        for (i, &c) in local.channels.iter().enumerate() {
+            times[c] = (times[c] + step[i]).clamp(0.0, t_max_ms);
+        }
+        times
     }
 }
 
@@ -77,41 +144,112 @@ impl Corrector {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_biased_model_is_corrected_in_one_step() {
-        // The arm lands 3 mm off in x whatever it is asked: one shift fixes it.
-        let mut c = Corrector::new([10.0, 0.0, -380.0], 1.0, 4);
-        assert_eq!(c.after([13.0, 0.0, -380.0]), Next::Aim([7.0, 0.0, -380.0]));
-        assert_eq!(c.after([10.2, 0.0, -380.0]), Next::End(MoveEnd::Tolerance));
+    /// A linear arm: tip = A t, and a model of it off by `bias`.
+    fn local(times: &[f64], model_bias: Vec3) -> (Local, Vec3) {
+        let a = [[0.05, 0.0, 0.02], [0.0, 0.04, -0.01], [0.01, 0.01, 0.03]];
+        let tip = |t: &[f64]| -> Vec3 {
+            std::array::from_fn(|r| (0..3).map(|c| a[r][c] * t[c]).sum::<f64>())
+        };
+        let real = tip(times);
+        let l = Local {
+            times_ms: times.to_vec(),
+            model_mm: std::array::from_fn(|i| real[i] - model_bias[i]),
+            jacobian: (0..3).map(|c| std::array::from_fn(|r| a[r][c])).collect(),
+            model_rotation: UnitQuaternion::identity(),
+            rotation_jacobian: vec![[0.0; 3]; 3],
+            channels: vec![0, 1, 2],
+        };
+        (l, real)
     }
 
     #[test]
-    fn offsets_are_averaged_over_the_steps() {
+    fn a_biased_model_is_corrected_in_one_step() {
+        let target = [12.0, 9.0, 11.0];
+        let mut c = Corrector::new(target, 0.01, 4);
+        let (l, reached) = local(&[200.0, 200.0, 200.0], [2.0, -1.0, 0.5]);
+        assert_eq!(c.decide(reached), None);
+        let next = c.next_times(reached, &l, 1000.0);
+        let (_, reached) = local(&next, [2.0, -1.0, 0.5]);
+        let err = paul_common::geometry::distance_mm(reached, target);
+        assert!(err < 0.05, "{err} mm after one step: {next:?}");
+        assert_eq!(c.decide(reached), Some(MoveEnd::Tolerance));
+    }
+
+    #[test]
+    fn only_the_inflated_channels_move_and_times_stay_in_range() {
+        let mut c = Corrector::new([100.0, 100.0, 100.0], 0.1, 4);
+        let (mut l, reached) = local(&[300.0, 0.0, 900.0], [0.0; 3]);
+        l.channels = vec![0, 2];
+        l.jacobian = vec![l.jacobian[0], l.jacobian[2]];
+        l.rotation_jacobian = vec![[0.0; 3]; 2];
+        let next = c.next_times(reached, &l, 1000.0);
+        assert_eq!(next[1], 0.0, "a channel at zero stays there");
+        assert!(
+            next.iter().all(|&t| (0.0..=1000.0).contains(&t)),
+            "{next:?}"
+        );
+    }
+
+    #[test]
+    fn a_held_orientation_is_corrected_with_the_position() {
+        // Channel 2 only turns the tip (about x), the others only move it.
+        let target = [12.0, 9.0, 0.0];
+        let want = UnitQuaternion::from_scaled_axis(nalgebra::Vector3::x() * 0.1);
+        let mut c = Corrector::new(target, 0.01, 4).holding(want, 1.0);
+        let l = Local {
+            times_ms: vec![100.0, 100.0, 100.0],
+            model_mm: [5.0, 4.0, 0.0],
+            jacobian: vec![[0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0; 3]],
+            model_rotation: UnitQuaternion::identity(),
+            rotation_jacobian: vec![[0.0; 3], [0.0; 3], [0.02, 0.0, 0.0]],
+            channels: vec![0, 1, 2],
+        };
+        let t = c.next_times(l.model_mm, &l, 1000.0);
+        assert!(
+            (t[0] - 240.0).abs() < 1.0 && (t[1] - 200.0).abs() < 1.0,
+            "{t:?}"
+        );
+        // 0.1 rad = 5.73 degrees at 0.02 degrees per ms: 286 ms more.
+        assert!((t[2] - 386.5).abs() < 2.0, "{t:?}");
+    }
+
+    #[test]
+    fn biases_are_averaged_over_the_steps() {
         let mut c = Corrector::new([0.0; 3], 0.1, 4);
-        // Offsets +4 then (1 - (-4)) = +5: the next aim is -(4 + 5) / 2.
-        assert_eq!(c.after([4.0, 0.0, 0.0]), Next::Aim([-4.0, 0.0, 0.0]));
-        assert_eq!(c.after([1.0, 0.0, 0.0]), Next::Aim([-4.5, 0.0, 0.0]));
+        let (l, _) = local(&[100.0; 3], [0.0; 3]);
+        // Two landings 1 mm either side of the model: the mean bias is zero,
+        // so the step aims the model itself at the target.
+        let model = l.model_mm;
+        let _ = c.next_times([model[0] + 1.0, model[1], model[2]], &l, 1000.0);
+        let t = c.next_times([model[0] - 1.0, model[1], model[2]], &l, 1000.0);
+        let (_, real) = local(&t, [0.0; 3]);
+        assert!(
+            paul_common::geometry::distance_mm(real, [0.0; 3]) < 0.05,
+            "{real:?}"
+        );
     }
 
     #[test]
     fn stops_after_two_steps_no_better_or_at_the_step_limit() {
         let mut c = Corrector::new([0.0; 3], 0.5, 4);
-        assert!(matches!(c.after([2.0, 0.0, 0.0]), Next::Aim(_)));
-        assert!(
-            matches!(c.after([2.5, 0.0, 0.0]), Next::Aim(_)),
+        assert_eq!(c.decide([2.0, 0.0, 0.0]), None);
+        assert_eq!(
+            c.decide([2.5, 0.0, 0.0]),
+            None,
             "one worse step may be scatter"
         );
-        assert_eq!(c.after([3.0, 0.0, 0.0]), Next::End(MoveEnd::NoImprovement));
+        assert_eq!(c.decide([3.0, 0.0, 0.0]), Some(MoveEnd::NoImprovement));
 
-        let mut c = Corrector::new([0.0; 3], 0.5, 2);
-        assert!(matches!(c.after([8.0, 0.0, 0.0]), Next::Aim(_)));
-        assert!(matches!(c.after([4.0, 0.0, 0.0]), Next::Aim(_)));
-        assert_eq!(c.after([2.0, 0.0, 0.0]), Next::End(MoveEnd::StepLimit));
+        let mut c = Corrector::new([0.0; 3], 0.5, 1);
+        let (l, _) = local(&[100.0; 3], [0.0; 3]);
+        assert_eq!(c.decide([8.0, 0.0, 0.0]), None);
+        let _ = c.next_times([8.0, 0.0, 0.0], &l, 1000.0);
+        assert_eq!(c.decide([4.0, 0.0, 0.0]), Some(MoveEnd::StepLimit));
     }
 
     #[test]
     fn an_open_loop_landing_within_tolerance_needs_no_correction() {
         let mut c = Corrector::new([0.0; 3], 2.0, 4);
-        assert_eq!(c.after([1.0, 1.0, 0.0]), Next::End(MoveEnd::Tolerance));
+        assert_eq!(c.decide([1.0, 1.0, 0.0]), Some(MoveEnd::Tolerance));
     }
 }

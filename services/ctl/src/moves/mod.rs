@@ -5,9 +5,11 @@
 //!
 //! - [`mover`]: the rig as a move sees it, and one move from start to end;
 //! - [`correct`]: the closed-loop rule, plain and unit-tested;
+//! - [`held`]: whether the bench held the times a pose was measured at;
 //! - [`targets`]: path files (CSV or JSON), read whole before anything moves.
 
 pub mod correct;
+pub mod held;
 pub mod mover;
 pub mod targets;
 

@@ -18,11 +18,16 @@ use paul_recorder::campaign::rig::{Abort, Rig};
 use paul_recorder::settle::{default_params, Settled};
 use tokio::sync::watch;
 
-use super::correct::{Corrector, Next};
+use super::correct::{Corrector, Local};
+use super::held;
 use crate::query::query;
 
 /// How long the solver may take to answer one IK request.
 const SOLVER_TIMEOUT: Duration = Duration::from_secs(20);
+/// With an orientation target, mm one degree of error counts as (the solver's default).
+const MM_PER_DEG: f64 = 1.0;
+/// Finite-difference step of the model's Jacobian, ms.
+const JACOBIAN_STEP_MS: f64 = 20.0;
 /// How long a solver still fitting its model is waited for.
 const MODEL_WAIT: Duration = Duration::from_secs(60);
 
@@ -59,6 +64,8 @@ impl Default for MoveOptions {
 /// The rig, its solver, and the state the arm was last set to.
 pub struct Mover {
     rig: Rig,
+    /// Longest time a correction may ask for (`t_max_ms`, within the budget).
+    t_max_ms: f64,
     settle: SettleParams,
     current: Vec<f64>,
 }
@@ -105,6 +112,7 @@ impl Mover {
         .map_err(|e| anyhow::anyhow!("subscribing to the pose stream: {e}"))?;
         let mut mover = Self {
             rig,
+            t_max_ms: cfg.rig.rig.t_max_ms.min(cfg.rig.safety.budget_ms),
             settle: default_params(pose_source == PoseSource::Truth),
             current: vec![0.0; cfg.rig.arm.channels()],
         };
@@ -185,11 +193,34 @@ impl Mover {
         Err(format!("the pose did not settle: {why}"))
     }
 
-    /// Sets `times` from the current state and measures the settled pose.
+    /// Sets `times` from the current state and measures the settled pose;
+    /// an error when the bench did not hold them while the pose settled.
     pub async fn drive(&mut self, times: &[f64]) -> Result<(Pose, u64), String> {
         self.set(times).await.map_err(stopped)?;
         let s = self.settled().await?;
+        // The gateway's own times after the set (it may round what was asked).
+        self.held(Some(&self.current)).await?;
         Ok((pose_of(&s), s.stamp_ns))
+    }
+
+    /// An error saying why, when the bench latched a fault (and vented) or
+    /// the gateway is at other times than `expect`; `Ok` also when no state
+    /// comes within 2 s (the next command finds out).
+    pub async fn held(&self, expect: Option<&[f64]>) -> Result<(), String> {
+        let key = self.rig.keys.valves_state();
+        let Ok(sub) = self.rig.session.declare_subscriber(&key).await else {
+            return Ok(());
+        };
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+        while let Ok(Ok(sample)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
+            if let Ok(v) = serde_json::from_slice::<ValveState>(&sample.payload().to_bytes()) {
+                return match held::state_trouble(&v, expect) {
+                    Some(why) => Err(why),
+                    None => Ok(()),
+                };
+            }
+        }
+        Ok(())
     }
 
     /// Sets `times` from the current state; when the policy refuses the
@@ -205,6 +236,8 @@ impl Mover {
             self.set(times).await.map_err(stopped)?;
         }
         let s = self.settled().await?;
+        // The gateway's own times after the set (it may round what was asked).
+        self.held(Some(&self.current)).await?;
         Ok((pose_of(&s), s.stamp_ns))
     }
 
@@ -276,7 +309,7 @@ impl Mover {
 
     /// One move: inverse kinematics, set, settle, measure; closed loop, then
     /// corrections until the tolerance, no improvement or the step limit,
-    /// each from zero with the target shifted by the errors measured so far. An
+    /// each from zero, along the model's local Jacobian ([`Corrector`]). An
     /// unreachable target is reported with the nearest reachable pose and
     /// nothing is driven. Fails only when the solver cannot be asked at first.
     pub async fn move_to(
@@ -311,6 +344,12 @@ impl Mover {
             }
         }
         let mut corrector = Corrector::new(target.position_mm, opts.tol_mm, opts.max_corrections);
+        if let Some(e) = target.euler_zyx_deg {
+            corrector = corrector.holding(
+                quat_from_euler_zyx_deg(e),
+                opts.mm_per_deg.unwrap_or(MM_PER_DEG),
+            );
+        }
         let mut times = ik.times_ms;
         loop {
             let (reached, stamp_ns) = match self.drive_or_through_zero(&times).await {
@@ -326,13 +365,22 @@ impl Mover {
             if !opts.closed_loop {
                 return Ok(report);
             }
-            let aim = match corrector.after(reached.position_mm) {
-                Next::End(end) => {
-                    report.end = end;
+            if let Some(end) = corrector.decide(reached.position_mm) {
+                report.end = end;
+                return Ok(report);
+            }
+            let local = match self.local(&times).await {
+                Ok(l) if !l.channels.is_empty() => l,
+                Ok(_) => {
+                    report.end = MoveEnd::NoImprovement;
                     return Ok(report);
                 }
-                Next::Aim(aim) => aim,
+                Err(e) => {
+                    report.end = MoveEnd::Stopped(format!("the solver failed: {e:#}"));
+                    return Ok(report);
+                }
             };
+            times = corrector.next_times(reached.position_mm, &local, self.t_max_ms);
             // Each correction starts from zero, as the dataset's samples did:
             // a small transition from here is mostly lost to the valves'
             // opening and the silicone's play, so the arm would hardly move.
@@ -340,15 +388,39 @@ impl Mover {
                 report.end = MoveEnd::Stopped(why);
                 return Ok(report);
             }
-            // The same branch of the redundant arm as the last step.
-            match self.solve(&target, aim, Some(&times), opts).await {
-                Ok(r) => times = r.times_ms,
-                Err(e) => {
-                    report.end = MoveEnd::Stopped(format!("the solver failed: {e:#}"));
-                    return Ok(report);
-                }
-            }
         }
+    }
+
+    /// The forward model around `times`: its tip and its Jacobian over the
+    /// inflated channels (finite differences of [`JACOBIAN_STEP_MS`]).
+    async fn local(&self, times: &[f64]) -> anyhow::Result<Local> {
+        let model = self.predict(times, Method::Default).await?;
+        let model_rotation = quat_from_wxyz(model.quaternion_wxyz);
+        let channels: Vec<usize> = (0..times.len()).filter(|&c| times[c] >= 0.5).collect();
+        let (mut jacobian, mut rotation_jacobian) = (Vec::new(), Vec::new());
+        for &c in &channels {
+            let h = if times[c] + JACOBIAN_STEP_MS <= self.t_max_ms {
+                JACOBIAN_STEP_MS
+            } else {
+                -JACOBIAN_STEP_MS
+            };
+            let mut t = times.to_vec();
+            t[c] += h;
+            let p = self.predict(&t, Method::Default).await?;
+            jacobian.push(std::array::from_fn(|i| {
+                (p.position_mm[i] - model.position_mm[i]) / h
+            }));
+            let turn = (quat_from_wxyz(p.quaternion_wxyz) * model_rotation.inverse()).scaled_axis();
+            rotation_jacobian.push(std::array::from_fn(|i| turn[i].to_degrees() / h));
+        }
+        Ok(Local {
+            times_ms: times.to_vec(),
+            model_mm: model.position_mm,
+            jacobian,
+            model_rotation,
+            rotation_jacobian,
+            channels,
+        })
     }
 }
 
