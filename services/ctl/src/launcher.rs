@@ -4,15 +4,19 @@
 //! Each child is `paul-<service> --config <rig file>`, found beside `paulctl`
 //! (or in `--bin-dir`). Its stdout and stderr lines are printed prefixed with
 //! the service name. The launcher waits until every service's liveliness
-//! token is up, prints the rig status, then supervises: when one child dies,
-//! or on SIGINT/SIGTERM, it stops all of them (SIGTERM, then SIGKILL after a
-//! grace period) in reverse start order. Children are in their own process
-//! groups and get SIGTERM if the launcher itself dies, so none is orphaned.
+//! token is up, prints the rig status, then supervises: a child that dies is
+//! started again after a back-off (0.5 s, doubling up to 8 s), as systemd's
+//! `Restart=on-failure` does, and the launcher says so; a service that dies
+//! [`MAX_QUICK_FAILURES`] times within [`FAILURE_WINDOW`] is given up on,
+//! and then, or on SIGINT/SIGTERM, every child is stopped (SIGTERM, then
+//! SIGKILL after a grace period) in reverse start order. Children are in
+//! their own process groups and get SIGTERM if the launcher itself dies, so
+//! none is orphaned.
 
 use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -88,9 +92,60 @@ impl LaunchError {
     }
 }
 
+/// The first restart of a dead service waits this long; each further one
+/// twice as long, up to [`RESTART_MAX`].
+pub const RESTART_FIRST: Duration = Duration::from_millis(500);
+pub const RESTART_MAX: Duration = Duration::from_secs(8);
+/// A service that dies this many times within [`FAILURE_WINDOW`] is given up on.
+pub const MAX_QUICK_FAILURES: usize = 5;
+pub const FAILURE_WINDOW: Duration = Duration::from_secs(60);
+
+/// One child and how to start it again.
+struct Supervised {
+    label: String,
+    path: PathBuf,
+    args: Vec<String>,
+    child: Child,
+    failures: Vec<Instant>,
+}
+
 /// The running children of one `up`.
 pub struct Rig {
-    children: Vec<(String, Child)>,
+    children: Vec<Supervised>,
+    width: usize,
+}
+
+/// Starts one child: its own process group, SIGTERM when the launcher
+/// dies, its output prefixed with its padded label.
+fn spawn(path: &Path, args: &[String], name: String) -> std::io::Result<Child> {
+    let mut cmd = Command::new(path);
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .kill_on_drop(true);
+    // SAFETY: prctl(2) is async-signal-safe; the closure touches no shared state.
+    unsafe {
+        cmd.pre_exec(|| {
+            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)?;
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn()?;
+    if let Some(out) = child.stdout.take() {
+        tokio::spawn(prefix_lines(name.clone(), out));
+    }
+    if let Some(err) = child.stderr.take() {
+        tokio::spawn(prefix_lines(name, err));
+    }
+    Ok(child)
+}
+
+/// The wait before restarting a service that has failed `n` times (n ≥ 1).
+pub fn backoff(n: usize) -> Duration {
+    let factor = 1u32 << (n.saturating_sub(1)).min(16);
+    (RESTART_FIRST * factor).min(RESTART_MAX)
 }
 
 /// The binary of `service` in `bin_dir`.
@@ -101,41 +156,25 @@ pub fn binary(bin_dir: &Path, service: &str) -> PathBuf {
 /// Starts every service of the plan; on a spawn failure the ones already
 /// started are stopped before the error is returned.
 pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
-    let mut rig = Rig {
-        children: Vec::new(),
-    };
     let processes = plan.processes();
     let width = processes.iter().map(|p| p.0.len()).max().unwrap_or(0);
+    let mut rig = Rig {
+        children: Vec::new(),
+        width,
+    };
     for (service, binary_of, own_args) in &processes {
         let path = binary(&plan.bin_dir, binary_of);
-        let mut cmd = Command::new(&path);
-        cmd.arg("--config")
-            .arg(&plan.config)
-            .args(&plan.extra_args)
-            .args(own_args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .process_group(0)
-            .kill_on_drop(true);
-        // SAFETY: prctl(2) is async-signal-safe; the closure touches no shared state.
-        unsafe {
-            cmd.pre_exec(|| {
-                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)?;
-                Ok(())
-            });
-        }
-        match cmd.spawn() {
-            Ok(mut child) => {
-                let name = format!("{service:>width$}");
-                if let Some(out) = child.stdout.take() {
-                    tokio::spawn(prefix_lines(name.clone(), out));
-                }
-                if let Some(err) = child.stderr.take() {
-                    tokio::spawn(prefix_lines(name, err));
-                }
-                rig.children.push((service.clone(), child));
-            }
+        let mut args = vec!["--config".to_string(), plan.config.display().to_string()];
+        args.extend(plan.extra_args.iter().cloned());
+        args.extend(own_args.iter().cloned());
+        match spawn(&path, &args, format!("{service:>width$}")) {
+            Ok(child) => rig.children.push(Supervised {
+                label: service.clone(),
+                path,
+                args,
+                child,
+                failures: Vec::new(),
+            }),
             Err(source) => {
                 rig.stop(plan.grace).await;
                 return Err(LaunchError::Spawn {
@@ -161,22 +200,23 @@ impl Rig {
     pub fn pids(&self) -> Vec<(String, u32)> {
         self.children
             .iter()
-            .filter_map(|(s, c)| c.id().map(|p| (s.clone(), p)))
+            .filter_map(|s| s.child.id().map(|p| (s.label.clone(), p)))
             .collect()
     }
 
-    /// Returns the first child that has exited, with its status, if any.
-    fn poll_exited(&mut self) -> Option<(String, ExitStatus)> {
-        for (service, child) in &mut self.children {
-            if let Ok(Some(status)) = child.try_wait() {
-                return Some((service.clone(), status));
+    /// The first child that has exited, with its status, if any.
+    fn poll_exited(&mut self) -> Option<(usize, ExitStatus)> {
+        for (i, s) in self.children.iter_mut().enumerate() {
+            if let Ok(Some(status)) = s.child.try_wait() {
+                return Some((i, status));
             }
         }
         None
     }
 
-    /// Waits until a child exits or `shutdown` resolves. `Ok` means shutdown
-    /// was requested; `Err` names the child that died.
+    /// Supervises until `shutdown` resolves (`Ok`): a child that dies is
+    /// started again after its back-off; `Err` names a service given up on
+    /// (or that could not be started again).
     pub async fn supervise(
         &mut self,
         shutdown: impl Future<Output = ()>,
@@ -186,10 +226,50 @@ impl Rig {
         loop {
             tokio::select! {
                 _ = &mut shutdown => return Ok(()),
-                _ = tick.tick() => {
-                    if let Some((service, status)) = self.poll_exited() {
-                        return Err(LaunchError::Died { service, status: describe(status) });
-                    }
+                _ = tick.tick() => {}
+            }
+            let Some((i, status)) = self.poll_exited() else {
+                continue;
+            };
+            let now = Instant::now();
+            let s = &mut self.children[i];
+            s.failures
+                .retain(|t| now.duration_since(*t) < FAILURE_WINDOW);
+            s.failures.push(now);
+            let n = s.failures.len();
+            if n >= MAX_QUICK_FAILURES {
+                return Err(LaunchError::Died {
+                    service: s.label.clone(),
+                    status: format!(
+                        "{}; {n} times within {} s: given up",
+                        describe(status),
+                        FAILURE_WINDOW.as_secs()
+                    ),
+                });
+            }
+            let wait = backoff(n);
+            eprintln!(
+                "paulctl: service {} died ({}); starting it again in {:.1} s \
+                 (failure {n} of {MAX_QUICK_FAILURES} allowed within {} s)",
+                s.label,
+                describe(status),
+                wait.as_secs_f64(),
+                FAILURE_WINDOW.as_secs()
+            );
+            tokio::select! {
+                _ = &mut shutdown => return Ok(()),
+                _ = tokio::time::sleep(wait) => {}
+            }
+            let s = &mut self.children[i];
+            let name = format!("{:>w$}", s.label, w = self.width);
+            match spawn(&s.path, &s.args, name) {
+                Ok(child) => s.child = child,
+                Err(source) => {
+                    return Err(LaunchError::Spawn {
+                        service: s.label.clone(),
+                        path: s.path.clone(),
+                        source,
+                    })
                 }
             }
         }
@@ -198,14 +278,19 @@ impl Rig {
     /// Stops every child in reverse start order: SIGTERM, then SIGKILL after
     /// `grace`. Returns the services that did not exit cleanly.
     pub async fn stop(&mut self, grace: Duration) -> Vec<(String, String)> {
-        for (_, child) in self.children.iter().rev() {
-            if let Some(pid) = child.id() {
+        for s in self.children.iter().rev() {
+            if let Some(pid) = s.child.id() {
                 let _ = kill(Pid::from_raw(pid as i32), Signal::SIGTERM);
             }
         }
         let deadline = tokio::time::Instant::now() + grace;
         let mut unclean = Vec::new();
-        for (service, child) in self.children.iter_mut().rev() {
+        for Supervised {
+            label: service,
+            child,
+            ..
+        } in self.children.iter_mut().rev()
+        {
             let status = match tokio::time::timeout_at(deadline, child.wait()).await {
                 Ok(Ok(status)) => status,
                 _ => {
@@ -305,6 +390,41 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn a_child_that_dies_is_started_again() {
+        let dir = tempfile::tempdir().unwrap();
+        let marker = dir.path().join("ran-once");
+        // Dies the first time, runs the second.
+        script(
+            dir.path(),
+            "valves",
+            &format!(
+                "if [ -e {m} ]; then exec sleep 30; fi; touch {m}; exit 3",
+                m = marker.display()
+            ),
+        );
+        let mut rig = start(&plan(dir.path(), &["valves"])).await.unwrap();
+        let first = rig.pids()[0].1;
+        let r = tokio::time::timeout(
+            Duration::from_secs(3),
+            rig.supervise(std::future::pending()),
+        )
+        .await;
+        assert!(r.is_err(), "supervise gave up: {r:?}");
+        let again = rig.pids()[0].1;
+        assert_ne!(first, again, "a new process");
+        assert!(kill(Pid::from_raw(again as i32), None).is_ok(), "it runs");
+        rig.stop(Duration::from_secs(2)).await;
+    }
+
+    #[test]
+    fn the_backoff_doubles_up_to_its_cap() {
+        assert_eq!(backoff(1), Duration::from_millis(500));
+        assert_eq!(backoff(2), Duration::from_secs(1));
+        assert_eq!(backoff(4), Duration::from_secs(4));
+        assert_eq!(backoff(9), RESTART_MAX);
+    }
+
+    #[tokio::test]
     async fn a_dying_child_is_named_and_the_others_are_stopped() {
         let dir = tempfile::tempdir().unwrap();
         script(dir.path(), "sim", "exec sleep 30");
@@ -314,6 +434,7 @@ mod tests {
         let err = rig.supervise(std::future::pending()).await.unwrap_err();
         assert_eq!(err.service(), "valves");
         assert!(err.to_string().contains("exit status 3"), "{err}");
+        assert!(err.to_string().contains("given up"), "{err}");
         rig.stop(Duration::from_secs(2)).await;
         for (_, pid) in pids {
             let alive = kill(Pid::from_raw(pid as i32), None).is_ok();

@@ -28,7 +28,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Start the rig's services (the `[launch]` list) as child processes, print
-    /// their logs prefixed with their names, stop them all on Ctrl-C/SIGTERM.
+    /// their logs prefixed with their names, start again one that dies (with
+    /// back-off), stop them all on Ctrl-C/SIGTERM.
     Up(UpArgs),
     /// Which services are alive, per instance (from liveliness tokens).
     Status(StatusArgs),

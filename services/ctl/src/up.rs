@@ -1,6 +1,7 @@
 //! `paulctl up`: start the rig's services (the `[launch]` list) as child
 //! processes, wait until each has declared its liveliness, report, then
-//! supervise them until a signal, and stop them together.
+//! supervise them until a signal (starting a dead one again), and stop them
+//! together.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -55,7 +56,8 @@ pub struct UpOptions {
     pub grace: Duration,
 }
 
-/// Runs the rig until `shutdown` fires or a service dies.
+/// Runs the rig until `shutdown` fires or a service that keeps dying is
+/// given up on (one that dies is started again after a back-off).
 pub async fn up(
     opts: UpOptions,
     cfg: LoadedConfig,

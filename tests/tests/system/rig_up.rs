@@ -1,5 +1,6 @@
 //! `paulctl up` with the simulated rig's config: every service comes alive,
-//! `paulctl status --json` lists them, and SIGTERM stops them all cleanly.
+//! `paulctl status --json` lists them, a service SIGKILLed is started again,
+//! and SIGTERM stops them all cleanly.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::{Command, Stdio};
@@ -75,6 +76,50 @@ fn paulctl_up_brings_the_rig_up_and_down() {
         "paulctl has {} children",
         children.len()
     );
+
+    // The gateway SIGKILLed: paulctl starts it again, says so, and it comes
+    // back alive (as `Restart=on-failure` does under systemd).
+    let is_valves = |p: &u32| {
+        std::fs::read_to_string(format!("/proc/{p}/cmdline"))
+            .is_ok_and(|c| c.split('\0').next().unwrap_or("").ends_with("paul-valves"))
+    };
+    let valves = *children.iter().find(|p| is_valves(p)).unwrap();
+    let killed = Instant::now();
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(valves as i32),
+        nix::sys::signal::Signal::SIGKILL,
+    )
+    .unwrap();
+    let restarted = wait_until(Duration::from_secs(10), || {
+        children_of(pid)
+            .iter()
+            .any(|p| *p != valves && is_valves(p))
+    });
+    let log = std::fs::read_to_string(dir.path().join("up.log")).unwrap();
+    assert!(restarted, "paul-valves not started again:\n{log}");
+    assert!(
+        log.contains("service valves died (killed by signal 9); starting it again"),
+        "{log}"
+    );
+    let back = wait_until(Duration::from_secs(15), || {
+        let out = run_with_timeout(
+            Command::new(bin("paulctl"))
+                .args(["status", "--json", "--wait-ms", "700", "--config"])
+                .arg(&cfg),
+            Duration::from_secs(15),
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_default();
+        v["services"].as_array().is_some_and(|a| {
+            a.iter()
+                .any(|e| e["service"] == "valves" && e["alive"] == true)
+        })
+    });
+    assert!(back, "valves not alive again after its restart");
+    println!(
+        "the gateway, SIGKILLed, alive again after {:.1} s",
+        killed.elapsed().as_secs_f64()
+    );
+    let children = children_of(pid);
 
     // SIGTERM → every child gone within 5 s, exit status 0, no orphan.
     let t0 = Instant::now();
