@@ -3,8 +3,10 @@
 //! truth; an unreachable target is refused with the nearest reachable pose
 //! and nothing is driven; a path file with a malformed line is refused,
 //! naming the line, before anything moves; a move that needs the cameras
-//! says which service is missing; and a move whose pose stream stops (the
-//! simulated rig frozen) stops where it is and says why.
+//! says which service is missing; a move whose pose stream stops (the
+//! simulated rig frozen) stops where it is and says why; and an experiment
+//! asked of a rig without a triangulator, with one camera, or with no dataset
+//! says so before anything moves.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -169,4 +171,53 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
         "frozen rig: {}",
         text(&o).lines().find(|l| l.contains("stopped")).unwrap()
     );
+
+    // Experiments asked of a rig that lacks what they need: said at once.
+    let before = times(&cfg);
+    let out = dir.path().join("reports");
+    let o = paulctl(
+        &cfg,
+        &["experiment", "--out", out.to_str().unwrap(), "ik-plane"],
+    );
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("paul-triangulator is not running"),
+        "{}",
+        text(&o)
+    );
+    let missing = dir.path().join("missing.mcap");
+    let o = paulctl(
+        &cfg,
+        &[
+            "experiment",
+            "--out",
+            out.to_str().unwrap(),
+            "workspace",
+            "--dataset",
+            missing.to_str().unwrap(),
+        ],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("does not exist"), "{}", text(&o));
+    // One camera of two: the cameras' poses cannot be made.
+    let _tri = spawn_service(&cfg, &["paul-triangulator"], &dir.path().join("tri.log"));
+    let _cam = spawn_service(
+        &cfg,
+        &["paul-camera", "--camera", "cam0"],
+        &dir.path().join("cam0.log"),
+    );
+    let started = Instant::now();
+    while !text(&paulctl(&cfg, &["status"])).contains("5 alive") {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "triangulator and cam0 not up"
+        );
+    }
+    let o = paulctl(
+        &cfg,
+        &["experiment", "--out", out.to_str().unwrap(), "ik-plane"],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("at least 2 cameras"), "{}", text(&o));
+    assert_eq!(times(&cfg), before, "nothing driven");
 }
