@@ -4,6 +4,7 @@
 //! - [`channels`]: how a message of a zenoh key is stored (schemas, Foxglove views);
 //! - [`session`]: a recording's files, split by size or duration, flushed every second;
 //! - [`record`]: recording key expressions (`<ns>/recorder/control`);
+//! - [`seal`]: a file left readable by every MCAP reader when a write fails (a full disk);
 //! - [`settle`]: deciding from the pose stream that the arm has settled;
 //! - [`times`]: random time vectors under the paper's rules;
 //! - [`campaign`]: campaigns (`<ns>/recorder/campaign`, `<ns>/recorder/progress`);
@@ -16,6 +17,7 @@ pub mod campaign;
 pub mod channels;
 mod error;
 pub mod record;
+pub mod seal;
 pub mod service;
 pub mod session;
 pub mod settle;

@@ -12,6 +12,7 @@ use paul_common::msg::{ErrorKind, ErrorReply, RecordStatus};
 use paul_common::now_ns;
 
 use crate::channels::Incoming;
+use crate::seal::{is_disk_full, seal, Reserve};
 use crate::session::{prefix_of, Session, SplitPolicy};
 
 enum Cmd {
@@ -145,6 +146,7 @@ impl Recording {
 }
 
 fn write_loop(mut writer: Session, rx: mpsc::Receiver<Cmd>, status: Arc<Mutex<RecordStatus>>) {
+    let mut reserve = writer.files().first().map(|f| Reserve::beside(f));
     let mut last_stat = now_ns();
     let error = loop {
         let result = match rx.recv_timeout(Duration::from_millis(200)) {
@@ -153,8 +155,16 @@ fn write_loop(mut writer: Session, rx: mpsc::Receiver<Cmd>, status: Arc<Mutex<Re
             Err(RecvTimeoutError::Timeout) => writer.tick(now_ns()),
         };
         if let Err(e) = result {
+            let full = writer.files().last().is_some_and(|f| is_disk_full(&e, f));
+            let e = if full {
+                format!(
+                    "the disk is full, the recording stopped ({e}); the files so far are readable"
+                )
+            } else {
+                e.to_string()
+            };
             tracing::error!("recording stopped: {e}");
-            break Some(e.to_string());
+            break Some(e);
         }
         let now = now_ns();
         if now - last_stat > 500_000_000 {
@@ -166,7 +176,21 @@ fn write_loop(mut writer: Session, rx: mpsc::Receiver<Cmd>, status: Arc<Mutex<Re
         }
     };
     let (files, messages) = (writer.files().to_vec(), writer.messages());
-    let finished = writer.finish();
+    if let Some(r) = reserve.as_mut() {
+        r.release();
+    }
+    let finished = writer.finish().map_err(|e| {
+        // closed without an index, so every reader reads what was written
+        let unsealed: Vec<String> = files
+            .iter()
+            .filter_map(|f| seal(f).err().map(|s| format!("{}: {s}", f.display())))
+            .collect();
+        if unsealed.is_empty() {
+            format!("{e} (closed without its index: the messages so far stay readable)")
+        } else {
+            format!("{e}; cannot seal {}", unsealed.join(", "))
+        }
+    });
     let mut s = lock(&status);
     s.recording = false;
     s.files = files;
@@ -181,7 +205,7 @@ fn write_loop(mut writer: Session, rx: mpsc::Receiver<Cmd>, status: Arc<Mutex<Re
                 .map(|m| m.len())
                 .sum();
             if error.is_none() {
-                s.error = Some(e.to_string());
+                s.error = Some(e);
             }
         }
     }

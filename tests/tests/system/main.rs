@@ -7,6 +7,7 @@
 mod bad_input;
 mod dataset_cli;
 mod deploy;
+mod full_disk;
 mod kinematics_cli;
 mod moves;
 mod recorder;

@@ -24,6 +24,9 @@ pub enum Abort {
     GaveUp(String),
     /// The gateway refused in a way a retry does not fix.
     Refused(String),
+    /// The serial link to the bench failed while a command ran (its outcome
+    /// is unknown): back to zero and measure again.
+    Link(String),
 }
 
 /// What the campaign reports while it waits.
@@ -134,6 +137,9 @@ impl Rig {
                 {
                     self.wait_a_bit(started, format!("the bench to connect ({})", reply.detail))
                         .await?;
+                }
+                Err(QueryError::Refused { reply, .. }) if reply.error == ErrorKind::Link => {
+                    return Err(Abort::Link(format!("{}: {}", reply.error, reply.detail)));
                 }
                 Err(QueryError::Refused { reply, .. }) => {
                     return Err(Abort::Refused(format!("{}: {}", reply.error, reply.detail)));

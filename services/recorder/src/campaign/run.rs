@@ -16,6 +16,7 @@ use zenoh::bytes::Encoding;
 use super::file::CampaignFile;
 use super::rig::{Abort, Rig};
 use super::Shared;
+use crate::seal::{is_disk_full, seal, Reserve};
 use crate::settle::{Settled, Settler, Unsettled};
 use crate::times::{times_for, TimeRules};
 
@@ -38,9 +39,12 @@ pub struct Plan {
 }
 
 /// Runs the campaign to its end, a stop, or a give-up; the file is finished
-/// in every case.
+/// in every case (on a full disk: with the reserve beside it released, and
+/// sealed without its index when even that was not room enough).
 pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Shared) {
     let started = Instant::now();
+    let path = file.path().to_path_buf();
+    let mut reserve = Reserve::beside(&path);
     let result = campaign(&mut rig, &mut file, &plan, &shared, started).await;
     // Leave the arm at zero, whatever happened (best effort: the gateway may be gone).
     if !matches!(result, Err(Abort::GaveUp(_))) {
@@ -52,14 +56,24 @@ pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Share
         rig.wait = std::time::Duration::from_secs(2);
         let _ = rig.command(&zero).await;
     }
-    let finished = file.finish();
+    reserve.release();
+    let finished = file.finish().map_err(|e| match seal(&path) {
+        Ok(_) => format!(
+            "cannot finish the file ({e}): closed without its index, the samples so far stay readable"
+        ),
+        Err(s) => format!("cannot finish the file ({e}) nor seal it ({s})"),
+    });
     shared.update(|p| {
         p.index = None;
         p.waiting_for = None;
         match (&result, &finished) {
-            (_, Err(e)) => {
+            (Err(Abort::Refused(why)), Err(fin)) => {
                 p.state = CampaignState::Failed;
-                p.error = Some(format!("cannot finish the file: {e}"));
+                p.error = Some(format!("{why}; {fin}"));
+            }
+            (_, Err(fin)) => {
+                p.state = CampaignState::Failed;
+                p.error = Some(fin.clone());
             }
             (Ok(()), _) => p.state = CampaignState::Done,
             (Err(Abort::Stopped), _) => p.state = CampaignState::Stopped,
@@ -70,7 +84,7 @@ pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Share
                     rig.wait.as_secs_f64()
                 ));
             }
-            (Err(Abort::Refused(why)), _) => {
+            (Err(Abort::Refused(why) | Abort::Link(why)), _) => {
                 p.state = CampaignState::Failed;
                 p.error = Some(why.clone());
             }
@@ -100,16 +114,29 @@ async fn campaign(
     started: Instant,
 ) -> Result<(), Abort> {
     let mut measured_this_run = 0u64;
-    let write_err = |e: paul_common::dataset::DatasetError| Abort::Refused(e.to_string());
+    let path = file.path().to_path_buf();
+    let write_err = |e: paul_common::dataset::DatasetError| {
+        if is_disk_full(&e, &path) {
+            Abort::Refused(format!(
+                "the disk is full, the campaign stopped ({e}); the file so far is readable"
+            ))
+        } else {
+            Abort::Refused(e.to_string())
+        }
+    };
     let run = CampaignEvent::Run {
         stamp_ns: paul_common::now_ns(),
         time_scale: rig.time_scale,
     };
     file.write_event(&run).map_err(write_err)?;
+    // The cameras see the beacon only when its LEDs are lit.
+    if rig.pose_source == paul_common::msg::PoseSource::Beacon {
+        rig.command(&ValveCommand::Led { rgb: [255; 3] }).await?;
+    }
     // The arm may hold air from a crashed run: back to zero and settled first.
     let first = rig.next_pose(0).await?;
     let first_rig_ms = first.rig_ms;
-    rig.vent_empty().await?;
+    back_to_zero(rig).await?;
     let after = paul_common::now_ns();
     let _ = settle(rig, plan, after).await?;
 
@@ -123,7 +150,7 @@ async fn campaign(
         shared.update(|p| p.index = Some(index));
         shared.publish().await;
         let times = times_for(&plan.rules, plan.request.seed, index);
-        let (result, retried) = measure_one(rig, plan, &times).await?;
+        let (result, retried) = measure_again_on_link(rig, plan, &times, index).await?;
         let rig_ms_now = rig_now_ms(rig, started, first_rig_ms);
         match result {
             Ok(settled) => {
@@ -218,6 +245,53 @@ async fn snapshot(rig: &mut Rig, after_ns: u64) -> Result<Result<Settled, Unsett
         }
     }
     Ok(Err(settler.give_up()))
+}
+
+/// Link failures in a row that one step may meet before the campaign gives up.
+const LINK_RETRIES: u32 = 5;
+
+/// Vents until empty, again after a link failure (at most [`LINK_RETRIES`] times).
+async fn back_to_zero(rig: &mut Rig) -> Result<(), Abort> {
+    let mut failures = 0;
+    loop {
+        match rig.vent_empty().await {
+            Err(Abort::Link(why)) if failures < LINK_RETRIES => {
+                failures += 1;
+                tracing::warn!("venting: {why}; venting again");
+                rig.sleep_wall(std::time::Duration::from_millis(500))
+                    .await?;
+            }
+            other => return other,
+        }
+    }
+}
+
+/// [`measure_one`], measured again from zero when the link to the bench
+/// failed during a command (its outcome unknown), at most [`LINK_RETRIES`]
+/// times in a row.
+async fn measure_again_on_link(
+    rig: &mut Rig,
+    plan: &Plan,
+    times: &[f64],
+    index: u64,
+) -> Result<(Result<Settled, Unsettled>, bool), Abort> {
+    let mut failures = 0;
+    loop {
+        let why = match measure_one(rig, plan, times).await {
+            Err(Abort::Link(why)) => why,
+            other => return other,
+        };
+        failures += 1;
+        if failures > LINK_RETRIES {
+            return Err(Abort::Link(format!(
+                "{why} ({failures} times in a row at index {index})"
+            )));
+        }
+        tracing::warn!("index {index}: {why}; back to zero and measured again");
+        rig.sleep_wall(std::time::Duration::from_millis(500))
+            .await?;
+        back_to_zero(rig).await?;
+    }
 }
 
 /// Measures one time vector: `(result, whether it was retried)`.
