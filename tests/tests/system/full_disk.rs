@@ -96,17 +96,10 @@ fn says_full(error: &str) -> bool {
 fn a_full_disk_stops_the_recorder_cleanly_and_the_file_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let cfg = sim_config(d);
-    let text = std::fs::read_to_string(&cfg)
-        .unwrap()
-        .replace("time_scale = 1.0", "time_scale = 10.0");
-    std::fs::write(&cfg, text).unwrap();
     let Some(disk) = small_disk(&d.join("small"), "64k") else {
         return;
     };
-    let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
-    let _valves = spawn_service(&cfg, &["paul-valves"], &d.join("valves.log"));
-    let mut recorder = spawn_service(&cfg, &["paul-recorder"], &d.join("recorder.log"));
+    let (cfg, [_sim, _valves, mut recorder]) = crate::protocols::campaign_rig(d);
     let log = |name: &str| std::fs::read_to_string(d.join(name)).unwrap_or_default();
     let connected = wait_for(Duration::from_secs(60), Duration::from_millis(200), || {
         let out = paulctl(&cfg, &["valves", "state", "--json"]);
@@ -115,7 +108,7 @@ fn a_full_disk_stops_the_recorder_cleanly_and_the_file_reads_back() {
     assert!(
         connected.is_some(),
         "the gateway never saw the bench\n{}",
-        log("valves.log")
+        log("paul-valves.log")
     );
 
     // A campaign until the disk is full.
@@ -149,7 +142,7 @@ fn a_full_disk_stops_the_recorder_cleanly_and_the_file_reads_back() {
     assert!(
         recorder.0.try_wait().unwrap().is_none(),
         "the recorder is still running\n{}",
-        log("recorder.log")
+        log("paul-recorder.log")
     );
     let status = json(&paulctl(&cfg, &["campaign", "status", "--json"]));
     assert_eq!(
@@ -193,8 +186,8 @@ fn a_full_disk_stops_the_recorder_cleanly_and_the_file_reads_back() {
         let s = json(&paulctl(&cfg, &["record", "status", "--json"]));
         (s["recording"] == false).then_some(s)
     });
-    let stopped =
-        stopped.unwrap_or_else(|| panic!("the recording never stopped\n{}", log("recorder.log")));
+    let stopped = stopped
+        .unwrap_or_else(|| panic!("the recording never stopped\n{}", log("paul-recorder.log")));
     println!("recording on a full disk: {stopped}");
     let error = stopped["error"].as_str().unwrap_or_default();
     assert!(says_full(error), "the error says the disk is full: {error}");

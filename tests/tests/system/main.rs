@@ -10,6 +10,7 @@ mod deploy;
 mod full_disk;
 mod kinematics_cli;
 mod moves;
+mod protocols;
 mod recorder;
 mod rig_up;
 mod sim_and_valves;

@@ -9,6 +9,7 @@
 //! - [`ik_plane`]: points on a horizontal plane, open and closed loop;
 //! - [`payload`]: 10 points under each of the paper's payloads;
 //! - [`factors`]: the deflation and transition factors swept;
+//! - [`protocols`]: the recorder's campaign protocols, ours against the paper's;
 //! - [`paper`]: the paper's figures;
 //! - [`rig`]: what the experiments that drive the arm share.
 
@@ -18,6 +19,7 @@ pub mod fk_validation;
 pub mod ik_plane;
 pub mod paper;
 pub mod payload;
+pub mod protocols;
 pub mod rig;
 pub mod workspace;
 
@@ -62,6 +64,10 @@ pub enum ExperimentName {
     Payload(payload::Args),
     /// The deflation and transition factors swept around 1.45 and 1.2.
     Factors(factors::Args),
+    /// The recorder's campaign protocols, ours against the paper's, on the
+    /// same rig and seed: rig time per sample, repeatability, FK error at
+    /// equal rig time, where the rig time goes.
+    Protocols(protocols::Args),
 }
 
 impl ExperimentName {
@@ -74,6 +80,7 @@ impl ExperimentName {
             Self::IkPlane(_) => "ik-plane",
             Self::Payload(_) => "payload",
             Self::Factors(_) => "factors",
+            Self::Protocols(_) => "protocols",
         }
     }
 }
@@ -106,6 +113,7 @@ pub async fn run(a: ExperimentArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCo
         ExperimentName::IkPlane(x) => ik_plane::run(x, &ctx).await?,
         ExperimentName::Payload(x) => payload::run(x, &ctx).await?,
         ExperimentName::Factors(x) => factors::run(x, &ctx).await?,
+        ExperimentName::Protocols(x) => protocols::run(x, &ctx).await?,
     };
     print!("{summary}");
     println!("report: {}", out.join("report.md").display());
