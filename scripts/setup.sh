@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs what building and testing the PAUL rig software needs, when it is
 # missing, on a Debian machine (as root, or with sudo): the C libraries behind
-# the Rust crates, the thumbv7m target for the bench firmware, and the Python
-# MCAP reader the tests use as an independent check. Safe to run again.
+# the Rust crates, the thumbv7m target for the bench firmware, the zenohd
+# router (cargo install, pinned), and the Python MCAP reader the tests use as
+# an independent check. Safe to run again.
 set -euo pipefail
 
 APT_PACKAGES=(
@@ -13,7 +14,12 @@ APT_PACKAGES=(
   socat                        # named pseudo-terminals for manual bench tests
   systemd                      # systemd-analyze, which checks the shipped units
   fonts-dejavu-core            # DejaVuSans.ttf, the font of the experiment report plots
+  iproute2                     # ip netns, veth, bridges: the multi-host test's hosts
+  openssl                      # deploy/zenoh/make-certs.sh, the router's TLS certificates
 )
+
+# The rig's zenoh router, the same version as the zenoh crate (Cargo.lock).
+ZENOHD_VERSION=1.10.2
 
 as_root() {
   if [ "$(id -u)" -eq 0 ]; then "$@"; elif command -v sudo >/dev/null; then sudo "$@"; else
@@ -42,6 +48,12 @@ for comp in rustfmt clippy; do
     rustup component add "$comp"
   fi
 done
+
+zenohd_bin="$(command -v zenohd || echo "${CARGO_HOME:-$HOME/.cargo}/bin/zenohd")"
+if ! "$zenohd_bin" --version 2>/dev/null | grep -q "$ZENOHD_VERSION"; then
+  echo "setup: installing zenohd $ZENOHD_VERSION, the rig's router (a release build: several minutes)"
+  cargo install --locked --quiet zenohd --version "$ZENOHD_VERSION"
+fi
 
 if ! python3 -c 'import mcap' 2>/dev/null; then
   echo "setup: installing the Python mcap reader"

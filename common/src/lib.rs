@@ -3,10 +3,12 @@
 //! Every process of the rig depends on this crate for what they say to each
 //! other and how they join the rig:
 //! - [`msg`]: the public JSON shapes (DESIGN §11), once;
+//! - [`access`]: who may do what on the rig's zenoh network, and the router config;
 //! - [`keys`]: the zenoh key expressions under the rig's namespace (DESIGN §3);
 //! - [`config`]: the rig file (DESIGN §4) with validation;
 //! - [`geometry`]: beacon orientation, quaternion and Euler conventions;
 //! - [`session`]: zenoh session set-up from the config and the command line;
+//! - [`credentials`]: the user and password a process signs in to the router with;
 //! - [`query`]: typed zenoh queries and replies, with the shared error body;
 //! - [`runner`]: logging, signals, liveliness, systemd notification, `info`;
 //! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas;
@@ -18,7 +20,10 @@
 //! geometry alone, without zenoh, tokio or mcap. `runtime` (default) adds
 //! [`session`], [`query`] and [`runner`]; `mcap` (default) adds [`dataset`].
 
+pub mod access;
 pub mod config;
+#[cfg(feature = "runtime")]
+pub mod credentials;
 #[cfg(feature = "mcap")]
 pub mod dataset;
 pub mod geometry;

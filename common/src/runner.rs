@@ -133,20 +133,27 @@ pub fn init_logging() {
         .ok()
         .or_else(|| std::env::var("RUST_LOG").ok())
         .unwrap_or_else(|| {
-            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error".into()
+            "info,zenoh=warn,zenoh_transport=warn,zenoh::net::runtime::orchestrator=error,zenoh_transport::unicast::establishment=off".into()
         });
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::new(filter))
-        .with_writer(std::io::stderr);
-    if std::io::stderr().is_terminal() {
-        let _ = builder.try_init();
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    use tracing_subscriber::Layer as _;
+    let terminal = std::io::stderr().is_terminal();
+    let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+    let fmt = if terminal {
+        fmt.boxed()
     } else {
-        let _ = builder
-            .with_ansi(false)
+        fmt.with_ansi(false)
             .without_time()
             .with_target(false)
-            .try_init();
-    }
+            .boxed()
+    };
+    // zenoh's reasons for a failed connection are caught whatever the filter
+    // shows (session::reason), to be reported with the failure.
+    let _ = tracing_subscriber::registry()
+        .with(fmt.with_filter(EnvFilter::new(filter)))
+        .with(crate::session::reason::Catch.with_filter(crate::session::reason::filter()))
+        .try_init();
 }
 
 /// The program name a service's messages are signed with: `paul-<service>`.

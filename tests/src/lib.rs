@@ -1,7 +1,10 @@
 //! Helpers for the multi-process tests in `tests/tests/`: where the built
 //! binaries are, free loopback ports, a rig config of the simulated rig on
-//! those ports, and child processes that are killed when a test ends.
+//! those ports (or as clients of a router), child processes that are killed
+//! when a test ends, and network namespaces as test hosts ([`netns`]).
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+
+pub mod netns;
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
@@ -155,6 +158,45 @@ pub fn sim_config(dir: &Path) -> PathBuf {
     let p = dir.join("rig.toml");
     std::fs::write(&p, out).unwrap();
     p
+}
+
+/// [`sim_config`] with every service a client of the zenoh router at
+/// `endpoint`, listening nowhere, starting from the zenoh config file
+/// `zenoh_file` when given (TLS settings).
+pub fn client_config(dir: &Path, endpoint: &str, zenoh_file: Option<&Path>) -> PathBuf {
+    let cfg = sim_config(dir);
+    let mut out = String::new();
+    let mut in_listen = false;
+    for line in std::fs::read_to_string(&cfg).unwrap().lines() {
+        if line.starts_with('[') {
+            in_listen = line.trim() == "[zenoh.listen]";
+        } else if in_listen {
+            continue; // a client listens nowhere
+        }
+        if line.starts_with("mode = \"peer\"") {
+            out.push_str("mode = \"client\"\n");
+        } else if line.starts_with("connect = []") {
+            out.push_str(&format!("connect = [\"{endpoint}\"]\n"));
+            if let Some(f) = zenoh_file {
+                out.push_str(&format!("config_file = {:?}\n", f.display().to_string()));
+            }
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    std::fs::write(&cfg, out).unwrap();
+    cfg
+}
+
+/// A command's status, stdout and stderr, for an assertion's message.
+pub fn output_text(o: &Output) -> String {
+    format!(
+        "{:?}\nstdout: {}\nstderr: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }
 
 /// `key = "a"` or `key = ["a", "b"]` with each relative path resolved

@@ -8,8 +8,11 @@
 //! conventions (`-m`, `-e`, `-l`, `--no-multicast-scouting`, `--zenoh-config`)
 //! override the file, as in zenoh's example tools.
 
+pub mod reason;
+
 use std::net::{SocketAddr, TcpListener};
 use std::path::PathBuf;
+use std::time::Duration;
 
 use crate::config::{LoadedConfig, ZenohMode};
 
@@ -31,6 +34,11 @@ pub struct ZenohArgs {
     /// A full zenoh config file (JSON5) to start from.
     #[arg(long = "zenoh-config", value_name = "FILE", global = true)]
     pub zenoh_config: Option<PathBuf>,
+    /// A `user:password` file (mode 600) to sign in to the router with;
+    /// otherwise PAUL_ZENOH_USER and PAUL_ZENOH_PASSWORD, or a file named by
+    /// PAUL_ZENOH_CREDENTIALS, or systemd's credential `zenoh`.
+    #[arg(long = "zenoh-credentials", value_name = "FILE", global = true)]
+    pub zenoh_credentials: Option<PathBuf>,
 }
 
 /// Why a zenoh session could not be set up.
@@ -44,6 +52,16 @@ pub enum SessionError {
     PortInUse { endpoint: String, field: String },
     #[error("cannot open zenoh session: {0}")]
     Open(String),
+    #[error("cannot sign in to the zenoh router at {endpoints} as {user}: {reason}")]
+    Refused {
+        endpoints: String,
+        user: String,
+        reason: String,
+    },
+    #[error("cannot reach the zenoh router at {endpoints}: {reason}")]
+    Unreachable { endpoints: String, reason: String },
+    #[error(transparent)]
+    Credentials(#[from] crate::credentials::CredentialsError),
 }
 
 /// The endpoints a service ends up with.
@@ -76,7 +94,11 @@ pub fn endpoints(cfg: &LoadedConfig, who: Participant<'_>, args: &ZenohArgs) -> 
     };
     let z = &cfg.rig.zenoh;
     let mode = args.mode.unwrap_or(z.mode);
-    let (listen, listen_field) = if !args.listen.is_empty() {
+    // A client talks to its router only: it listens on nothing and connects
+    // to the router endpoints (`[zenoh] connect` or `-e`), not to services.
+    let (listen, listen_field) = if mode == ZenohMode::Client {
+        (vec![], "--listen".to_string())
+    } else if !args.listen.is_empty() {
         (args.listen.clone(), "--listen".to_string())
     } else {
         (
@@ -86,6 +108,8 @@ pub fn endpoints(cfg: &LoadedConfig, who: Participant<'_>, args: &ZenohArgs) -> 
     };
     let connect = if !args.connect.is_empty() {
         args.connect.clone()
+    } else if mode == ZenohMode::Client {
+        z.connect.clone()
     } else {
         let mut c: Vec<String> = z
             .listen
@@ -144,10 +168,10 @@ pub fn zenoh_config(
         "scouting/multicast/enabled",
         json(&ep.multicast_scouting),
     )?;
-    // A service started before its router (boot order, a router restart)
-    // waits for it instead of exiting; a tool fails fast.
-    if ep.mode == ZenohMode::Client && matches!(who, Participant::Service(_)) && file.is_none() {
-        set(&mut zc, "connect/timeout_ms", "-1".into())?;
+    let env = |k: &str| std::env::var(k).ok();
+    if let Some(c) = crate::credentials::resolve(args.zenoh_credentials.as_deref(), env)? {
+        set(&mut zc, "transport/auth/usrpwd/user", json(&c.user))?;
+        set(&mut zc, "transport/auth/usrpwd/password", json(&c.password))?;
     }
     Ok((zc, ep))
 }
@@ -190,9 +214,71 @@ pub async fn open(
 ) -> Result<zenoh::Session, SessionError> {
     let (zc, ep) = zenoh_config(cfg, who, args)?;
     check_listen_ports(&ep)?;
-    zenoh::open(zc)
-        .await
-        .map_err(|e| SessionError::Open(crate::one_line(&e.to_string())))
+    if ep.mode != ZenohMode::Client {
+        return zenoh::open(zc)
+            .await
+            .map_err(|e| SessionError::Open(crate::one_line(&e.to_string())));
+    }
+    // A client: one attempt at a time, so that a router that refuses us is
+    // told apart from one that is not there yet. A service started before
+    // its router (boot order, a router restart) waits for it, saying so once;
+    // a tool fails fast; a refusal (password, user, certificate) ends both,
+    // with zenoh's reason.
+    let endpoints = ep.connect.join(", ");
+    let user = zc
+        .get_json("transport/auth/usrpwd/user")
+        .ok()
+        .and_then(|u| serde_json::from_str::<Option<String>>(&u).ok().flatten())
+        .map_or_else(
+            || "an unauthenticated client".to_string(),
+            |u| format!("user {u}"),
+        );
+    let mut said = false;
+    loop {
+        reason::take();
+        let err = match zenoh::open(zc.clone()).await {
+            Ok(session) => return Ok(session),
+            Err(e) => crate::one_line(&e.to_string()),
+        };
+        let why = reason::take().unwrap_or(err);
+        if any_reachable(&ep.connect).await {
+            return Err(SessionError::Refused {
+                endpoints,
+                user,
+                reason: why,
+            });
+        }
+        if !matches!(who, Participant::Service(_)) {
+            return Err(SessionError::Unreachable {
+                endpoints,
+                reason: why,
+            });
+        }
+        if !said {
+            tracing::warn!("waiting for the zenoh router at {endpoints} ({why})");
+            said = true;
+        }
+        tokio::time::sleep(ROUTER_RETRY).await;
+    }
+}
+
+/// How often a service waiting for its router tries again.
+pub const ROUTER_RETRY: Duration = Duration::from_millis(500);
+
+/// Whether anything accepts a TCP connection at one of `endpoints`
+/// (`tcp/…` or `tls/…`): the router is there, so a failed session was refused.
+async fn any_reachable(endpoints: &[String]) -> bool {
+    for ep in endpoints {
+        let Some((_, addr)) = ep.split_once('/') else {
+            continue;
+        };
+        let addr = addr.split('#').next().unwrap_or(addr);
+        let probe = tokio::net::TcpStream::connect(addr);
+        if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_secs(1), probe).await {
+            return true;
+        }
+    }
+    false
 }
 
 #[cfg(test)]
@@ -245,11 +331,25 @@ multicast_scouting = false
             listen: vec![],
             no_multicast_scouting: true,
             zenoh_config: None,
+            zenoh_credentials: None,
         };
         let ep = endpoints(&loaded(MESH), Participant::Service("sim"), &args);
         assert_eq!(ep.mode, ZenohMode::Client);
         assert_eq!(ep.connect, vec!["tcp/192.0.2.1:7447"]);
         assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
+    }
+
+    #[test]
+    fn a_client_connects_to_its_router_only_and_listens_on_nothing() {
+        let text = MESH.replace("mode = \"peer\"", "mode = \"client\"");
+        let ep = endpoints(
+            &loaded(&text),
+            Participant::Service("sim"),
+            &ZenohArgs::default(),
+        );
+        assert_eq!(ep.mode, ZenohMode::Client);
+        assert!(ep.listen.is_empty());
+        assert_eq!(ep.connect, vec!["tcp/127.0.0.1:7447"]);
     }
 
     #[test]

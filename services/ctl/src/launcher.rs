@@ -39,6 +39,12 @@ pub struct LaunchPlan {
     pub cameras: Vec<String>,
     /// How long a child gets between SIGTERM and SIGKILL.
     pub grace: Duration,
+    /// `paulctl up --router`: the zenohd binary and its config, started
+    /// first (labelled `router`) and supervised like the services.
+    pub router: Option<(PathBuf, PathBuf)>,
+    /// A folder of `<service>@<namespace>.cred` files: each service signs in
+    /// with its own (`--zenoh-credentials`).
+    pub credentials: Option<(PathBuf, String)>,
 }
 
 impl LaunchPlan {
@@ -100,6 +106,11 @@ pub const RESTART_MAX: Duration = Duration::from_secs(8);
 pub const MAX_QUICK_FAILURES: usize = 5;
 pub const FAILURE_WINDOW: Duration = Duration::from_secs(60);
 
+/// What `paulctl up --router` shows of the router's log (unless RUST_LOG
+/// says otherwise): its warnings. (Refused sign-ins are said by the client
+/// refused; the router's unit logs them too, at the cost of a line per link.)
+pub const ROUTER_LOG: &str = "warn";
+
 /// One child and how to start it again.
 struct Supervised {
     label: String,
@@ -157,19 +168,46 @@ pub fn binary(bin_dir: &Path, service: &str) -> PathBuf {
 /// started are stopped before the error is returned.
 pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
     let processes = plan.processes();
-    let width = processes.iter().map(|p| p.0.len()).max().unwrap_or(0);
+    let width = processes
+        .iter()
+        .map(|p| p.0.len())
+        .max()
+        .unwrap_or(0)
+        .max(6);
     let mut rig = Rig {
         children: Vec::new(),
         width,
     };
+    let mut all: Vec<(String, PathBuf, Vec<String>)> = Vec::new();
+    if let Some((zenohd, config)) = &plan.router {
+        // The router's own log: warnings, and every refused sign-in.
+        let log = std::env::var("RUST_LOG").unwrap_or_else(|_| ROUTER_LOG.to_string());
+        let args = vec![
+            format!("RUST_LOG={log}"),
+            zenohd.display().to_string(),
+            "-c".to_string(),
+            config.display().to_string(),
+        ];
+        all.push(("router".into(), PathBuf::from("/usr/bin/env"), args));
+    }
     for (service, binary_of, own_args) in &processes {
         let path = binary(&plan.bin_dir, binary_of);
         let mut args = vec!["--config".to_string(), plan.config.display().to_string()];
         args.extend(plan.extra_args.iter().cloned());
         args.extend(own_args.iter().cloned());
+        if let Some((dir, ns)) = &plan.credentials {
+            let file = dir.join(format!("{binary_of}@{ns}.cred"));
+            args.extend([
+                "--zenoh-credentials".to_string(),
+                file.display().to_string(),
+            ]);
+        }
+        all.push((service.clone(), path, args));
+    }
+    for (service, path, args) in all {
         match spawn(&path, &args, format!("{service:>width$}")) {
             Ok(child) => rig.children.push(Supervised {
-                label: service.clone(),
+                label: service,
                 path,
                 args,
                 child,
@@ -178,7 +216,7 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
             Err(source) => {
                 rig.stop(plan.grace).await;
                 return Err(LaunchError::Spawn {
-                    service: service.clone(),
+                    service,
                     path,
                     source,
                 });
@@ -301,7 +339,11 @@ impl Rig {
                     continue;
                 }
             };
-            if !status.success() {
+            // zenohd ends on SIGTERM by the signal itself: that is its clean stop.
+            use std::os::unix::process::ExitStatusExt as _;
+            let router_stopped =
+                service == "router" && status.signal() == Some(Signal::SIGTERM as i32);
+            if !status.success() && !router_stopped {
                 unclean.push((service.clone(), describe(status)));
             }
         }
@@ -332,6 +374,8 @@ mod tests {
             extra_args: vec![],
             cameras: vec![],
             grace: Duration::from_secs(2),
+            router: None,
+            credentials: None,
         }
     }
 

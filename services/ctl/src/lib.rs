@@ -18,7 +18,8 @@
 //!   through the recorder; [`export`]: `paulctl dataset merge|export`;
 //! - [`experiment`]: `paulctl experiment NAME`, the paper's experiments with reports;
 //! - [`moves`]: `paulctl move|path`, open- and closed-loop moves;
-//! - [`report`]: experiment reports (PNG plots, CSV, `report.md`).
+//! - [`report`]: experiment reports (PNG plots, CSV, `report.md`);
+//! - [`router`]: `paulctl router`, the zenohd router's config, passwords and check.
 
 pub mod alive;
 pub mod calibrate;
@@ -33,6 +34,7 @@ pub mod query;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod router;
 pub mod sim;
 pub mod status;
 pub mod up;

@@ -61,6 +61,9 @@ enum Cmd {
     Path(paul_ctl::moves::PathArgs),
     /// Rerun one of the paper's experiments; writes a report folder (plots, CSV, report.md).
     Experiment(paul_ctl::experiment::ExperimentArgs),
+    /// The zenohd router's files: its config with access control, the users'
+    /// passwords, a check of a config; needs no rig.
+    Router(paul_ctl::router::RouterArgs),
 }
 
 #[derive(clap::Args)]
@@ -100,6 +103,14 @@ struct UpArgs {
     /// How long a service gets to stop after SIGTERM before SIGKILL, seconds.
     #[arg(long, default_value_t = 5)]
     grace: u64,
+    /// Start a zenohd router with this config first (`paulctl router config`)
+    /// and make every service its client, at the config's first listen endpoint.
+    #[arg(long, value_name = "ROUTER_CONFIG")]
+    router: Option<std::path::PathBuf>,
+    /// A folder of `<user>.cred` files (`paulctl router passwords`): each
+    /// service signs in as `<service>@<namespace>`, paulctl as `operator@<namespace>`.
+    #[arg(long, value_name = "DIR")]
+    credentials: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -122,7 +133,17 @@ fn main() -> ExitCode {
         .enable_all()
         .build()
         .expect("tokio runtime");
+    if let Cmd::Router(a) = cli.cmd {
+        return match paul_ctl::router::run(a) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("paulctl: error: {e:#}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     let config = match &cli.cmd {
+        Cmd::Router(_) => unreachable!("handled above"),
         Cmd::Up(a) => &a.service.config,
         Cmd::Status(a) => &a.service.config,
         Cmd::Sim(a) => &a.service.config,
@@ -150,6 +171,8 @@ fn main() -> ExitCode {
                     bin_dir: a.bin_dir,
                     alive_timeout: Duration::from_secs(a.alive_timeout),
                     grace: Duration::from_secs(a.grace),
+                    router: a.router,
+                    credentials: a.credentials,
                 };
                 up(opts, loaded, &a.service.zenoh, runner::signal_shutdown()).await
             }
@@ -187,6 +210,7 @@ fn main() -> ExitCode {
             Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
                 .await
                 .map(|()| ExitCode::SUCCESS),
+            Cmd::Router(_) => unreachable!("handled before the rig file is read"),
         }
     });
     match result {

@@ -5,10 +5,10 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use paul_common::Keys;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One live (or expected but missing) service instance.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct Entry {
     pub service: String,
     /// `None` for an expected service with no live instance.
@@ -17,7 +17,7 @@ pub struct Entry {
 }
 
 /// The rig's status: live instances, then expected services that are missing.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Status {
     pub namespace: String,
     pub services: Vec<Entry>,

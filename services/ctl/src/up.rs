@@ -1,7 +1,9 @@
 //! `paulctl up`: start the rig's services (the `[launch]` list) as child
 //! processes, wait until each has declared its liveliness, report, then
 //! supervise them until a signal (starting a dead one again), and stop them
-//! together.
+//! together. With `--router`, a `zenohd` router first, every service its
+//! client, each signing in with its own credentials (a one-machine trial of
+//! a deployment across machines, deploy/README.md).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -54,6 +56,60 @@ pub struct UpOptions {
     pub alive_timeout: Duration,
     /// How long a service gets to stop after SIGTERM before SIGKILL.
     pub grace: Duration,
+    /// A zenohd config: start the router first and make every service its client.
+    pub router: Option<PathBuf>,
+    /// A folder of `<user>.cred` files (`paulctl router passwords`).
+    pub credentials: Option<PathBuf>,
+}
+
+/// Where the `zenohd` binary is: on the PATH, beside paulctl, or where
+/// `cargo install` puts it.
+pub fn find_zenohd(bin_dir: &std::path::Path) -> anyhow::Result<PathBuf> {
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    let home_cargo = std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo/bin"));
+    std::env::split_paths(&path)
+        .chain([bin_dir.to_path_buf()])
+        .chain(home_cargo)
+        .map(|d| d.join("zenohd"))
+        .find(|p| p.is_file())
+        .context(
+            "zenohd not found on the PATH: install it with `scripts/setup.sh` \
+             (cargo install --locked zenohd --version 1.10.2)",
+        )
+}
+
+/// Waits (up to `limit`) until the router just started accepts connections
+/// at `endpoint`, so paulctl's own session does not fail before it listens.
+async fn wait_for_router(endpoint: &str, limit: Duration) {
+    let addr = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if tokio::net::TcpStream::connect(addr).await.is_ok() {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// The endpoint a client on this machine reaches a router config's first
+/// listen endpoint at (an unspecified address becomes loopback).
+pub fn router_endpoint(router_config: &std::path::Path) -> anyhow::Result<String> {
+    let cfg = zenoh::Config::from_file(router_config)
+        .map_err(|e| anyhow::anyhow!("router config {}: {e}", router_config.display()))?;
+    let listen: Vec<String> = cfg
+        .get_json("listen/endpoints")
+        .ok()
+        .and_then(|j| serde_json::from_str(&j).ok())
+        .unwrap_or_default();
+    let first = listen.first().with_context(|| {
+        format!(
+            "router config {}: `listen.endpoints` is empty: name where services connect",
+            router_config.display()
+        )
+    })?;
+    Ok(first
+        .replace("0.0.0.0", "127.0.0.1")
+        .replace("[::]", "[::1]"))
 }
 
 /// Runs the rig until `shutdown` fires or a service that keeps dying is
@@ -73,20 +129,45 @@ pub async fn up(
             .to_path_buf(),
     };
     let config = std::path::absolute(&cfg.path).unwrap_or(cfg.path.clone());
+    let ns = cfg.rig.rig.namespace.clone();
+    let mut zenoh = zenoh.clone();
+    let mut extra_args = vec![];
+    let router = match &opts.router {
+        Some(rc) => {
+            let ep = router_endpoint(rc)?;
+            extra_args = vec!["-m".into(), "client".into(), "-e".into(), ep.clone()];
+            zenoh.mode = Some(paul_common::config::ZenohMode::Client);
+            zenoh.connect = vec![ep];
+            Some((find_zenohd(&bin_dir)?, std::path::absolute(rc)?))
+        }
+        None => None,
+    };
+    if let (Some(dir), None) = (&opts.credentials, &zenoh.zenoh_credentials) {
+        let mine = dir.join(format!(
+            "{}.cred",
+            paul_common::access::user_name("operator", &Keys::new(&ns))
+        ));
+        zenoh.zenoh_credentials = Some(mine);
+    }
     let plan = LaunchPlan {
         config,
         bin_dir,
         services: launch_list(&cfg)?,
-        extra_args: vec![],
+        extra_args,
         cameras: cfg.rig.cameras.iter().map(|c| c.name.clone()).collect(),
         grace: opts.grace,
+        router,
+        credentials: opts.credentials.clone().map(|d| (d, ns)),
     };
     let mut rig = match launcher::start(&plan).await {
         Ok(rig) => rig,
         Err(e) => return Ok(failed(e)),
     };
+    if let Some(ep) = zenoh.connect.first().filter(|_| plan.router.is_some()) {
+        wait_for_router(ep, opts.alive_timeout).await;
+    }
     let keys = Keys::new(cfg.rig.rig.namespace.clone());
-    let session = paul_common::session::open(&cfg, paul_common::session::Participant::Tool, zenoh)
+    let session = paul_common::session::open(&cfg, paul_common::session::Participant::Tool, &zenoh)
         .await
         .context("joining the rig's zenoh network")?;
 

@@ -19,6 +19,8 @@ fn systemd_units_verify() {
         which.status.success(),
         "systemd-analyze is not installed: run scripts/setup.sh (it installs the `systemd` package)"
     );
+    let zenohd = paul_ctl::up::find_zenohd(&bin_dir())
+        .expect("zenohd is not installed: run scripts/setup.sh");
     let dir = tempfile::tempdir().unwrap();
     let units = root().join("deploy/systemd");
     let mut files = Vec::new();
@@ -26,6 +28,7 @@ fn systemd_units_verify() {
         let p = entry.unwrap().path();
         let text = std::fs::read_to_string(&p)
             .unwrap()
+            .replace("/usr/local/bin/zenohd", &zenohd.display().to_string())
             .replace("/usr/local/bin/", &format!("{}/", bin_dir().display()));
         let dest = dir.path().join(p.file_name().unwrap());
         std::fs::write(&dest, text).unwrap();
@@ -48,6 +51,18 @@ fn systemd_units_verify() {
         "the gateway needs its serial device"
     );
     assert!(valves.contains("DeviceAllow=char-ttyACM rw"));
+    // Each service signs in as its own user, with a credential only it reads.
+    for s in paul_ctl::up::SERVICES {
+        let unit = std::fs::read_to_string(units.join(format!("paul-{s}.service"))).unwrap();
+        assert!(
+            unit.contains(&format!(
+                "LoadCredential=zenoh:/etc/paul/zenoh/{s}@paul.cred"
+            )),
+            "paul-{s}.service loads its own zenoh credential"
+        );
+    }
+    let router = std::fs::read_to_string(units.join("paul-router.service")).unwrap();
+    assert!(router.contains("zenohd -c /etc/paul/zenoh/router.json5"));
     for s in paul_ctl::up::SERVICES {
         bin(&format!("paul-{s}"));
         assert!(

@@ -76,6 +76,7 @@ fn stopped(a: Abort) -> String {
         Abort::Stopped => "interrupted (Ctrl-C): the arm is left where it is".into(),
         Abort::GaveUp(what) => format!("no answer from {what}: the arm is left where it is"),
         Abort::Refused(why) => format!("the gateway refused: {why}"),
+        Abort::Link(why) => format!("the bench link failed ({why}): the arm is left where it is"),
     }
 }
 
