@@ -332,4 +332,82 @@ fn refused_sign_ins_and_bad_certificates_are_named_and_a_service_exits() {
         );
         println!("router certificate {why}: {}", err.trim());
     }
+
+    // Mutual TLS: the router asks for a client certificate signed by the CA.
+    let certs = d.join("mtls-certs");
+    let made = Command::new(root().join("deploy/zenoh/make-certs.sh"))
+        .arg("-o")
+        .arg(&certs)
+        .args(["--client", "lab-pc", "127.0.0.1"])
+        .output()
+        .unwrap();
+    assert!(made.status.success(), "make-certs: {}", output_text(&made));
+    let sub = d.join("mtls");
+    std::fs::create_dir_all(&sub).unwrap();
+    let port = free_port();
+    let tls = format!("tls/127.0.0.1:{port}");
+    let ds = sub.display().to_string();
+    ok(&["router", "passwords", "--dir", &ds]);
+    let router = sub.join("router.json5");
+    ok(&[
+        "router",
+        "config",
+        "--mtls",
+        "--listen",
+        &tls,
+        "--certs",
+        certs.to_str().unwrap(),
+        "--dictionary",
+        sub.join("users.txt").to_str().unwrap(),
+        "--out",
+        router.to_str().unwrap(),
+    ]);
+    let _r = start(&router, "router-mtls.log");
+    assert!(wait_until(Duration::from_secs(20), || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    }));
+    let cred = sub.join("operator@paul.cred");
+    let ca = certs.join("ca.pem").display().to_string();
+    for (with_cert, name) in [(false, "without"), (true, "with")] {
+        let mine = if with_cert {
+            format!(
+                ", enable_mtls: true, connect_certificate: {:?}, connect_private_key: {:?}",
+                certs.join("lab-pc.pem").display().to_string(),
+                certs.join("lab-pc-key.pem").display().to_string()
+            )
+        } else {
+            String::new()
+        };
+        let client = sub.join(format!("client-{name}.json5"));
+        std::fs::write(
+            &client,
+            format!(
+                "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: {ca:?}{mine} }} }} }} }}"
+            ),
+        )
+        .unwrap();
+        std::fs::create_dir_all(sub.join(name)).unwrap();
+        let cfg = rig_config(&sub.join(name), &tls, Some(&client));
+        let o = ctl(&[
+            "status",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--zenoh-credentials",
+            cred.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            o.status.success(),
+            with_cert,
+            "mutual TLS {name} a client certificate: {}",
+            output_text(&o)
+        );
+        println!(
+            "mutual TLS {name} a client certificate: {}",
+            if with_cert {
+                "in".to_string()
+            } else {
+                String::from_utf8_lossy(&o.stderr).trim().to_string()
+            }
+        );
+    }
 }
