@@ -167,6 +167,7 @@ impl<P: Plant> EmulatedBench<P> {
             clock,
             tick_ms: 0,
             host_seen: None,
+            line_held: None,
             rx_noise: Corruptor::new(options.corrupt_rate, options.seed),
             tx_noise: Corruptor::new(options.corrupt_rate, options.seed ^ 0x5eed),
             line: LineStats::default(),
@@ -310,15 +311,48 @@ fn outputs_of(c: &Controller, channels: usize) -> Outputs {
 /// heartbeat timeout, so a stall of this process never reads as a silent host.
 pub const MAX_CATCH_UP_MS: u64 = 50;
 
-/// On a clock faster than real time a host late by a scheduler stall must
-/// not read as a dead host (at 50× a 20 ms stall is 1000 simulated ms). While
-/// the host has been quiet for less than this much real time, the bench's
-/// clock waits for it, never running more than half the heartbeat timeout
-/// past the host's last bytes: the whole simulated world holds, physics
-/// included, as a co-simulation waits for a late participant. A host quiet
-/// for longer is gone: the clock runs on and the watchdog vents. At real
-/// time (scale 1) the clock never waits: the board's own behaviour.
-pub const HOST_STALL_WALL: Duration = Duration::from_millis(1000);
+/// A live host late on a loaded machine must not read as a dead one. The
+/// pty between them is slower than a real line: the kernel moves every
+/// byte written to one end to the other end's reader in a worker thread of
+/// ordinary priority, and beside a busy CPU that worker was measured
+/// holding the host's heartbeats back for up to a second (at 50× a 20 ms
+/// stall is already 1000 simulated ms). So while the host still holds the
+/// line ([`host_holds_line`]) and has been quiet for less than this much
+/// real time, the bench's clock waits for it, never running more than half
+/// the heartbeat timeout past the host's last bytes: the whole simulated
+/// world holds, physics included, as a co-simulation waits for a late
+/// participant. A host that let go of the line (a killed gateway's lock
+/// goes with it) or stays quiet longer is gone: the clock runs on and the
+/// watchdog vents, at every time scale.
+pub const HOST_STALL_WALL: Duration = Duration::from_millis(2000);
+
+/// How often, in real time, the bench looks again whether a late host
+/// still holds the line.
+pub const LINE_CHECK_PERIOD: Duration = Duration::from_millis(5);
+
+/// Whether a process holds the `flock(2)` lock the gateway takes on the
+/// bench's port (`/dev/pts/N`), read from `/proc/locks`: a gateway that is
+/// killed loses it at once, with its descriptors.
+pub fn host_holds_line(slave: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(meta) = std::fs::metadata(slave) else {
+        return false;
+    };
+    let dev = meta.dev();
+    let key = format!(
+        "{:02x}:{:02x}:{}",
+        nix::sys::stat::major(dev),
+        nix::sys::stat::minor(dev),
+        meta.ino()
+    );
+    let Ok(locks) = std::fs::read_to_string("/proc/locks") else {
+        return false;
+    };
+    locks.lines().any(|l| {
+        let mut f = l.split_whitespace().skip(1);
+        f.next() == Some("FLOCK") && f.nth(3) == Some(key.as_str())
+    })
+}
 
 /// The bench thread's state.
 struct Loop<P> {
@@ -334,6 +368,9 @@ struct Loop<P> {
     tick_ms: u64,
     /// When the host's bytes last arrived: real instant and simulated ms.
     host_seen: Option<(Instant, u64)>,
+    /// When the bench last looked whether the host holds the line, and
+    /// what it found.
+    line_held: Option<(Instant, bool)>,
     rx_noise: Corruptor,
     tx_noise: Corruptor,
     line: LineStats,
@@ -346,17 +383,23 @@ impl<P: Plant> Loop<P> {
             self.handle_control();
             // Bytes first, stamped with the current tick.
             self.receive(&mut buf);
+            // The clock is read once: `now` is only ever lowered after it.
+            // Read again after a slip, a thread preempted between the two
+            // (a loaded machine does that for tens of ms, a whole heartbeat
+            // timeout at 50×) would tick straight past the hold and the
+            // catch-up limit.
             let mut now = self.clock.now_ms();
             if let Some(hold) = self.wait_for_host_ms() {
                 let hold = hold.max(self.tick_ms);
-                if now > hold {
+                if now > hold && self.host_holds_line() {
                     self.clock.slip(now - hold);
-                    now = self.clock.now_ms().min(hold);
+                    now = hold;
                 }
             }
-            if now > self.tick_ms + MAX_CATCH_UP_MS {
-                self.clock.slip(now - self.tick_ms - MAX_CATCH_UP_MS);
-                now = self.clock.now_ms();
+            let catch_up = self.tick_ms + MAX_CATCH_UP_MS;
+            if now > catch_up {
+                self.clock.slip(now - catch_up);
+                now = catch_up;
             }
             if now > self.tick_ms {
                 let mut plant = lock(&self.shared.plant);
@@ -369,25 +412,42 @@ impl<P: Plant> Loop<P> {
             }
             self.transmit();
             self.publish();
+            // A sleep, not a poll of the pty: a poll that finds nothing waits
+            // for the kernel worker that moves the pty's bytes, and that
+            // worker can be seconds late on a loaded machine, the bench
+            // with it. The next tick reads what came.
             let next = self.clock.instant_of(self.tick_ms + 1);
-            let wait = next.saturating_duration_since(Instant::now());
-            match &self.pty {
-                Some(p) => p.wait_readable(wait),
-                None => std::thread::sleep(wait),
-            }
+            std::thread::sleep(next.saturating_duration_since(Instant::now()));
         }
         self.pty = None;
     }
 
-    /// The simulated ms the clock may not pass while a faster-than-real-time
-    /// bench waits for a late host ([`HOST_STALL_WALL`]); `None`: run freely.
+    /// The simulated ms the clock may not pass while the bench waits for a
+    /// late host that still holds the line ([`HOST_STALL_WALL`]); `None`:
+    /// run freely.
     fn wait_for_host_ms(&self) -> Option<u64> {
         let (seen, at_ms) = self.host_seen?;
-        if self.clock.scale() <= 1.0 || seen.elapsed() >= HOST_STALL_WALL {
+        if seen.elapsed() >= HOST_STALL_WALL {
             return None;
         }
         let timeout = u64::from(self.controller.limits().heartbeat_timeout_ms);
         Some(at_ms + timeout / 2)
+    }
+
+    /// [`host_holds_line`] for this bench's pty, looked up at most every
+    /// [`LINE_CHECK_PERIOD`].
+    fn host_holds_line(&mut self) -> bool {
+        if let Some((at, held)) = self.line_held {
+            if at.elapsed() < LINE_CHECK_PERIOD {
+                return held;
+            }
+        }
+        let held = self
+            .pty
+            .as_ref()
+            .is_some_and(|p| host_holds_line(p.slave_path()));
+        self.line_held = Some((Instant::now(), held));
+        held
     }
 
     fn handle_control(&mut self) {

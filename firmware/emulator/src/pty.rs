@@ -80,9 +80,30 @@ impl Pty {
         &self.slave_path
     }
 
-    /// Reads what is there without blocking; `Ok(0)` when nothing is.
+    /// Bytes the host wrote that can be read now, without waiting.
+    pub fn available(&self) -> usize {
+        let mut n: nix::libc::c_int = 0;
+        // SAFETY: FIONREAD on our own open descriptor writes one c_int into
+        // `n`, which outlives the call.
+        let r = unsafe { nix::libc::ioctl(self.master.as_raw_fd(), nix::libc::FIONREAD, &mut n) };
+        if r == 0 {
+            usize::try_from(n).unwrap_or(0)
+        } else {
+            0
+        }
+    }
+
+    /// Reads what is there without waiting; `Ok(0)` when nothing is. Never
+    /// asks for more than [`Pty::available`]: a tty read that finds its
+    /// buffer short waits, even non-blocking, for the kernel worker that
+    /// moves bytes between the pty's ends, and on a loaded machine that
+    /// worker was measured seconds late.
     pub fn read_available(&mut self, buf: &mut [u8]) -> io::Result<usize> {
-        match self.master.read(buf) {
+        let n = self.available().min(buf.len());
+        if n == 0 {
+            return Ok(0);
+        }
+        match self.master.read(&mut buf[..n]) {
             Ok(n) => Ok(n),
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => Ok(0),
             Err(e) if e.kind() == io::ErrorKind::Interrupted => Ok(0),
@@ -106,7 +127,9 @@ impl Pty {
         Ok(done)
     }
 
-    /// Waits until the master is readable or `timeout` passes.
+    /// Waits until the master is readable or `timeout` passes (a poll that
+    /// finds nothing also waits for the kernel worker that moves bytes
+    /// between the pty's ends: see [`Pty::read_available`]).
     pub fn wait_readable(&self, timeout: Duration) {
         let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLIN)];
         let _ = ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None);

@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
 use paul_protocol::{
-    encode, BenchMsg, ChannelMode, Decoder, HostMsg, Outcome, Version, MAX_ENCODED_LEN,
+    encode, BenchMsg, ChannelMode, Decoder, HostMsg, Outcome, Version,
+    DEFAULT_HEARTBEAT_TIMEOUT_MS, MAX_ENCODED_LEN,
 };
 
 fn send(port: &mut std::fs::File, msg: HostMsg, seq: u16) {
@@ -37,6 +38,28 @@ fn read_until(
         }
     }
     None
+}
+
+/// A heartbeat (sequence 1), then a 1000 ms inflation of channel 0 (2).
+fn start_inflation(port: &mut std::fs::File) {
+    send(port, HostMsg::Heartbeat, 1);
+    send(
+        port,
+        HostMsg::TimedCommand {
+            channel: 0,
+            mode: ChannelMode::Inflate,
+            duration_ms: 1000,
+        },
+        2,
+    );
+}
+
+/// The port opened and locked as the gateway does (`flock`): a host that
+/// holds the line.
+fn open_locked(path: &std::path::Path) -> nix::fcntl::Flock<std::fs::File> {
+    nix::fcntl::Flock::lock(open(path), nix::fcntl::FlockArg::LockExclusiveNonblock)
+        .map_err(|(_, e)| e)
+        .unwrap()
 }
 
 fn open(path: &std::path::Path) -> std::fs::File {
@@ -118,31 +141,26 @@ fn faster_than_real_time_and_heartbeat_loss_vents() {
     )
     .unwrap();
     let mut port = open(&bench.pty_path().unwrap());
-    send(&mut port, HostMsg::Heartbeat, 1);
-    send(
-        &mut port,
-        HostMsg::TimedCommand {
-            channel: 0,
-            mode: ChannelMode::Inflate,
-            duration_ms: 1000,
-        },
-        2,
-    );
-    // No more heartbeats: the watchdog (300 simulated ms) trips long before
-    // the inflation ends, about 30 ms of wall clock at 10x.
+    start_inflation(&mut port);
+    // No more heartbeats: the watchdog (150 simulated ms) trips long before
+    // the inflation ends, about 15 ms of wall clock at 10x.
+    let timeout = u64::from(DEFAULT_HEARTBEAT_TIMEOUT_MS);
     let s = bench
         .wait_for(Duration::from_secs(2), |s| s.state.latched.is_some())
         .expect("the heartbeat watchdog latches");
-    assert!(s.now_ms >= 300);
+    assert!(s.now_ms >= timeout);
     let inflated = bench.plant().inflated_ms(0);
-    assert!((299..=301).contains(&inflated), "{inflated}");
+    assert!(
+        (timeout - 1..=timeout + 1).contains(&inflated),
+        "{inflated}"
+    );
     assert_eq!(s.outputs.valves[0], ChannelMode::Exhaust);
 }
 
-/// At 10× a 150 ms stall of the host is 1500 simulated ms, five times the
-/// watchdog's 300: the bench waits for the late host instead of venting,
-/// the inflation keeps its exact length, and a host that goes silent for
-/// good is still vented.
+/// At 10× a 150 ms stall of the host is 1500 simulated ms, ten times the
+/// watchdog's 150: the bench waits for the late host that holds the line
+/// instead of venting, the inflation keeps its exact length, and a host
+/// that goes silent for good is still vented.
 #[test]
 fn a_host_late_by_a_stall_is_waited_for_on_a_fast_clock() {
     let bench = EmulatedBench::start(
@@ -153,7 +171,7 @@ fn a_host_late_by_a_stall_is_waited_for_on_a_fast_clock() {
         RecordingPlant::paul(),
     )
     .unwrap();
-    let mut port = open(&bench.pty_path().unwrap());
+    let mut port = open_locked(&bench.pty_path().unwrap());
     let mut seq = 1;
     let mut beat = |port: &mut std::fs::File| {
         seq += 1;
@@ -189,7 +207,7 @@ fn a_host_late_by_a_stall_is_waited_for_on_a_fast_clock() {
     // Gone for good: vented once the host has been quiet for longer than a stall.
     let quiet = Instant::now();
     let s = bench
-        .wait_for(Duration::from_secs(3), |s| s.state.latched.is_some())
+        .wait_for(Duration::from_secs(5), |s| s.state.latched.is_some())
         .expect("a silent host is still vented");
     assert!(quiet.elapsed() >= paul_emulator::HOST_STALL_WALL);
     assert!(
@@ -197,4 +215,44 @@ fn a_host_late_by_a_stall_is_waited_for_on_a_fast_clock() {
         "{:?}",
         s.outputs
     );
+}
+
+/// At real time: a host that holds the line but stalls for 400 ms, well
+/// past the 150 ms watchdog, is waited for (the stall is the machine's,
+/// not the host's death); the same host letting go of the line (as a
+/// killed gateway does) is vented one timeout after its last frame.
+#[test]
+fn a_late_host_is_waited_for_at_real_time_until_it_lets_go_of_the_line() {
+    let bench = EmulatedBench::start(BenchOptions::default(), RecordingPlant::paul()).unwrap();
+    let mut port = open_locked(&bench.pty_path().unwrap());
+    start_inflation(&mut port);
+    let stalled = Instant::now();
+    while stalled.elapsed() < Duration::from_millis(400) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        bench.snapshot().state.latched.is_none(),
+        "a 400 ms stall of a host holding the line latched the bench"
+    );
+    send(&mut port, HostMsg::Heartbeat, 3);
+    let last = bench
+        .wait_for(Duration::from_secs(1), |s| s.line.rx_bytes > 0)
+        .unwrap();
+    drop(port);
+    let gone = Instant::now();
+    let s = bench
+        .wait_for(Duration::from_secs(2), |s| s.state.latched.is_some())
+        .expect("a host that let go of the line is vented");
+    let timeout = u64::from(DEFAULT_HEARTBEAT_TIMEOUT_MS);
+    println!(
+        "vented {:.0} ms after the host let go ({} simulated ms after the bench last looked)",
+        gone.elapsed().as_secs_f64() * 1e3,
+        s.now_ms - last.now_ms
+    );
+    assert!(
+        gone.elapsed() < Duration::from_millis(timeout + 200),
+        "vented {:?} after the host let go",
+        gone.elapsed()
+    );
+    assert_eq!(s.outputs.valves[0], ChannelMode::Exhaust);
 }
