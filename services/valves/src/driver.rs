@@ -4,6 +4,11 @@
 //!
 //! The port is never opened at 1200 baud: [`Baud`] cannot hold that value
 //! (opening and closing a Due's programming port at 1200 baud erases it).
+//!
+//! The thread runs at real-time priority when the system allows it
+//! ([`raise_thread_priority`]), and never waits on the port (see
+//! `Loop::wait_and_read`): it sends the heartbeat the bench vents without,
+//! and beside a busy CPU its loop was measured stalled for up to 1.5 s.
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
@@ -44,13 +49,6 @@ pub struct BenchPort {
     _lock: Flock<OwnedFd>,
 }
 
-impl BenchPort {
-    fn fd(&self) -> BorrowedFd<'_> {
-        // SAFETY: the descriptor belongs to `self.port`, which outlives the borrow.
-        unsafe { BorrowedFd::borrow_raw(self.port.as_raw_fd()) }
-    }
-}
-
 /// Opens the bench's port: raw, 8N1, exclusive to this process (an advisory
 /// lock that dies with the process, so a killed gateway's successor can open
 /// it), stale input discarded.
@@ -75,6 +73,47 @@ pub fn open_port(path: &Path, baud: Baud) -> Result<BenchPort, PortError> {
     let _ = port.write_data_terminal_ready(true);
     port.clear(ClearBuffer::Input).map_err(open_err)?;
     Ok(BenchPort { port, _lock: lock })
+}
+
+/// The serial thread's real-time priority (`SCHED_FIFO`, 1–99): above every
+/// ordinary thread, so no load on the machine holds back a heartbeat. The
+/// thread sleeps between looks at the port and takes little CPU.
+pub const SERIAL_RT_PRIORITY: i32 = 20;
+
+/// The nice value the serial thread asks for when real-time scheduling is
+/// not allowed.
+pub const SERIAL_NICE: i32 = -10;
+
+/// The scheduling the serial thread got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Priority {
+    /// `SCHED_FIFO` at this priority.
+    RealTime(i32),
+    /// Ordinary scheduling at this nice value.
+    Nice(i32),
+    /// Ordinary scheduling, unchanged.
+    Normal,
+}
+
+/// Raises the calling thread's scheduling as far as the system allows:
+/// [`SERIAL_RT_PRIORITY`] under `SCHED_FIFO` (root, `CAP_SYS_NICE` or an
+/// `RLIMIT_RTPRIO`), else nice [`SERIAL_NICE`], else nothing.
+pub fn raise_thread_priority() -> Priority {
+    use nix::libc;
+    let param = libc::sched_param {
+        sched_priority: SERIAL_RT_PRIORITY,
+    };
+    // SAFETY: a syscall on the calling thread (pid 0 is the caller on Linux)
+    // with a valid, initialised parameter block that outlives the call.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+        return Priority::RealTime(SERIAL_RT_PRIORITY);
+    }
+    let tid = nix::unistd::gettid().as_raw() as libc::id_t;
+    // SAFETY: a syscall with plain integer arguments; `tid` is this thread.
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, tid, SERIAL_NICE) } == 0 {
+        return Priority::Nice(SERIAL_NICE);
+    }
+    Priority::Normal
 }
 
 /// What the driver needs.
@@ -125,7 +164,24 @@ impl Driver {
         let (state_tx, state) = watch::channel(Snapshot::default());
         let thread = std::thread::Builder::new()
             .name("paul-valves-serial".into())
-            .spawn(move || Loop::new(cfg, rx, wake_rx, state_tx).run())?;
+            .spawn(move || {
+                match raise_thread_priority() {
+                    Priority::RealTime(p) => {
+                        tracing::info!("serial thread at real-time priority {p} (SCHED_FIFO)")
+                    }
+                    Priority::Nice(n) => tracing::warn!(
+                        "serial thread at nice {n}: no right to real-time scheduling \
+                         (grant CAP_SYS_NICE or LimitRTPRIO={SERIAL_RT_PRIORITY}); a loaded \
+                         machine may delay the heartbeat"
+                    ),
+                    Priority::Normal => tracing::warn!(
+                        "serial thread at normal priority: no right to raise it (grant \
+                         CAP_SYS_NICE or LimitRTPRIO={SERIAL_RT_PRIORITY}); a loaded machine \
+                         may delay the heartbeat"
+                    ),
+                }
+                Loop::new(cfg, rx, wake_rx, state_tx).run()
+            })?;
         Ok(Driver {
             tx,
             wake,
@@ -184,7 +240,13 @@ struct Loop {
     backoff: u64,
     opened_once: bool,
     reconnects: u64,
+    /// Longest wait for a request between two looks at the port, ms: at
+    /// most the heartbeat period, so a beat is never late by the wait.
+    wait_ms: u8,
 }
+
+/// Most buffers read from the port before the timers run again.
+const MAX_READS_PER_WAKE: usize = 64;
 
 const MIN_BACKOFF_MS: u64 = 50;
 const MAX_BACKOFF_MS: u64 = 2000;
@@ -202,6 +264,7 @@ impl Loop {
             .unwrap_or(1);
         let first_seq = (seed ^ (seed >> 16) ^ std::process::id()) as u16;
         let link = Link::new(cfg.link.clone(), first_seq);
+        let wait_ms = cfg.link.heartbeat_ms.clamp(1, 5) as u8;
         let exec = Executor::new(cfg.policy.clone(), cfg.port.display().to_string());
         Loop {
             cfg,
@@ -218,6 +281,7 @@ impl Loop {
             backoff: MIN_BACKOFF_MS,
             opened_once: false,
             reconnects: 0,
+            wait_ms,
         }
     }
 
@@ -368,34 +432,53 @@ impl Loop {
         });
     }
 
-    /// Waits up to 5 ms for bytes or a request, and reads what came.
+    /// Waits up to [`Loop::wait_ms`] for a request, then reads everything
+    /// the bench sent (up to [`MAX_READS_PER_WAKE`] buffers), so the link's
+    /// timers run on the bench's latest news: after a stall the bench's
+    /// answers are in the port already, and a resend or a silence judged
+    /// before reading them would be judged on stale news.
+    ///
+    /// The port itself is never polled, nor read for more than it holds: a
+    /// tty poll or read that finds its buffer short waits for the kernel
+    /// worker that hands a tty its received bytes, an ordinary-priority
+    /// worker that a loaded machine was measured holding back for up to
+    /// seconds, and the serial thread and its heartbeat would wait as long
+    /// whatever their own priority. Asking how many bytes wait (`FIONREAD`)
+    /// never waits; a port gone (unplugged, hung up) fails it.
     fn wait_and_read(&mut self, buf: &mut [u8]) {
-        let mut fds = vec![PollFd::new(self.wake.as_fd(), PollFlags::POLLIN)];
-        if let Some(p) = &self.port {
-            fds.push(PollFd::new(p.fd(), PollFlags::POLLIN));
-        }
-        let ready = nix::poll::poll(&mut fds, 5u8).unwrap_or(0);
-        let port_events = fds
-            .get(1)
-            .and_then(|p| p.revents())
-            .unwrap_or(PollFlags::empty());
-        drop(fds);
-        if ready <= 0 || port_events.is_empty() {
-            return;
-        }
-        let hup =
-            port_events.intersects(PollFlags::POLLHUP | PollFlags::POLLERR | PollFlags::POLLNVAL);
-        let Some(BenchPort { port, .. }) = &mut self.port else {
-            return;
-        };
-        let r = port.read(buf);
-        let now = self.now();
-        match r {
-            Ok(0) => self.close("end of file: the bench was unplugged"),
-            Ok(n) => self.link.on_bytes(&buf[..n], now),
-            Err(e) if e.kind() == std::io::ErrorKind::TimedOut && !hup => {}
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => self.close(&format!("read failed ({e}): the bench was unplugged?")),
+        let mut fds = [PollFd::new(self.wake.as_fd(), PollFlags::POLLIN)];
+        let _ = nix::poll::poll(&mut fds, self.wait_ms);
+        for _ in 0..MAX_READS_PER_WAKE {
+            let Some(BenchPort { port, .. }) = &mut self.port else {
+                return;
+            };
+            let waiting = match port.bytes_to_read() {
+                Ok(n) => n as usize,
+                Err(e) => {
+                    return self.close(&format!("the port failed ({e}): the bench was unplugged?"))
+                }
+            };
+            if waiting == 0 {
+                return;
+            }
+            let want = waiting.min(buf.len());
+            let r = port.read(&mut buf[..want]);
+            let now = self.now();
+            match r {
+                Ok(0) => return self.close("end of file: the bench was unplugged"),
+                Ok(n) => self.link.on_bytes(&buf[..n], now),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    return
+                }
+                Err(e) => {
+                    return self.close(&format!("read failed ({e}): the bench was unplugged?"))
+                }
+            }
         }
     }
 }

@@ -149,7 +149,10 @@ pub async fn run(
                 }
             }
             _ = tick.tick() => {
-                let body = serde_json::to_vec(&valve_state(&state.borrow())).unwrap_or_default();
+                // A copy, serialised outside the watch's lock: the serial
+                // thread (real-time) waits for that lock to publish.
+                let snap = state.borrow().clone();
+                let body = serde_json::to_vec(&valve_state(&snap)).unwrap_or_default();
                 if let Err(e) = publisher.put(body).await {
                     tracing::warn!("cannot publish the valve state: {e}");
                 }
@@ -175,7 +178,10 @@ async fn answer(query: zenoh::query::Query, driver: &Driver) {
     let result = match crate::request::parse(&payload) {
         Err(e) => Err(ErrorReply::bad_request(e.to_string())),
         Ok(cmd) => match tokio::time::timeout(REQUEST_TIMEOUT, driver.command(cmd)).await {
-            Ok(Some(Ok(steps))) => Ok(valve_reply(&driver.state().borrow(), steps)),
+            Ok(Some(Ok(steps))) => {
+                let snap = driver.state().borrow().clone();
+                Ok(valve_reply(&snap, steps))
+            }
             Ok(Some(Err(e))) => Err(e),
             Ok(None) => Err(ErrorReply::new(
                 ErrorKind::Stopping,
