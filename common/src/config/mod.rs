@@ -191,7 +191,7 @@ impl Default for SafetySection {
             max_inflated_per_segment: 2,
             deflation_factor: paul_protocol::paul::DEFLATION_FACTOR,
             transition_factor: 1.2,
-            heartbeat_timeout_ms: 300,
+            heartbeat_timeout_ms: u32::from(paul_protocol::DEFAULT_HEARTBEAT_TIMEOUT_MS),
         }
     }
 }
@@ -253,12 +253,17 @@ pub struct ValvesSection {
     pub state_period_ms: u32,
 }
 
+/// Default period of the gateway's heartbeat, ms: six to the bench's default
+/// timeout ([`paul_protocol::DEFAULT_HEARTBEAT_TIMEOUT_MS`]), so a few late
+/// ones never trip it.
+pub const DEFAULT_HEARTBEAT_MS: u32 = 25;
+
 impl Default for ValvesSection {
     fn default() -> Self {
         Self {
             port: PathBuf::from("/dev/paul-bench"),
             baud: paul_protocol::Baud::DEFAULT,
-            heartbeat_ms: 50,
+            heartbeat_ms: DEFAULT_HEARTBEAT_MS,
             state_period_ms: 100,
         }
     }

@@ -94,3 +94,18 @@ fn shipped_configs_are_valid() {
         }
     }
 }
+
+#[test]
+fn the_default_heartbeat_beats_six_times_per_timeout_and_a_slow_one_is_refused() {
+    let c = RigConfig::from_toml(MINIMAL).unwrap();
+    assert_eq!(c.safety.heartbeat_timeout_ms, 150);
+    assert_eq!(c.valves.heartbeat_ms * 6, c.safety.heartbeat_timeout_ms);
+    assert_eq!(c.safety.bench_limits().heartbeat_timeout_ms, 150);
+    let slow = format!("{MINIMAL}[valves]\nport = \"/dev/x\"\nbaud = 115200\nheartbeat_ms = 80\nstate_period_ms = 100\n");
+    let err = RigConfig::from_toml(&slow).unwrap_err().to_string();
+    assert!(err.contains("valves.heartbeat_ms"), "{err}");
+    assert!(
+        err.contains("half of safety.heartbeat_timeout_ms (150 ms)"),
+        "{err}"
+    );
+}

@@ -12,7 +12,7 @@
 //! - an inflation that could take a channel past its budget is refused
 //!   (`Nak(BudgetExceeded)` and a `Fault(BudgetRefused)`), and budgets are
 //!   never above 1500 ms-eq;
-//! - no valid host frame for the heartbeat timeout (300 ms by default), the
+//! - no valid host frame for the heartbeat timeout (150 ms by default), the
 //!   e-stop input, or a host `EStop` vent every channel and latch a fault;
 //!   while latched nothing runs; `Rearm` clears the latch;
 //! - a timed command of `d` ms holds its valves for exactly `d` ticks, then

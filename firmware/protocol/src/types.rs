@@ -87,8 +87,9 @@ impl Fill {
 pub const HARD_BUDGET_CAP_MS: u16 = 1500;
 /// Default per-channel budget, in ms-eq (the paper never inflated past 1000 ms).
 pub const DEFAULT_BUDGET_MS: u16 = 1000;
-/// Default host heartbeat timeout, in ms.
-pub const DEFAULT_HEARTBEAT_TIMEOUT_MS: u16 = 300;
+/// Default host heartbeat timeout, in ms: a host that dies has the bench
+/// venting this long after its last frame (the gateway beats every 25 ms).
+pub const DEFAULT_HEARTBEAT_TIMEOUT_MS: u16 = 150;
 /// Smallest accepted heartbeat timeout, in ms.
 pub const MIN_HEARTBEAT_TIMEOUT_MS: u16 = 10;
 /// Largest accepted heartbeat timeout, in ms ("a few hundred ms" of no host).

@@ -3,7 +3,10 @@
 
 use super::bench::{completions, Bench};
 use crate::Config;
-use paul_protocol::{BenchMsg, ChannelMode::*, FaultCode, HostMsg, Limits, NakReason, Outcome};
+use paul_protocol::{
+    BenchMsg, ChannelMode::*, FaultCode, HostMsg, Limits, NakReason, Outcome,
+    DEFAULT_HEARTBEAT_TIMEOUT_MS,
+};
 
 #[test]
 fn boot_vents_and_assumes_full() {
@@ -105,11 +108,12 @@ fn budget_limits_are_capped_and_checked() {
 }
 
 #[test]
-fn heartbeat_timeout_vents_within_300ms_and_latches() {
+fn heartbeat_timeout_vents_at_the_default_timeout_and_latches() {
+    let timeout = DEFAULT_HEARTBEAT_TIMEOUT_MS;
     let mut b = Bench::silent();
     let s = b.timed(0, Inflate, 500);
     b.timed(6, Hold, 500);
-    b.tick(299);
+    b.tick(u32::from(timeout) - 1);
     assert_eq!(b.mode(0), Inflate);
     b.tick(1);
     assert!(b.c.outputs()[..9].iter().all(|&m| m == Exhaust));
@@ -121,7 +125,7 @@ fn heartbeat_timeout_vents_within_300ms_and_latches() {
     }));
     let done = completions(&out);
     assert_eq!(done[0].seq, s);
-    assert_eq!(done[0].actual_ms, 300);
+    assert_eq!(done[0].actual_ms, timeout);
     assert_eq!(
         done[0].outcome,
         Outcome::Faulted(FaultCode::HeartbeatTimeout)
@@ -133,8 +137,10 @@ fn heartbeat_timeout_vents_within_300ms_and_latches() {
 fn heartbeats_keep_the_bench_alive() {
     let mut b = Bench::silent();
     b.timed(0, Inflate, 900);
-    for _ in 0..8 {
-        b.tick(250);
+    // Each a millisecond short of the timeout, for longer than the inflation.
+    let every = u32::from(DEFAULT_HEARTBEAT_TIMEOUT_MS) - 1;
+    for _ in 0..=2000 / every {
+        b.tick(every);
         b.send(HostMsg::Heartbeat);
     }
     assert_eq!(b.c.latched(), None);
