@@ -42,6 +42,8 @@ pub struct Rig {
     pub poses: mpsc::UnboundedReceiver<Obs>,
     pub stop: watch::Receiver<bool>,
     pub waiting: Waiting,
+    /// Rig time of the newest pose seen, ms.
+    latest_rig_ms: Option<f64>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
@@ -86,6 +88,7 @@ impl Rig {
             poses,
             stop,
             waiting,
+            latest_rig_ms: None,
             _subscriber: subscriber,
         })
     }
@@ -222,6 +225,9 @@ impl Rig {
                 o = tokio::time::timeout(Duration::from_secs(1), self.poses.recv()) => o,
                 _ = stop.wait_for(|s| *s) => return Err(Abort::Stopped),
             };
+            if let Ok(Some(o)) = &got {
+                self.latest_rig_ms = Some(o.rig_ms);
+            }
             match got {
                 Ok(Some(o)) if o.stamp_ns >= after_ns => {
                     if self.waiting.borrow().is_some() {
@@ -244,6 +250,15 @@ impl Rig {
             }
         }
     }
+    /// The rig time of the newest pose seen so far, ms (the ones waiting
+    /// are read and dropped).
+    pub fn latest_rig_ms(&mut self) -> Option<f64> {
+        while let Ok(o) = self.poses.try_recv() {
+            self.latest_rig_ms = Some(o.rig_ms);
+        }
+        self.latest_rig_ms
+    }
+
     /// Waits for the poses stamped at or after `after_ns` to settle (the
     /// rule of `params`): the settled pose, or why it did not settle.
     pub async fn settle(

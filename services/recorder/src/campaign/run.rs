@@ -198,14 +198,11 @@ async fn campaign(
     Ok(())
 }
 
-/// Rig time of this run so far, ms: the simulator's clock for truth poses,
-/// wall time times the time scale otherwise.
+/// Rig time of this run so far, ms: the simulator's clock for truth poses
+/// (the newest seen, also by a settle that has just read them all), wall
+/// time times the time scale otherwise.
 fn rig_now_ms(rig: &mut Rig, started: Instant, first: f64) -> f64 {
-    let mut latest = None;
-    while let Ok(o) = rig.poses.try_recv() {
-        latest = Some(o.rig_ms);
-    }
-    match (rig.pose_source, latest) {
+    match (rig.pose_source, rig.latest_rig_ms()) {
         (paul_common::msg::PoseSource::Truth, Some(b)) => b - first,
         _ => started.elapsed().as_secs_f64() * 1000.0 * rig.time_scale,
     }
@@ -309,10 +306,11 @@ async fn measure_one(
             if retried {
                 result = settle(rig, plan, paul_common::now_ns()).await?;
             }
+            // Back to zero, and on to the next sample without waiting for the
+            // arm to stop swinging at rest: its swing dies out during the next
+            // fill (the bladders are empty, so no air remembers it), and the
+            // next pose is settled from the stream all the same.
             rig.vent_empty().await?;
-            if let Err(why) = settle(rig, plan, paul_common::now_ns()).await? {
-                tracing::warn!("the arm did not settle at rest: {why}");
-            }
             Ok((result, retried))
         }
         Protocol::Paper => {
