@@ -234,6 +234,7 @@ pub async fn open(
             |u| format!("user {u}"),
         );
     let mut said = false;
+    let mut refusals = 0;
     loop {
         reason::take();
         let err = match zenoh::open(zc.clone()).await {
@@ -241,13 +242,21 @@ pub async fn open(
             Err(e) => crate::one_line(&e.to_string()),
         };
         let why = reason::take().unwrap_or(err);
-        if any_reachable(&ep.connect).await {
-            return Err(SessionError::Refused {
-                endpoints,
-                user,
-                reason: why,
-            });
+        // Refused: the router is there and turned us away twice running (a
+        // router that has just begun to listen is not a refusal).
+        if !reason::is_absence(&why) && any_reachable(&ep.connect).await {
+            refusals += 1;
+            if refusals >= 2 {
+                return Err(SessionError::Refused {
+                    endpoints,
+                    user,
+                    reason: why,
+                });
+            }
+            tokio::time::sleep(ROUTER_RETRY).await;
+            continue;
         }
+        refusals = 0;
         if !matches!(who, Participant::Service(_)) {
             return Err(SessionError::Unreachable {
                 endpoints,

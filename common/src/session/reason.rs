@@ -69,6 +69,19 @@ pub fn cause(message: &str) -> Option<String> {
     Some(why)
 }
 
+/// Whether a cause says nothing answered at all (the router not started,
+/// its host unreachable), rather than a router that refused.
+pub fn is_absence(cause: &str) -> bool {
+    const ABSENT: [&str; 5] = [
+        "Connection refused",
+        "timed out",
+        "No route to host",
+        "Network is unreachable",
+        "Host is unreachable",
+    ];
+    ABSENT.iter().any(|a| cause.contains(a))
+}
+
 /// What [`Catch`] needs to see: zenoh's warnings and errors only, so no
 /// other event is ever made for it.
 pub fn filter() -> tracing_subscriber::filter::Targets {
@@ -96,6 +109,11 @@ mod tests {
                        TransportLinkUnicast { .. } at /root/open.rs:526.";
         assert!(cause(refused).unwrap().contains("wrong password"));
         assert!(cause("Unable to connect to any of [Single(tcp/127.0.0.1:7600)]!").is_none());
+        let absent =
+            "Unable to connect to tcp/10.1.1.1:7447! Can not create a new TCP link bound to \
+                      tcp/10.1.1.1:7447: [10.1.1.1:7447: Connection refused (os error 111)";
+        assert!(is_absence(&cause(absent).unwrap()));
+        assert!(!is_absence(&cause(tls).unwrap()));
         assert!(cause("Some other warning").is_none());
     }
 }

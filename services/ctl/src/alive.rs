@@ -22,7 +22,8 @@ pub enum AliveError {
     #[error(
         "paul-{service} is not running on namespace {namespace} (no liveliness token within {secs:.0} s): \
          start the rig with `paulctl up --config <rig file>`, or the one service with \
-         `systemctl start paul-{service}` on its machine; `paulctl status` lists who is alive"
+         `systemctl start paul-{service}` on its machine; `paulctl status` lists who is alive \
+         (behind a router, a user not allowed to see or use it is told the same)"
     )]
     NotRunning {
         service: String,

@@ -585,8 +585,15 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
     rig.lab.set_link("lab", false);
     let down = Instant::now();
     std::thread::sleep(Duration::from_secs(3)); // the outage itself, not a wait for an event
+    let lost = !all_alive(&seen);
     rig.lab.set_link("lab", true);
     let up = Instant::now();
+    assert!(
+        wait_until(Duration::from_secs(60), || all_alive(&seen)),
+        "the lab PC's services did not come back\n{}",
+        rig.logs()
+    );
+    let rejoined = up.elapsed();
     let before = seen
         .lock()
         .unwrap()
@@ -599,8 +606,13 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         rig.logs()
     );
     println!(
-        "FIGURES lab PC link down {:.1} s: the campaign's next sample {:.1} s after it came back",
+        "FIGURES lab PC link down {:.1} s: {}; the campaign's next sample {:.1} s after it came back",
         (up - down).as_secs_f64(),
+        if lost {
+            format!("its services were seen gone, and back {:.1} s after the link", rejoined.as_secs_f64())
+        } else {
+            "its sessions outlived the outage (zenoh's lease is 10 s), nothing to reconnect".to_string()
+        },
         up.elapsed().as_secs_f64()
     );
     assert!(
