@@ -216,11 +216,15 @@ pub struct ZenohSection {
     /// `peer`, `client` or `router`.
     pub mode: ZenohMode,
     /// Endpoint each service listens on, by service name (`sim`, `valves`, …);
-    /// a service without one listens nowhere (it only connects).
+    /// a service without one listens nowhere (it only connects), as every
+    /// client of a router does.
+    #[serde(default)]
     pub listen: BTreeMap<String, String>,
     /// Extra endpoints every process connects to (a router, a remote machine).
+    #[serde(default)]
     pub connect: Vec<String>,
     /// Multicast scouting; off by default (slow and flaky in containers).
+    #[serde(default)]
     pub multicast_scouting: bool,
     /// A full zenoh config file (JSON5) to start from, relative to the rig file.
     pub config_file: Option<PathBuf>,

@@ -345,7 +345,17 @@ multicast_scouting = false
         let ep = endpoints(&loaded(MESH), Participant::Service("sim"), &args);
         assert_eq!(ep.mode, ZenohMode::Client);
         assert_eq!(ep.connect, vec!["tcp/192.0.2.1:7447"]);
-        assert_eq!(ep.listen, vec!["tcp/127.0.0.1:7450"]);
+        assert!(ep.listen.is_empty(), "a client listens nowhere");
+    }
+
+    #[test]
+    fn a_client_rig_file_needs_no_listen_table() {
+        let cfg = loaded(
+            "[rig]\nid = \"t\"\n[zenoh]\nmode = \"client\"\nconnect = [\"tls/192.0.2.1:7447\"]\n",
+        );
+        let ep = endpoints(&cfg, Participant::Service("valves"), &ZenohArgs::default());
+        assert!(ep.listen.is_empty());
+        assert_eq!(ep.connect, ["tls/192.0.2.1:7447"]);
     }
 
     #[test]
