@@ -1,6 +1,7 @@
 //! The bench's heartbeat watchdog on the simulated rig, as processes: the
 //! gateway SIGKILLed in the middle of an inflation has the bench venting
-//! within 250 ms (measured on `<ns>/sim/truth`, three times); a busy CPU
+//! within 250 ms (measured on `<ns>/sim/truth`, three times, at real time
+//! and at 50×); a busy CPU
 //! (four spinning processes) trips nothing at real time over 20 s of
 //! commands, nor in a 10-minute-of-rig-time campaign at 50× real time
 //! (watched on every `<ns>/valves/state`).
@@ -310,11 +311,11 @@ fn kill_mid_inflation(rig: &mut Rig, ch: usize) -> f64 {
     }
 }
 
-/// At real time: the gateway SIGKILLed mid-inflation, three times; the
-/// bench vents within 250 ms of the kill each time, and says why.
-#[test]
-fn a_gateway_killed_mid_inflation_has_the_bench_venting_within_250_ms() {
-    let mut rig = Rig::start(1.0, false);
+/// The gateway SIGKILLed mid-inflation three times on a rig at
+/// `time_scale`: the bench vents within 250 ms of real time of each kill,
+/// and says why to the next gateway.
+fn killed_gateways_are_vented_within_250_ms(time_scale: f64) {
+    let mut rig = Rig::start(time_scale, false);
     let mut figures = Vec::new();
     for (round, ch) in [0usize, 3, 6].into_iter().enumerate() {
         let state = rig.wait_connected();
@@ -333,17 +334,30 @@ fn a_gateway_killed_mid_inflation_has_the_bench_venting_within_250_ms() {
             ));
         }
         let fall_ms = kill_mid_inflation(&mut rig, ch);
-        println!("FIGURES gateway SIGKILLed mid-inflation of channel {ch}: fill falling {fall_ms:.0} ms after the kill");
+        println!("FIGURES {time_scale}x: gateway SIGKILLed mid-inflation of channel {ch}: fill falling {fall_ms:.0} ms after the kill");
         figures.push(fall_ms);
         rig.start_gateway();
     }
     rig.wait_connected();
-    println!("FIGURES kill to falling fill, ms: {figures:.0?}");
+    println!("FIGURES {time_scale}x: kill to falling fill, ms: {figures:.0?}");
     assert!(
         figures.iter().all(|&ms| ms <= 250.0),
         "the bench vents within 250 ms of the host's death: {figures:?} ms\n{}",
         rig.logs()
     );
+}
+
+/// At real time: the heartbeat timeout (150 ms) and the flow's fall.
+#[test]
+fn a_gateway_killed_mid_inflation_has_the_bench_venting_within_250_ms() {
+    killed_gateways_are_vented_within_250_ms(1.0);
+}
+
+/// At 50× real time too: the bench waits for a late gateway only while it
+/// holds the line, and a killed one does not.
+#[test]
+fn a_gateway_killed_at_50x_has_the_bench_venting_within_250_ms() {
+    killed_gateways_are_vented_within_250_ms(50.0);
 }
 
 /// At real time beside four spinning processes: 20 s of valve commands
