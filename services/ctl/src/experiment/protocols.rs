@@ -810,9 +810,16 @@ fn write_report(
                         "holding (air held: settle or capture pause)",
                         po.holding_s,
                         pp.holding_s,
-                        "event-driven settling: the pose is taken once the stream is still, \
-                         not after a fixed pause (it can take longer than the pause when the \
-                         arm rings long, and that is what keeps it repeatable)",
+                        if po.holding_s > pp.holding_s {
+                            "event-driven settling: the pose is taken once the stream has been \
+                             still for a 700 ms window, not after the fixed 1000 ms pause; on \
+                             this rig that takes longer than the pause (the window itself, and \
+                             the swing after the last fill), the price of a pose known to be \
+                             settled whatever the arm carries"
+                        } else {
+                            "event-driven settling: the pose is taken once the stream has been \
+                             still for a 700 ms window, not after the fixed 1000 ms pause"
+                        },
                     ),
                     row(
                         "exhausting (a fill falling)",
@@ -834,17 +841,20 @@ fn write_report(
                 ],
             )
             .paragraph(&format!(
-                "The target of 2× is out of reach of any protocol that fills as the bench \
-                 allows, one bladder at a time: the filling ({} s per sample) is the same for \
-                 both, so 2× would leave ours {} s per sample for everything else, while its \
-                 exhausting alone takes {} s; with no time at all at zero and a settle of one \
-                 700 ms window, ours would reach {}×. Not measured as variants (the recorder \
-                 has no option for them): reordering the vectors cannot shorten a fill from \
-                 zero; filling bladders together needs a bench that allows it.",
+                "The bound for any protocol that fills as the bench allows, one bladder \
+                 at a time: the filling ({} s per sample) is the same for both, so 2× leaves \
+                 ours {} s per sample for everything else; its exhausting alone takes {} s, so \
+                 with nothing at all at zero and a settle of exactly one 700 ms window ours \
+                 would reach {}× at most; it spends {} s more holding than that window and {} s \
+                 at zero. Not measured as variants (the recorder has no option for them): \
+                 reordering the vectors cannot shorten a fill from zero; filling bladders \
+                 together needs a bench that allows it.",
                 f2(po.filling_s),
                 f2(pp.total_s() / 2.0 - po.filling_s),
                 f2(po.exhausting_s),
                 f2(pp.total_s() / (po.filling_s + 0.7 + po.exhausting_s)),
+                f2(po.holding_s - 0.7),
+                f2(po.at_zero_s),
             ));
     }
     let lines: Vec<Vec<String>> = runs
