@@ -8,7 +8,6 @@ mod bad_input;
 mod dataset_cli;
 mod deploy;
 mod full_disk;
-mod heartbeat;
 mod kinematics_cli;
 mod moves;
 mod multihost;

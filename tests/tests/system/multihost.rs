@@ -500,6 +500,30 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         Duration::from_secs(20),
     ));
     assert!(info.is_ok(), "the viewer may ask the solver: {info:?}");
+    // Anyone connected may stop the rig: the viewer's e-stop latches the bench.
+    rt.block_on(async { viewer.put(keys.valves_estop(), "{}").await }).unwrap();
+    let latched = || {
+        seen.lock()
+            .unwrap()
+            .state
+            .as_ref()
+            .is_some_and(|(_, s)| s.latched_fault.is_some())
+    };
+    assert!(
+        wait_until(Duration::from_secs(10), latched),
+        "the viewer's e-stop did not reach the bench\n{}",
+        rig.logs()
+    );
+    let rearm = rig.paulctl(Some("operator@paul"), &["valves", "rearm"], long);
+    assert!(
+        rearm.status.success(),
+        "the operator re-arms: {}",
+        output_text(&rearm)
+    );
+    assert!(
+        wait_until(Duration::from_secs(10), || !latched()),
+        "still latched"
+    );
     assert!(
         wait_until(Duration::from_secs(30), || viewer_seen
             .lock()

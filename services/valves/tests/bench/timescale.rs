@@ -8,8 +8,8 @@ use paul_emulator::BenchOptions;
 use paul_protocol::ChannelMode;
 
 /// The bench at 5× real time: valve times stay exact on the bench's clock
-/// (the gateway heartbeats every 10 ms so the 300 simulated-ms watchdog,
-/// 60 real ms, never trips).
+/// (the gateway heartbeats every 10 ms, well inside the watchdog's timeout
+/// on the scaled clock, so it never trips).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bench_faster_than_real_time_keeps_exact_valve_times() {
     let mut rig = Rig::with_heartbeat(
