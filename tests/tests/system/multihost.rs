@@ -501,7 +501,8 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
     ));
     assert!(info.is_ok(), "the viewer may ask the solver: {info:?}");
     // Anyone connected may stop the rig: the viewer's e-stop latches the bench.
-    rt.block_on(async { viewer.put(keys.valves_estop(), "{}").await }).unwrap();
+    rt.block_on(async { viewer.put(keys.valves_estop(), "{}").await })
+        .unwrap();
     let latched = || {
         seen.lock()
             .unwrap()
