@@ -160,6 +160,27 @@ pub fn sim_config(dir: &Path) -> PathBuf {
     p
 }
 
+/// [`sim_config`] with the rig's clock at `scale` times real time.
+pub fn scaled_config(dir: &Path, scale: f64) -> PathBuf {
+    let cfg = sim_config(dir);
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("time_scale = 1.0", &format!("time_scale = {scale:.1}"));
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+/// `paulctl ARGS --config CFG`, killed after `limit`.
+pub fn paulctl(cfg: &Path, args: &[&str], limit: Duration) -> Output {
+    run_with_timeout(
+        Command::new(bin("paulctl"))
+            .args(args)
+            .arg("--config")
+            .arg(cfg),
+        limit,
+    )
+}
+
 /// [`sim_config`] with every service a client of the zenoh router at
 /// `endpoint`, listening nowhere, starting from the zenoh config file
 /// `zenoh_file` when given (TLS settings).

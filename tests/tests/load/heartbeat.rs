@@ -8,7 +8,7 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -18,16 +18,6 @@ use paul_integration::*;
 
 /// The fault text of a heartbeat trip in `<ns>/valves/state`.
 const HEARTBEAT_LOST: &str = "heartbeat lost";
-
-fn paulctl(cfg: &Path, args: &[&str], limit: Duration) -> Output {
-    run_with_timeout(
-        Command::new(bin("paulctl"))
-            .args(args)
-            .arg("--config")
-            .arg(cfg),
-        limit,
-    )
-}
 
 fn ok(out: Output) -> serde_json::Value {
     assert!(out.status.success(), "{out:?}");
@@ -118,11 +108,7 @@ struct Rig {
 impl Rig {
     fn start(time_scale: f64, recorder: bool) -> Rig {
         let dir = tempfile::tempdir().unwrap();
-        let cfg = sim_config(dir.path());
-        let text = std::fs::read_to_string(&cfg)
-            .unwrap()
-            .replace("time_scale = 1.0", &format!("time_scale = {time_scale:.1}"));
-        std::fs::write(&cfg, text).unwrap();
+        let cfg = scaled_config(dir.path(), time_scale);
         let mut others = vec![spawn_service(
             &cfg,
             &["paul-sim"],

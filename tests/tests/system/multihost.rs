@@ -353,6 +353,21 @@ fn recorded(seen: &Shared, n: u64) -> bool {
         .is_some_and(|p| p.recorded >= n || p.state == CampaignState::Done)
 }
 
+/// Waits for the campaign's next sample after `what`.
+fn goes_on(rig: &Rig, seen: &Shared, what: &str) {
+    let before = seen
+        .lock()
+        .unwrap()
+        .progress
+        .as_ref()
+        .map_or(0, |p| p.recorded);
+    assert!(
+        wait_until(Duration::from_secs(120), || recorded(seen, before + 1)),
+        "the campaign did not go on after {what}\n{}",
+        rig.logs()
+    );
+}
+
 fn all_alive(seen: &Shared) -> bool {
     let g = seen.lock().unwrap();
     ALIVE.iter().all(|s| g.alive.contains(*s))
@@ -587,17 +602,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         rig.logs()
     );
     let back = restarted.elapsed();
-    let before = seen
-        .lock()
-        .unwrap()
-        .progress
-        .as_ref()
-        .map_or(0, |p| p.recorded);
-    assert!(
-        wait_until(Duration::from_secs(120), || recorded(&seen, before + 1)),
-        "the campaign did not go on after the router restart\n{}",
-        rig.logs()
-    );
+    goes_on(&rig, &seen, "the router restart");
     println!(
         "FIGURES router SIGKILLed and restarted {:.1} s later: every service back {:.1} s after the restart; \
          the campaign went on {:.1} s after it",
@@ -619,17 +624,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         rig.logs()
     );
     let rejoined = up.elapsed();
-    let before = seen
-        .lock()
-        .unwrap()
-        .progress
-        .as_ref()
-        .map_or(0, |p| p.recorded);
-    assert!(
-        wait_until(Duration::from_secs(120), || recorded(&seen, before + 1)),
-        "the campaign did not go on after the lab link came back\n{}",
-        rig.logs()
-    );
+    goes_on(&rig, &seen, "the lab link came back");
     println!(
         "FIGURES lab PC link down {:.1} s: {}; the campaign's next sample {:.1} s after it came back",
         (up - down).as_secs_f64(),

@@ -15,16 +15,6 @@ use std::time::{Duration, Instant};
 use paul_common::dataset::{read_dataset, read_raw};
 use paul_integration::*;
 
-fn paulctl(cfg: &Path, args: &[&str], limit: Duration) -> Output {
-    run_with_timeout(
-        Command::new(bin("paulctl"))
-            .args(args)
-            .arg("--config")
-            .arg(cfg),
-        limit,
-    )
-}
-
 fn ok(out: Output) -> Output {
     assert!(out.status.success(), "{out:?}");
     out
@@ -57,15 +47,6 @@ fn logs(dir: &Path) -> String {
             format!("--- {s}:\n{}\n", tail.join("\n"))
         })
         .collect()
-}
-
-fn scaled_config(dir: &Path, scale: f64) -> PathBuf {
-    let cfg = sim_config(dir);
-    let text = std::fs::read_to_string(&cfg)
-        .unwrap()
-        .replace("time_scale = 1.0", &format!("time_scale = {scale:.1}"));
-    std::fs::write(&cfg, text).unwrap();
-    cfg
 }
 
 /// Waits for the gateway to see the bench (re-arming a start-up latch).

@@ -70,6 +70,17 @@ fn rig_config(d: &Path, endpoint: &str, zenoh_file: Option<&Path>) -> PathBuf {
     cfg
 }
 
+/// `paulctl status` signed in with `cred`.
+fn status_as(cfg: &Path, cred: &Path) -> Output {
+    ctl(&[
+        "status",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--zenoh-credentials",
+        cred.to_str().unwrap(),
+    ])
+}
+
 fn alive(cfg: &Path, cred: &Path) -> Vec<String> {
     let o = ctl(&[
         "status",
@@ -316,14 +327,7 @@ fn refused_sign_ins_and_bad_certificates_are_named_and_a_service_exits() {
         )
         .unwrap();
         let cfg = rig_config(&sub, &tls, Some(&client));
-        let cred = sub.join("operator@paul.cred");
-        let o = ctl(&[
-            "status",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--zenoh-credentials",
-            cred.to_str().unwrap(),
-        ]);
+        let o = status_as(&cfg, &sub.join("operator@paul.cred"));
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(
             !o.status.success() && err.contains(why),
@@ -388,13 +392,7 @@ fn refused_sign_ins_and_bad_certificates_are_named_and_a_service_exits() {
         .unwrap();
         std::fs::create_dir_all(sub.join(name)).unwrap();
         let cfg = rig_config(&sub.join(name), &tls, Some(&client));
-        let o = ctl(&[
-            "status",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--zenoh-credentials",
-            cred.to_str().unwrap(),
-        ]);
+        let o = status_as(&cfg, &cred);
         assert_eq!(
             o.status.success(),
             with_cert,

@@ -60,11 +60,7 @@ fn start(cfg: &Path, service: &str, log: &Path) -> Guard {
 
 fn drive_the_arm(time_scale: f64) {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = sim_config(dir.path());
-    let text = std::fs::read_to_string(&cfg)
-        .unwrap()
-        .replace("time_scale = 1.0", &format!("time_scale = {time_scale:.1}"));
-    std::fs::write(&cfg, text).unwrap();
+    let cfg = scaled_config(dir.path(), time_scale);
     let _sim = start(&cfg, "sim", &dir.path().join("sim.log"));
     let _valves = start(&cfg, "valves", &dir.path().join("valves.log"));
 
