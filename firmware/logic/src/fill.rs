@@ -4,6 +4,11 @@
 //! (1450 for 1.45). A millisecond of inflation adds `D` units (1 ms-eq); a
 //! millisecond of exhaust removes 1000 units (1/factor ms-eq). No rounding
 //! ever happens while the factor stays the same.
+//!
+//! Every millisecond an inflate valve is open counts as a full-flow
+//! millisecond, however many channels inflate at once: with bladders of
+//! different segments filling together the supply is shared, so each gets at
+//! most full flow and the estimate stays at or above the true fill.
 
 use paul_protocol::{Fill, Limits, MAX_CHANNELS};
 

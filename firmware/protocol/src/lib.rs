@@ -11,7 +11,9 @@
 //! host frame they answer.
 //!
 //! Payloads (little-endian; `limits` = 12 × `budget_ms: u16`,
-//! `heartbeat_timeout_ms: u16`, `deflation_milli: u16`; `version` = 3 × `u8`;
+//! `heartbeat_timeout_ms: u16`, `deflation_milli: u16`,
+//! `fill_segments_together: u8` (0 one inflation at a time, 1 bladders of
+//! different segments together; since protocol 2); `version` = 3 × `u8`;
 //! mode 0 hold / 1 inflate / 2 exhaust; fault and reason codes as in
 //! [`FaultCode::to_wire`] and [`NakReason::to_wire`]):
 //!
@@ -76,7 +78,8 @@ pub use types::{
 pub use wire::{Reader, Writer};
 
 /// Version of this protocol; `Hello` and `HelloReply` carry it.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// 2 added `fill_segments_together` to the limits.
+pub const PROTOCOL_VERSION: u16 = 2;
 /// Most channels a bench can drive (PAUL uses [`paul::CHANNELS`]).
 pub const MAX_CHANNELS: usize = 12;
 

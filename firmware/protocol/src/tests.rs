@@ -133,6 +133,36 @@ fn trailing_payload_byte_is_rejected() {
 }
 
 #[test]
+fn fill_segments_together_flag_is_one_byte_and_only_0_or_1() {
+    let together = Limits {
+        fill_segments_together: true,
+        ..Limits::default()
+    };
+    let set = HostMsg::SetLimits(together);
+    let wire = enc(&set, 3);
+    assert_eq!(
+        decode_all::<HostMsg>(&wire),
+        vec![Ok(Frame { seq: 3, msg: set })]
+    );
+    // The flag is the payload's last byte: 2 is out of range, the frame refused.
+    let mut raw = vec![3, 0, 0x08];
+    let mut payload = [0u8; MAX_PAYLOAD_LEN];
+    let mut w = Writer::new(&mut payload);
+    host::write_limits(&mut w, &together);
+    let n = w.len();
+    payload[n - 1] = 2;
+    raw.extend_from_slice(&payload[..n]);
+    let crc = CRC.checksum(&raw);
+    raw.extend_from_slice(&crc.to_le_bytes());
+    let mut cobs_bytes = vec![0u8; MAX_ENCODED_LEN];
+    let m = cobs::encode(&raw, &mut cobs_bytes).unwrap();
+    assert_eq!(
+        decode_frame::<HostMsg>(&mut cobs_bytes[..m]),
+        Err(DecodeError::BadValue)
+    );
+}
+
+#[test]
 fn limits_validation() {
     assert_eq!(Limits::default().validate(), Ok(()));
     assert_eq!(Limits::uniform(HARD_BUDGET_CAP_MS).validate(), Ok(()));
@@ -248,7 +278,7 @@ fn payload_sizes_match_the_documented_table() {
         ),
         (HostMsg::VentAll, 0),
         (HostMsg::Led { r: 0, g: 0, b: 0 }, 3),
-        (HostMsg::SetLimits(limits), 28),
+        (HostMsg::SetLimits(limits), 29),
         (HostMsg::RequestState, 0),
     ];
     for (m, n) in host {
@@ -271,7 +301,7 @@ fn payload_sizes_match_the_documented_table() {
                 channels: 9,
                 limits,
             },
-            34,
+            35,
         ),
         (BenchMsg::Ack { seq: 0 }, 2),
         (

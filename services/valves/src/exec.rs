@@ -1,6 +1,8 @@
 //! Runs valve requests over the [`Link`]: one actuation request at a time
 //! (checked by the [`Policy`] against the state at the moment it starts, then
-//! its exhausts together, then its inflations one after another), while
+//! its exhausts together, then its inflations one after another, or all sent
+//! together when the rig file lets segments fill together: the bench then
+//! runs one per segment at a time), while
 //! `vent_all`, `rearm` and `led` go straight through. Plain and
 //! deterministic: the caller passes the clock and collects finished jobs.
 
@@ -238,8 +240,9 @@ impl Executor {
         }
     }
 
-    /// Starts the next inflation once nothing of the plan runs; finishes the
-    /// plan when all is done.
+    /// Starts the next inflation once nothing of the plan runs (every
+    /// inflation at once if the plan inflates segments together, the bench
+    /// keeping one per segment at a time); finishes the plan when all is done.
     fn advance(&mut self, link: &mut Link, now: u64) {
         let Some(Active::Plan {
             plan,
@@ -253,12 +256,19 @@ impl Executor {
         if !waiting.is_empty() {
             return;
         }
-        if let Some(&s) = plan.inflations.get(*next_inflation) {
-            *next_inflation += 1;
-            let t = self.next_token;
-            self.next_token += 1;
-            waiting.insert(t, s);
-            link.submit(timed(&s), t, now);
+        if *next_inflation < plan.inflations.len() {
+            let n = if plan.inflate_together {
+                plan.inflations.len() - *next_inflation
+            } else {
+                1
+            };
+            for &s in &plan.inflations[*next_inflation..*next_inflation + n] {
+                let t = self.next_token;
+                self.next_token += 1;
+                waiting.insert(t, s);
+                link.submit(timed(&s), t, now);
+            }
+            *next_inflation += n;
             return;
         }
         let Some(Active::Plan {

@@ -5,7 +5,9 @@
 //! a request into timed steps, or refuses it with an error that names the
 //! field. The rules (paper, "Open-Loop Control"):
 //! - at most `max_inflated_per_segment` (two) bladders of a segment hold air;
-//! - bladders are inflated one after another, never two at once;
+//! - bladders are inflated one after another, never two at once; if the rig
+//!   file allows it (`safety.fill_segments_together`), bladders of different
+//!   segments together, never two of one segment at once;
 //! - an exhaust time is multiplied by the deflation factor (1.45 at 1.2 bar);
 //! - a move between two non-zero states is multiplied by the transition
 //!   factor (1.2), for the silicone's hysteresis;
@@ -86,11 +88,17 @@ pub struct Step {
 }
 
 /// The steps for one request, in order: every exhaust first (they may run
-/// together), then the inflations, one after another.
+/// together), then the inflations, one after another (or, with
+/// `inflate_together`, all sent at once for the bench to run one per segment
+/// at a time, in their order).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Plan {
     pub exhausts: Vec<Step>,
     pub inflations: Vec<Step>,
+    /// Send the inflations together: bladders of different segments fill at
+    /// once (the rig file's `safety.fill_segments_together`). They are in
+    /// rounds, each with at most one inflation per segment.
+    pub inflate_together: bool,
     /// Nominal times after the plan, per channel.
     pub nominal_after: Vec<f64>,
     /// Projected air estimate after the plan, per channel, ms-eq.
@@ -232,8 +240,11 @@ impl Policy {
     }
 
     /// Go from the current state to the inflation times `times_ms` (one per
-    /// channel): exhausts first, then inflations one after another, with the
-    /// deflation and transition factors applied.
+    /// channel): exhausts first, then inflations one after another (with
+    /// `safety.fill_segments_together`, the segments' together, in rounds of
+    /// one per segment), with the deflation and transition factors applied.
+    /// Every inflation millisecond counts as a full-flow one in `fill_after`,
+    /// whether it runs alone or beside others.
     pub fn set(&self, views: &[ChannelView], times_ms: &[f64]) -> Result<Plan, PolicyError> {
         self.check_views(views);
         if times_ms.len() != self.channels() {
@@ -356,6 +367,19 @@ impl Policy {
             }
             plan.nominal_after[c] = target;
         }
+        if self.safety.fill_segments_together {
+            // Rounds: each segment's first inflation, then each one's second...
+            let mut rank = vec![0usize; self.channels()];
+            let mut nth = vec![0usize; self.channels()];
+            for s in &plan.inflations {
+                let seg = self.segment(usize::from(s.channel));
+                rank[usize::from(s.channel)] = nth[seg];
+                nth[seg] += 1;
+            }
+            plan.inflations
+                .sort_by_key(|s| (rank[usize::from(s.channel)], s.channel));
+            plan.inflate_together = true;
+        }
         Ok(plan)
     }
 
@@ -393,6 +417,7 @@ impl Policy {
         Plan {
             exhausts: Vec::new(),
             inflations: Vec::new(),
+            inflate_together: false,
             nominal_after: views.iter().map(|v| v.nominal_ms).collect(),
             fill_after: views.iter().map(|v| v.fill_ms).collect(),
         }

@@ -1,8 +1,9 @@
 //! Test harness: a controller with a host-side sequence counter, a clock and
-//! a record of every frame it sent.
+//! a record of every frame it sent, a plant's true fill to hold the estimate
+//! against, and the safety invariants checked after every tick.
 
 use crate::{Config, Controller};
-use paul_protocol::{BenchMsg, ChannelMode, Completion, Frame, HostMsg, MAX_CHANNELS};
+use paul_protocol::{paul, BenchMsg, ChannelMode, Completion, Frame, HostMsg, MAX_CHANNELS};
 
 pub struct Bench {
     pub c: Controller,
@@ -14,6 +15,10 @@ pub struct Bench {
     pub keepalive: bool,
     /// Frames given to `on_frame` so far.
     pub frames_sent: usize,
+    /// A plant's true fill per channel, ms-eq: the inflate valves open at
+    /// once share the supply (each gets `1 / open` of full flow), exhaust
+    /// runs at the deflation factor. The estimate must never fall below it.
+    pub plant: [f64; MAX_CHANNELS],
 }
 
 impl Bench {
@@ -34,7 +39,13 @@ impl Bench {
             out: Vec::new(),
             keepalive: true,
             frames_sent: 0,
+            plant: [0.0; MAX_CHANNELS],
         };
+        if config.assume_full_at_boot {
+            for c in 0..usize::from(config.channels) {
+                b.plant[c] = f64::from(config.limits.budget_ms[c]);
+            }
+        }
         b.drain();
         b
     }
@@ -72,7 +83,18 @@ impl Bench {
     pub fn tick(&mut self, ms: u32) {
         for _ in 0..ms {
             self.now = self.now.wrapping_add(1);
+            // The outputs in force during this millisecond, as the tick counts them.
+            let out = self.c.outputs();
+            let exhaust = 1000.0 / f64::from(self.c.limits().deflation_milli);
             self.c.tick(self.now);
+            let open = out.iter().filter(|&&m| m == ChannelMode::Inflate).count();
+            for (fill, mode) in self.plant.iter_mut().zip(out) {
+                match mode {
+                    ChannelMode::Inflate => *fill += 1.0 / open as f64,
+                    ChannelMode::Exhaust => *fill = (*fill - exhaust).max(0.0),
+                    ChannelMode::Hold => {}
+                }
+            }
             self.collect();
             self.check_invariants();
             if self.keepalive && self.now % 100 == 0 {
@@ -84,12 +106,25 @@ impl Bench {
     pub fn check_invariants(&self) {
         let out = self.c.outputs();
         let inflating = out.iter().filter(|&&m| m == ChannelMode::Inflate).count();
-        assert!(inflating <= 1, "{inflating} channels inflating: {out:?}");
+        if self.c.limits().fill_segments_together {
+            for (s, seg) in out.chunks(paul::BLADDERS_PER_SEGMENT).enumerate() {
+                let n = seg.iter().filter(|&&m| m == ChannelMode::Inflate).count();
+                assert!(n <= 1, "{n} channels of segment {s} inflating: {out:?}");
+            }
+        } else {
+            assert!(inflating <= 1, "{inflating} channels inflating: {out:?}");
+        }
         if self.c.latched().is_some() {
             assert_eq!(inflating, 0, "inflating while latched");
         }
         for c in 0..MAX_CHANNELS {
             assert!(self.c.within_budget(c), "channel {c} past its budget");
+            let estimate = f64::from(self.c.fills.units(c)) / f64::from(self.c.fills.per_ms_eq());
+            assert!(
+                estimate >= self.plant[c] - 1e-6,
+                "channel {c}: estimate {estimate} ms-eq below the plant's {}",
+                self.plant[c]
+            );
         }
     }
 

@@ -1,7 +1,10 @@
 //! The safety property over random command streams: whatever the host sends
 //! (valid, corrupted, resent, out of order, garbage between), with random
 //! ticks and e-stop toggles, no fill estimate passes its budget, no two
-//! channels inflate at once, nothing inflates while latched, every delivered
+//! channels inflate at once (with the limits' `fill_segments_together`, no
+//! two of one segment), no estimate falls below a plant's true fill (the
+//! inflate valves open at once sharing the supply), nothing inflates while
+//! latched, every delivered
 //! frame gets exactly one answer, finished commands ran exactly as asked,
 //! and the budget safety net never has to act.
 
@@ -46,17 +49,19 @@ fn limits() -> impl Strategy<Value = Limits> {
         proptest::array::uniform12(prop_oneof![0u16..1600, Just(1500), Just(1501)]),
         prop_oneof![5u16..1100, Just(300)],
         prop_oneof![900u16..3000, Just(1450)],
+        any::<bool>(),
     )
-        .prop_map(|(budget_ms, hb, d)| Limits {
+        .prop_map(|(budget_ms, hb, d, together)| Limits {
             budget_ms,
             heartbeat_timeout_ms: hb,
             deflation_milli: d,
+            fill_segments_together: together,
         })
 }
 
 fn msg() -> impl Strategy<Value = HostMsg> {
     prop_oneof![
-        12 => (prop_oneof![3 => 0u8..3, 1 => 0u8..10], mode(), 0u16..700).prop_map(|(channel, mode, duration_ms)| {
+        12 => (prop_oneof![3 => 0u8..3, 2 => prop::sample::select(vec![0u8, 1, 3, 4, 6]), 1 => 0u8..10], mode(), 0u16..700).prop_map(|(channel, mode, duration_ms)| {
             HostMsg::TimedCommand { channel, mode, duration_ms }
         }),
         4 => Just(HostMsg::Heartbeat),
@@ -166,12 +171,14 @@ proptest! {
     #[test]
     fn bench_stays_safe_whatever_the_host_sends(
         full in proptest::bool::weighted(0.3),
+        together in any::<bool>(),
         keepalive in proptest::bool::weighted(0.7),
         actions in proptest::collection::vec(action(), 1..40),
     ) {
         let mut b = Bench::with(Config {
             assume_full_at_boot: full,
             state_period_ms: 50,
+            limits: Limits { fill_segments_together: together, ..Limits::default() },
             ..Config::default()
         });
         b.keepalive = keepalive;

@@ -22,13 +22,18 @@ fn mode() -> impl Strategy<Value = ChannelMode> {
 
 /// Any limits, valid or not (the codec carries both).
 pub fn limits() -> impl Strategy<Value = Limits> {
-    (any::<[u16; MAX_CHANNELS]>(), any::<u16>(), any::<u16>()).prop_map(|(budget_ms, hb, d)| {
-        Limits {
+    (
+        any::<[u16; MAX_CHANNELS]>(),
+        any::<u16>(),
+        any::<u16>(),
+        any::<bool>(),
+    )
+        .prop_map(|(budget_ms, hb, d, together)| Limits {
             budget_ms,
             heartbeat_timeout_ms: hb,
             deflation_milli: d,
-        }
-    })
+            fill_segments_together: together,
+        })
 }
 
 fn fault() -> impl Strategy<Value = FaultCode> {

@@ -691,6 +691,15 @@ fn write_report(
     )?;
 
     let ratio = ours.samples_per_rig_hour / paper.samples_per_rig_hour;
+    let together = ctx.cfg.rig.safety.fill_segments_together;
+    let filling = if together {
+        "the rig file allows bladders of different segments to fill together \
+         (`safety.fill_segments_together`), for both protocols alike: a segment's bladders \
+         one after another, the segments at once"
+    } else {
+        "the rig file has one inflation at a time (`safety.fill_segments_together` off), for \
+         both protocols alike"
+    };
     let verdict = |ok: bool| if ok { "met" } else { "not met" };
     let mut md = Markdown::new();
     md.heading(1, "Campaign protocols: ours against the paper's (protocols)")
@@ -701,8 +710,8 @@ fn write_report(
              set, a fixed 1000 ms pause, a snapshot with up to 10 tries, exhaust everything \
              for 3000 ms, a 3000 ms pause at rest). Poses from {}; the rig's time scale is \
              {scale} (rig seconds per wall second: every rig time here is the simulated \
-             clock's). Seeds: timed runs {}, repeatability {}, held-out {}. Command: \
-             `paulctl experiment protocols --samples {} --repeat-vectors {} --repeats {} \
+             clock's); {filling}. Seeds: timed runs {}, repeatability {}, held-out {}. \
+             Command: `paulctl experiment protocols --samples {} --repeat-vectors {} --repeats {} \
              --held-out {} --seed {}`.",
             pose_source_text(ctx),
             a.seed,
@@ -803,8 +812,14 @@ fn write_report(
                         "filling (a fill rising)",
                         po.filling_s,
                         pp.filling_s,
-                        "nothing: the same times under the bench's rule of one inflation at a \
-                         time, so bladders cannot fill together; this is the floor of both",
+                        if together {
+                            "nothing: the same times, the segments filling together under \
+                             the rig file for both; this is the floor of both"
+                        } else {
+                            "nothing: the same times under the bench's rule of one inflation \
+                             at a time, so bladders cannot fill together; this is the floor of \
+                             both"
+                        },
                     ),
                     row(
                         "holding (air held: settle or capture pause)",
@@ -841,20 +856,30 @@ fn write_report(
                 ],
             )
             .paragraph(&format!(
-                "The bound for any protocol that fills as the bench allows, one bladder \
-                 at a time: the filling ({} s per sample) is the same for both, so 2× leaves \
+                "The bound for any protocol that fills as the bench allows ({}): the \
+                 filling ({} s per sample) is the same for both, so 2× leaves \
                  ours {} s per sample for everything else; its exhausting alone takes {} s, so \
                  with nothing at all at zero and a settle of exactly one 700 ms window ours \
                  would reach {}× at most; it spends {} s more holding than that window and {} s \
                  at zero. Not measured as variants (the recorder has no option for them): \
-                 reordering the vectors cannot shorten a fill from zero; filling bladders \
-                 together needs a bench that allows it.",
+                 reordering the vectors cannot shorten a fill from zero{}.",
+                if together {
+                    "segments together"
+                } else {
+                    "one bladder at a time"
+                },
                 f2(po.filling_s),
                 f2(pp.total_s() / 2.0 - po.filling_s),
                 f2(po.exhausting_s),
                 f2(pp.total_s() / (po.filling_s + 0.7 + po.exhausting_s)),
                 f2(po.holding_s - 0.7),
                 f2(po.at_zero_s),
+                if together {
+                    ""
+                } else {
+                    "; filling bladders of different segments together needs the rig file's \
+                     `safety.fill_segments_together`"
+                },
             ));
     }
     let lines: Vec<Vec<String>> = runs

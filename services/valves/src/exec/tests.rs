@@ -3,7 +3,7 @@
 use super::*;
 use crate::link::LinkConfig;
 use paul_logic::{Config, Controller};
-use paul_protocol::{ChannelMode, Limits, MAX_ENCODED_LEN};
+use paul_protocol::{ChannelMode, MAX_ENCODED_LEN};
 
 struct Rig {
     link: Link,
@@ -21,16 +21,22 @@ fn policy() -> Policy {
 
 impl Rig {
     fn new() -> Rig {
+        Rig::with(policy())
+    }
+
+    /// A rig whose bench gets `policy`'s limits.
+    fn with(policy: Policy) -> Rig {
         let bench = Controller::new(Config {
             assume_full_at_boot: false,
             ..Config::default()
         })
         .unwrap();
-        let mut link = Link::new(LinkConfig::new(9, Limits::default(), 50), 77);
+        let limits = policy.safety.bench_limits();
+        let mut link = Link::new(LinkConfig::new(9, limits, 50), 77);
         link.opened(0);
         let mut r = Rig {
             link,
-            exec: Executor::new(policy(), "/dev/test"),
+            exec: Executor::new(policy, "/dev/test"),
             bench,
             now: 0,
             done: Vec::new(),
@@ -66,6 +72,13 @@ impl Rig {
         self.done.extend(self.exec.take_finished());
     }
 
+    /// Submits a `set` to `times_ms` and runs `ms`.
+    fn set(&mut self, id: JobId, times_ms: &[f64], ms: u64) {
+        let times_ms = times_ms.to_vec();
+        self.submit(id, ValveCommand::Set { times_ms });
+        self.run(ms);
+    }
+
     fn result(&self, id: JobId) -> &JobResult {
         &self
             .done
@@ -90,13 +103,7 @@ fn set_exhausts_first_then_inflates_one_after_another() {
     assert_eq!(r.exec.nominal()[..2], [200.0, 300.0]);
     let start = r.trace.len();
     // Swap channel 1 for channel 2 in segment 0 and raise channel 0.
-    r.submit(
-        2,
-        ValveCommand::Set {
-            times_ms: vec![250.0, 0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        },
-    );
-    r.run(1000);
+    r.set(2, &[250.0, 0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1000);
     let steps = r.result(2).as_ref().unwrap();
     let got: Vec<_> = steps.iter().map(|s| (s.channel, s.mode, s.ms)).collect();
     assert_eq!(
@@ -124,6 +131,64 @@ fn set_exhausts_first_then_inflates_one_after_another() {
         .iter()
         .all(|m| m.iter().filter(|&&x| x == ChannelMode::Inflate).count() <= 1));
     assert_eq!(r.exec.nominal()[..3], [250.0, 0.0, 100.0]);
+}
+
+#[test]
+fn set_fills_segments_together_when_the_rig_file_allows_it() {
+    let mut p = policy();
+    p.safety.fill_segments_together = true;
+    let mut r = Rig::with(p);
+    let start = r.trace.len();
+    r.set(
+        1,
+        &[200.0, 300.0, 0.0, 250.0, 0.0, 0.0, 0.0, 100.0, 150.0],
+        1200,
+    );
+    let steps = r.result(1).as_ref().unwrap();
+    let mut got: Vec<_> = steps
+        .iter()
+        .map(|s| (s.channel, s.ms, s.actual_ms))
+        .collect();
+    got.sort();
+    assert_eq!(
+        got,
+        vec![
+            (0, 200, 200),
+            (1, 300, 300),
+            (3, 250, 250),
+            (7, 100, 100),
+            (8, 150, 150)
+        ]
+    );
+    let trace = &r.trace[start..];
+    let inflating = |m: &[ChannelMode; 12], seg: usize| {
+        (0..3)
+            .filter(|b| m[seg * 3 + b] == ChannelMode::Inflate)
+            .count()
+    };
+    // Never two of one segment, but the three segments at once.
+    assert!(trace.iter().all(|m| (0..3).all(|s| inflating(m, s) <= 1)));
+    assert!(trace.iter().any(|m| (0..3).all(|s| inflating(m, s) == 1)));
+    // The longest segment (0: 200 + 300 ms) sets the time, not the sum (1000 ms).
+    let first = trace
+        .iter()
+        .position(|m| m.contains(&ChannelMode::Inflate))
+        .unwrap();
+    let last = trace
+        .iter()
+        .rposition(|m| m.contains(&ChannelMode::Inflate))
+        .unwrap();
+    // (The trace samples after each tick: the first ms is not in it.)
+    assert_eq!(last + 1 - first, 499);
+    assert_eq!(
+        r.exec.nominal(),
+        [200.0, 300.0, 0.0, 250.0, 0.0, 0.0, 0.0, 100.0, 150.0]
+    );
+    // The bench's estimates: every open ms one full-flow ms.
+    let s = r.bench.state();
+    for (c, want) in [(0, 2000), (1, 3000), (3, 2500), (7, 1000), (8, 1500)] {
+        assert_eq!(s.channels[c].fill.0, want, "channel {c}");
+    }
 }
 
 #[test]
