@@ -405,8 +405,9 @@ fn a_busy_cpu_trips_no_heartbeat_at_real_time() {
     assert_eq!(disconnected, 0, "the link stayed up");
 }
 
-/// Samples of the campaign at 50×: about 10 minutes of rig time.
-const CAMPAIGN_SAMPLES: u64 = 60;
+/// Samples of the campaign at 50×: over 10 minutes of rig time (60 took
+/// 505–975 rig-s here, as the protocol got faster and the machine busier).
+const CAMPAIGN_SAMPLES: u64 = 90;
 
 /// At 50× real time beside four spinning processes: a campaign of 10
 /// minutes of rig time goes through every sample (a sample whose pose did
