@@ -116,6 +116,8 @@ struct Supervised {
     label: String,
     path: PathBuf,
     args: Vec<String>,
+    /// Environment variables set for it (the router's log level).
+    env: Vec<(String, String)>,
     child: Child,
     failures: Vec<Instant>,
 }
@@ -128,9 +130,15 @@ pub struct Rig {
 
 /// Starts one child: its own process group, SIGTERM when the launcher
 /// dies, its output prefixed with its padded label.
-fn spawn(path: &Path, args: &[String], name: String) -> std::io::Result<Child> {
+fn spawn(
+    path: &Path,
+    args: &[String],
+    env: &[(String, String)],
+    name: String,
+) -> std::io::Result<Child> {
     let mut cmd = Command::new(path);
     cmd.args(args)
+        .envs(env.iter().cloned())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -178,17 +186,13 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
         children: Vec::new(),
         width,
     };
-    let mut all: Vec<(String, PathBuf, Vec<String>)> = Vec::new();
+    type Process = (String, PathBuf, Vec<String>, Vec<(String, String)>);
+    let mut all: Vec<Process> = Vec::new();
     if let Some((zenohd, config)) = &plan.router {
-        // The router's own log: warnings, and every refused sign-in.
         let log = std::env::var("RUST_LOG").unwrap_or_else(|_| ROUTER_LOG.to_string());
-        let args = vec![
-            format!("RUST_LOG={log}"),
-            zenohd.display().to_string(),
-            "-c".to_string(),
-            config.display().to_string(),
-        ];
-        all.push(("router".into(), PathBuf::from("/usr/bin/env"), args));
+        let args = vec!["-c".to_string(), config.display().to_string()];
+        let env = vec![("RUST_LOG".to_string(), log)];
+        all.push(("router".into(), zenohd.clone(), args, env));
     }
     for (service, binary_of, own_args) in &processes {
         let path = binary(&plan.bin_dir, binary_of);
@@ -202,14 +206,15 @@ pub async fn start(plan: &LaunchPlan) -> Result<Rig, LaunchError> {
                 file.display().to_string(),
             ]);
         }
-        all.push((service.clone(), path, args));
+        all.push((service.clone(), path, args, vec![]));
     }
-    for (service, path, args) in all {
-        match spawn(&path, &args, format!("{service:>width$}")) {
+    for (service, path, args, env) in all {
+        match spawn(&path, &args, &env, format!("{service:>width$}")) {
             Ok(child) => rig.children.push(Supervised {
                 label: service,
                 path,
                 args,
+                env,
                 child,
                 failures: Vec::new(),
             }),
@@ -300,7 +305,7 @@ impl Rig {
             }
             let s = &mut self.children[i];
             let name = format!("{:>w$}", s.label, w = self.width);
-            match spawn(&s.path, &s.args, name) {
+            match spawn(&s.path, &s.args, &s.env, name) {
                 Ok(child) => s.child = child,
                 Err(source) => {
                     return Err(LaunchError::Spawn {

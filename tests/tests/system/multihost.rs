@@ -353,6 +353,29 @@ fn recorded(seen: &Shared, n: u64) -> bool {
         .is_some_and(|p| p.recorded >= n || p.state == CampaignState::Done)
 }
 
+/// `paulctl ARGS` on the lab PC as `user` fails; prints why.
+fn refused_by(rig: &Rig, user: Option<&str>, args: &[&str], who: &str) {
+    let o = rig.paulctl(user, args, Duration::from_secs(60));
+    assert!(!o.status.success(), "{who} got in: {}", output_text(&o));
+    println!(
+        "{who}: refused: {}",
+        String::from_utf8_lossy(&o.stderr).trim()
+    );
+}
+
+/// A fresh truth shows every bladder empty: nothing moved for `whom`.
+fn assert_bench_empty(seen: &Shared, whom: &str) {
+    let since = Instant::now();
+    assert!(wait_until(Duration::from_secs(10), || truth_after(
+        seen, since
+    )));
+    let f = fills(seen);
+    assert!(
+        f.iter().all(|x| *x < 1.0),
+        "the bench moved for {whom}: {f:?}"
+    );
+}
+
 /// Waits for the campaign's next sample after `what`.
 fn goes_on(rig: &Rig, seen: &Shared, what: &str) {
     let before = seen
@@ -440,44 +463,20 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         (Some("recorder@lab2"), "the other rig's recorder"),
     ];
     for (user, who) in refused {
-        let o = rig.paulctl(user, &["valves", "inflate", "0", "300"], long);
-        assert!(
-            !o.status.success(),
-            "{who} actuated the valves: {}",
-            output_text(&o)
-        );
-        println!(
-            "{who}: refused: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        );
+        refused_by(&rig, user, &["valves", "inflate", "0", "300"], who);
     }
-    let since = Instant::now();
-    assert!(wait_until(Duration::from_secs(10), || truth_after(
-        &seen, since
-    )));
-    let f = fills(&seen);
-    assert!(
-        f.iter().all(|x| *x < 1.0),
-        "the bench moved for a refused user: {f:?}"
-    );
+    assert_bench_empty(&seen, "a refused user");
 
     // A wrong password never connects.
     let bad = rig.d().join("bad.cred");
     std::fs::write(&bad, "operator@paul:not-the-password\n").unwrap();
     std::fs::set_permissions(&bad, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let o = rig.paulctl(
+    let bad_s = bad.display().to_string();
+    refused_by(
+        &rig,
         None,
-        &["status", "--zenoh-credentials", bad.to_str().unwrap()],
-        long,
-    );
-    assert!(
-        !o.status.success(),
-        "a wrong password got in: {}",
-        output_text(&o)
-    );
-    println!(
-        "wrong password: {}",
-        String::from_utf8_lossy(&o.stderr).trim()
+        &["status", "--zenoh-credentials", &bad_s],
+        "a wrong password",
     );
 
     // The viewer reads poses and asks the solver; its own valve command and
@@ -499,15 +498,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         ));
         assert!(r.is_err(), "{who} was answered on valves/command: {r:?}");
     }
-    let since = Instant::now();
-    assert!(wait_until(Duration::from_secs(10), || truth_after(
-        &seen, since
-    )));
-    let f = fills(&seen);
-    assert!(
-        f.iter().all(|x| *x < 1.0),
-        "the bench moved for a refused query: {f:?}"
-    );
+    assert_bench_empty(&seen, "a refused query");
     let info = rt.block_on(query::<SolverInfo>(
         &viewer,
         &keys.solver_info(),
