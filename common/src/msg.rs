@@ -300,6 +300,10 @@ pub struct ValveStep {
 /// bench protocol's own type, so the wire and the JSON share one definition.
 pub use paul_protocol::ChannelMode;
 
+/// Fill below which a bladder counts as empty, ms-equivalents (and a time
+/// below which a bladder counts as not inflated).
+pub const EMPTY_MS: f64 = 0.5;
+
 /// One channel in the valve state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChannelState {
@@ -308,6 +312,13 @@ pub struct ChannelState {
     pub fill_ms: f64,
     /// How much more may be inflated before the budget, ms-equivalents.
     pub budget_left_ms: f64,
+}
+
+impl ChannelState {
+    /// Whether the estimate says the bladder holds no air ([`EMPTY_MS`]).
+    pub fn is_empty(&self) -> bool {
+        self.fill_ms < EMPTY_MS
+    }
 }
 
 /// `<ns>/valves/state`.
@@ -336,6 +347,27 @@ pub struct ValveState {
     /// The gateway's link counters.
     #[serde(default)]
     pub link: LinkCounters,
+}
+
+impl ValveState {
+    /// Connected, and every bladder empty by the estimate.
+    pub fn all_empty(&self) -> bool {
+        self.connected && self.channels.iter().all(ChannelState::is_empty)
+    }
+
+    /// Whether `other` differs in what a client waits for: the link, a
+    /// latched fault, a channel's mode or whether it is empty (not the fill
+    /// as it runs, nor the counters).
+    pub fn phase_differs(&self, other: &ValveState) -> bool {
+        self.connected != other.connected
+            || self.latched_fault != other.latched_fault
+            || self.channels.len() != other.channels.len()
+            || self
+                .channels
+                .iter()
+                .zip(&other.channels)
+                .any(|(a, b)| a.mode != b.mode || a.is_empty() != b.is_empty())
+    }
 }
 
 /// What the bench reports of itself, in [`ValveState`].
@@ -430,6 +462,9 @@ pub enum SimControl {
     Reveal { camera: String, sphere: Sphere },
     /// Hang this payload at the tip, grams (0 removes it).
     Payload { grams: f64 },
+    /// Set the relative std of each valve opening's flow (the rig's
+    /// repeatability; 0 makes every opening alike), as `sim.flow_noise`.
+    FlowNoise { relative: f64 },
     /// Report the current faults without changing anything.
     Faults,
     /// Show the calibration board (11 × 8 squares of 20 mm) to the cameras,
@@ -483,6 +518,9 @@ pub struct SimFaults {
     pub leaking: Vec<(usize, f64)>,
     pub occluded: Vec<Occlusion>,
     pub payload_g: f64,
+    /// The relative std of each valve opening's flow in force.
+    #[serde(default)]
+    pub flow_noise: f64,
     /// The calibration board, while it is shown.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub board: Option<BoardTruth>,
@@ -616,6 +654,48 @@ mod tests {
     };
     const SPHERES_JSON: &str =
         r#"{"green":[1.0,2.0,-390.0],"red":[11.0,2.0,-390.0],"blue":[1.0,12.0,-390.0]}"#;
+
+    #[test]
+    fn a_valve_state_changes_phase_on_mode_emptiness_link_or_latch_only() {
+        let channel = |mode, fill_ms| ChannelState {
+            mode,
+            fill_ms,
+            budget_left_ms: 1000.0 - fill_ms,
+        };
+        let exhausting = ValveState {
+            connected: true,
+            channels: vec![channel(ChannelMode::Exhaust, 300.0); 2],
+            ..ValveState::default()
+        };
+        assert!(!exhausting.all_empty());
+        // The air running out, a counter, a stamp: the same phase.
+        let mut later = exhausting.clone();
+        later.channels[0].fill_ms = 120.0;
+        later.stamp_ns = 5;
+        later.link.resends = 3;
+        assert!(!later.phase_differs(&exhausting));
+        // A bladder running empty, a mode, the link, a latch: another phase.
+        let mut one_empty = later.clone();
+        one_empty.channels[1].fill_ms = 0.2;
+        assert!(one_empty.phase_differs(&later));
+        let mut held = later.clone();
+        held.channels[0].mode = ChannelMode::Hold;
+        assert!(held.phase_differs(&later));
+        let mut gone = later.clone();
+        gone.connected = false;
+        assert!(gone.phase_differs(&later));
+        let mut latched = later.clone();
+        latched.latched_fault = Some("heartbeat lost".into());
+        assert!(latched.phase_differs(&later));
+        let mut empty = one_empty.clone();
+        empty.channels[0].fill_ms = 0.0;
+        assert!(empty.all_empty());
+        gone.channels = empty.channels.clone();
+        assert!(
+            !gone.all_empty(),
+            "a bench not connected is never known empty"
+        );
+    }
 
     #[test]
     fn beacon_pose() {
@@ -977,7 +1057,11 @@ mod tests {
         );
         round_trip(r#"{"op":"hide_board"}"#, SimControl::HideBoard);
         round_trip(
-            r#"{"ok":true,"punctured":[3],"leaking":[[2,0.01]],"occluded":[{"camera":"cam1","sphere":"blue"}],"payload_g":0.0}"#,
+            r#"{"op":"flow_noise","relative":0.0}"#,
+            SimControl::FlowNoise { relative: 0.0 },
+        );
+        round_trip(
+            r#"{"ok":true,"punctured":[3],"leaking":[[2,0.01]],"occluded":[{"camera":"cam1","sphere":"blue"}],"payload_g":0.0,"flow_noise":0.01}"#,
             SimFaults {
                 ok: true,
                 punctured: vec![3],
@@ -987,6 +1071,7 @@ mod tests {
                     sphere: Sphere::Blue,
                 }],
                 payload_g: 0.0,
+                flow_noise: 0.01,
                 board: None,
             },
         );

@@ -168,12 +168,13 @@ pub struct SafetySection {
     pub transition_factor: f64,
     /// The bench vents everything when no heartbeat arrives for this long.
     pub heartbeat_timeout_ms: u32,
-    /// Bladders of different segments may fill together (never two of one
-    /// segment at once); off, one inflation at a time. Either way the fill
-    /// estimates count every open inflation millisecond as full flow.
-    /// Needs the arm's layout to be the bench's (3 bladders per segment).
+    /// The bladders of a `set` may fill together, as the paper's bench
+    /// opened its valves together (the supply is shared, so each gets less
+    /// air than alone); off, one inflation at a time. Either way the fill
+    /// estimates count every open inflation millisecond as full flow, and
+    /// a segment holds at most `max_inflated_per_segment` inflated bladders.
     #[serde(default)]
-    pub fill_segments_together: bool,
+    pub fill_together: bool,
 }
 
 impl SafetySection {
@@ -186,7 +187,7 @@ impl SafetySection {
         let mut limits = paul_protocol::Limits::uniform(self.budget_ms.floor() as u16);
         limits.heartbeat_timeout_ms = self.heartbeat_timeout_ms as u16;
         limits.deflation_milli = (self.deflation_factor * 1000.0).round() as u16;
-        limits.fill_segments_together = self.fill_segments_together;
+        limits.fill_together = self.fill_together;
         limits
     }
 }
@@ -199,7 +200,7 @@ impl Default for SafetySection {
             deflation_factor: paul_protocol::paul::DEFLATION_FACTOR,
             transition_factor: 1.2,
             heartbeat_timeout_ms: u32::from(paul_protocol::DEFAULT_HEARTBEAT_TIMEOUT_MS),
-            fill_segments_together: false,
+            fill_together: false,
         }
     }
 }
@@ -545,20 +546,6 @@ impl RigConfig {
             f64::from(paul_protocol::MIN_HEARTBEAT_TIMEOUT_MS),
             f64::from(paul_protocol::MAX_HEARTBEAT_TIMEOUT_MS),
         )?;
-        // The bench tells segments apart by its own layout constant.
-        if s.fill_segments_together
-            && a.bladders_per_segment != paul_protocol::paul::BLADDERS_PER_SEGMENT
-        {
-            return Err(FieldError::new(
-                "safety.fill_segments_together",
-                format!(
-                    "needs {} bladders per segment (the bench's layout), got {}",
-                    paul_protocol::paul::BLADDERS_PER_SEGMENT,
-                    a.bladders_per_segment
-                ),
-            ));
-        }
-
         let z = &self.zenoh;
         for (name, ep) in &z.listen {
             check_endpoint(&format!("zenoh.listen.{name}"), ep)?;

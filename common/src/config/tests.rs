@@ -16,21 +16,18 @@ fn minimal_file_gets_the_papers_defaults() {
     assert_eq!(c.safety.deflation_factor, 1.45);
     assert_eq!(c.safety.transition_factor, 1.2);
     assert_eq!(c.safety.budget_ms, 1000.0);
-    assert!(!c.safety.fill_segments_together);
-    assert!(!c.safety.bench_limits().fill_segments_together);
+    assert!(!c.safety.fill_together);
+    assert!(!c.safety.bench_limits().fill_together);
     assert_eq!(c.zenoh.mode, ZenohMode::Peer);
     assert!(!c.zenoh.multicast_scouting);
 }
 
 #[test]
-fn segments_fill_together_only_when_asked_and_on_the_benchs_layout() {
-    let on = format!("{MINIMAL}[safety]\nbudget_ms = 1000.0\nmax_inflated_per_segment = 2\ndeflation_factor = 1.45\ntransition_factor = 1.2\nheartbeat_timeout_ms = 150\nfill_segments_together = true\n");
+fn bladders_fill_together_only_when_asked() {
+    let on = format!("{MINIMAL}[safety]\nbudget_ms = 1000.0\nmax_inflated_per_segment = 2\ndeflation_factor = 1.45\ntransition_factor = 1.2\nheartbeat_timeout_ms = 150\nfill_together = true\n");
     let c = RigConfig::from_toml(&on).unwrap();
-    assert!(c.safety.fill_segments_together);
-    assert!(c.safety.bench_limits().fill_segments_together);
-    let odd = format!("{on}[arm]\nsegments = 3\nbladders_per_segment = 2\n");
-    let err = RigConfig::from_toml(&odd).unwrap_err().to_string();
-    assert!(err.contains("safety.fill_segments_together"), "{err}");
+    assert!(c.safety.fill_together);
+    assert!(c.safety.bench_limits().fill_together);
 }
 
 #[test]

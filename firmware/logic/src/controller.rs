@@ -39,7 +39,8 @@ pub(crate) struct Command {
 ///   to the hardware, and send what [`Controller::poll_transmit`] gives.
 ///
 /// Whatever the host says, the controller keeps at most one channel
-/// inflating (one per segment if the limits let segments fill together), never lets a fill estimate pass its budget, vents everything
+/// inflating (unless the limits let bladders fill together), never lets a
+/// fill estimate pass its budget, vents everything
 /// and latches a fault on heartbeat loss, e-stop input or host `EStop`.
 pub struct Controller {
     pub(crate) channels: u8,

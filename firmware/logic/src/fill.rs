@@ -6,9 +6,9 @@
 //! ever happens while the factor stays the same.
 //!
 //! Every millisecond an inflate valve is open counts as a full-flow
-//! millisecond, however many channels inflate at once: with bladders of
-//! different segments filling together the supply is shared, so each gets at
-//! most full flow and the estimate stays at or above the true fill.
+//! millisecond, however many channels inflate at once: with bladders
+//! filling together the supply is shared, so each gets at most full flow
+//! and the estimate stays at or above the true fill.
 
 use paul_protocol::{Fill, Limits, MAX_CHANNELS};
 

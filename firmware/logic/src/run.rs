@@ -1,9 +1,9 @@
 //! Command scheduling and valve accounting: starting queued commands under
-//! the one-inflation rule (one per segment when the limits let segments
-//! fill together), advancing running ones by one millisecond,
+//! the one-inflation rule (unless the limits let bladders fill together),
+//! advancing running ones by one millisecond,
 //! completions, venting and fault latching.
 
-use paul_protocol::{paul, BenchMsg, ChannelMode, Completion, FaultCode, Outcome, MAX_CHANNELS};
+use paul_protocol::{BenchMsg, ChannelMode, Completion, FaultCode, Outcome, MAX_CHANNELS};
 
 use crate::controller::{Command, Controller};
 
@@ -39,39 +39,26 @@ impl Controller {
 
     /// Starts every queued command that may start now, in queue order: a
     /// channel runs one command at a time (in the order they came), and only
-    /// one channel inflates at a time (inflations in the order they came).
-    /// With [`paul_protocol::Limits::fill_segments_together`], one channel
-    /// per segment (channel `c` is on segment `c / BLADDERS_PER_SEGMENT`):
-    /// inflations on different segments run together, those on one segment
-    /// in the order they came.
+    /// one channel inflates at a time (inflations in the order they came),
+    /// unless [`paul_protocol::Limits::fill_together`] lets every channel's
+    /// inflation run at once.
     pub(crate) fn start_queued(&mut self) {
         if self.latched.is_some() {
             return;
         }
-        let together = self.limits.fill_segments_together;
-        // The inflation group of channel `c`: its segment with the flag, one
-        // group for every channel without it. At most one inflation a group.
-        let group = |c: usize| {
-            if together {
-                c / paul::BLADDERS_PER_SEGMENT
-            } else {
-                0
-            }
-        };
-        let mut inflating = [false; MAX_CHANNELS];
-        for cmd in self.active.iter().flatten() {
-            if cmd.mode == ChannelMode::Inflate {
-                inflating[group(usize::from(cmd.channel))] = true;
-            }
-        }
+        let together = self.limits.fill_together;
+        let mut inflating = self
+            .active
+            .iter()
+            .flatten()
+            .any(|cmd| cmd.mode == ChannelMode::Inflate);
         let mut blocked = [false; MAX_CHANNELS];
         let mut i = 0;
         while let Some(cmd) = self.queue.get(i) {
             let c = usize::from(cmd.channel);
             let is_inflate = cmd.mode == ChannelMode::Inflate;
-            let g = group(c);
             let can_start =
-                !blocked[c] && self.active[c].is_none() && !(is_inflate && inflating[g]);
+                !blocked[c] && self.active[c].is_none() && !(is_inflate && inflating && !together);
             if can_start {
                 self.queue.remove(i);
                 self.active[c] = Some(cmd);
@@ -79,7 +66,7 @@ impl Controller {
                 i += 1;
             }
             blocked[c] = true;
-            inflating[g] |= is_inflate;
+            inflating |= is_inflate;
         }
     }
 

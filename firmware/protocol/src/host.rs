@@ -65,7 +65,7 @@ pub(crate) fn write_limits(w: &mut Writer<'_>, l: &Limits) {
     }
     w.u16(l.heartbeat_timeout_ms);
     w.u16(l.deflation_milli);
-    w.u8(u8::from(l.fill_segments_together));
+    w.u8(u8::from(l.fill_together));
 }
 
 pub(crate) fn read_limits(r: &mut Reader<'_>) -> Result<Limits, DecodeError> {
@@ -77,7 +77,7 @@ pub(crate) fn read_limits(r: &mut Reader<'_>) -> Result<Limits, DecodeError> {
         budget_ms,
         heartbeat_timeout_ms: r.u16()?,
         deflation_milli: r.u16()?,
-        fill_segments_together: match r.u8()? {
+        fill_together: match r.u8()? {
             0 => false,
             1 => true,
             _ => return Err(DecodeError::BadValue),

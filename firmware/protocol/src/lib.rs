@@ -12,8 +12,8 @@
 //!
 //! Payloads (little-endian; `limits` = 12 × `budget_ms: u16`,
 //! `heartbeat_timeout_ms: u16`, `deflation_milli: u16`,
-//! `fill_segments_together: u8` (0 one inflation at a time, 1 bladders of
-//! different segments together; since protocol 2); `version` = 3 × `u8`;
+//! `fill_together: u8` (0 one inflation at a time, 1 every channel's
+//! inflation at once; since protocol 2); `version` = 3 × `u8`;
 //! mode 0 hold / 1 inflate / 2 exhaust; fault and reason codes as in
 //! [`FaultCode::to_wire`] and [`NakReason::to_wire`]):
 //!
@@ -78,7 +78,7 @@ pub use types::{
 pub use wire::{Reader, Writer};
 
 /// Version of this protocol; `Hello` and `HelloReply` carry it.
-/// 2 added `fill_segments_together` to the limits.
+/// 2 added `fill_together` to the limits.
 pub const PROTOCOL_VERSION: u16 = 2;
 /// Most channels a bench can drive (PAUL uses [`paul::CHANNELS`]).
 pub const MAX_CHANNELS: usize = 12;

@@ -133,9 +133,9 @@ fn trailing_payload_byte_is_rejected() {
 }
 
 #[test]
-fn fill_segments_together_flag_is_one_byte_and_only_0_or_1() {
+fn fill_together_flag_is_one_byte_and_only_0_or_1() {
     let together = Limits {
-        fill_segments_together: true,
+        fill_together: true,
         ..Limits::default()
     };
     let set = HostMsg::SetLimits(together);

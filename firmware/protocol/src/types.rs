@@ -112,11 +112,10 @@ pub struct Limits {
     /// Exhaust is this much slower than inflation, in thousandths (1450 = 1.45):
     /// one ms of exhaust removes `1000 / deflation_milli` ms-eq.
     pub deflation_milli: u16,
-    /// Bladders of different segments may inflate at the same time (the rig
-    /// file's `[safety] fill_segments_together`); never two of one segment.
-    /// Off: one inflation at a time. Either way every open inflation
+    /// Channels may inflate at the same time, as many as are asked (the rig
+    /// file's `[safety] fill_together`). Off: one inflation at a time. Either way every open inflation
     /// millisecond counts as a full-flow millisecond in the fill estimate.
-    pub fill_segments_together: bool,
+    pub fill_together: bool,
 }
 
 impl Default for Limits {
@@ -133,7 +132,7 @@ impl Limits {
             budget_ms: [budget_ms; MAX_CHANNELS],
             heartbeat_timeout_ms: DEFAULT_HEARTBEAT_TIMEOUT_MS,
             deflation_milli: DEFAULT_DEFLATION_MILLI,
-            fill_segments_together: false,
+            fill_together: false,
         }
     }
 

@@ -109,6 +109,7 @@ fn generate(a: &GenerateArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             noise_mm: a.noise_mm,
             seed: a.seed,
             simulate_settling: a.simulate_settling,
+            fill_together: rig.safety.fill_together,
             pressure_bar: rig.rig.line_pressure_bar,
             temperature_c: 21.0,
         },

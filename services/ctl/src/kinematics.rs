@@ -292,9 +292,6 @@ async fn run_on_rig(s: &zenoh::Session, keys: &Keys, times: &[f64]) -> Option<Ve
     settled_tip(s, keys).await
 }
 
-/// Fill below which a bladder counts as empty, ms-equivalents.
-const EMPTY_MS: f64 = 0.5;
-
 /// Waits until the truth's bladders and the gateway's fill estimates are all
 /// empty; `false` after 30 s.
 async fn vented(s: &zenoh::Session, keys: &Keys) -> bool {
@@ -311,12 +308,12 @@ async fn vented(s: &zenoh::Session, keys: &Keys) -> bool {
             _ = tokio::time::sleep_until(deadline) => return false,
             Ok(t) = truth.recv_async() => {
                 if let Ok(t) = serde_json::from_slice::<SimTruth>(&t.payload().to_bytes()) {
-                    arm_empty = t.fills_ms.iter().all(|&f| f < EMPTY_MS);
+                    arm_empty = t.fills_ms.iter().all(|&f| f < paul_common::msg::EMPTY_MS);
                 }
             }
             Ok(v) = state.recv_async() => {
                 if let Ok(v) = serde_json::from_slice::<ValveState>(&v.payload().to_bytes()) {
-                    gateway_empty = v.connected && v.channels.iter().all(|c| c.fill_ms < EMPTY_MS);
+                    gateway_empty = v.all_empty();
                 }
             }
         }

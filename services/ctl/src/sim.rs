@@ -35,6 +35,9 @@ pub enum SimCmd {
     Reveal { camera: String, sphere: Sphere },
     /// Hang a payload at the tip, grams (0 removes it).
     Payload { grams: f64 },
+    /// Set the relative std of each valve opening's flow (0 to 0.1; 0 makes
+    /// every opening alike, the rig file's `sim.flow_noise` is the default).
+    FlowNoise { relative: f64 },
     /// List the faults in force.
     Faults,
     /// Print one ground-truth sample.
@@ -49,6 +52,7 @@ impl SimCmd {
             SimCmd::Occlude { camera, sphere } => SimControl::Occlude { camera, sphere },
             SimCmd::Reveal { camera, sphere } => SimControl::Reveal { camera, sphere },
             SimCmd::Payload { grams } => SimControl::Payload { grams },
+            SimCmd::FlowNoise { relative } => SimControl::FlowNoise { relative },
             SimCmd::Faults => SimControl::Faults,
             SimCmd::Truth => return None,
         })

@@ -61,13 +61,18 @@ impl std::fmt::Display for Unsettled {
     }
 }
 
-/// Default rule for truth poses (no noise) and for camera poses. The window
-/// spans a whole swing of the arm (about 1.5 Hz): a shorter one can mistake
-/// the slow turn of a swing for rest.
-pub fn default_params(truth: bool) -> SettleParams {
+/// Default rule, for camera poses and truth alike. The window spans a whole
+/// swing of the arm (about 1.5 Hz): a shorter one can mistake the slow turn
+/// of a swing for rest. Over a whole swing the mean cancels most of what
+/// swing is left, so the threshold need only keep that small against the
+/// rig's repeatability (flow noise alone moves the tip about 1.2 mm from one
+/// repeat to the next) with the cameras' noise inside it: 1.5 mm. (A 0.5 mm
+/// threshold for noise-free truth poses cost 0.5 s of rig time per sample
+/// and measured no better repeatability.)
+pub fn default_params() -> SettleParams {
     SettleParams {
         window_ms: 700.0,
-        threshold_mm: if truth { 0.5 } else { 1.5 },
+        threshold_mm: 1.5,
         timeout_ms: 10_000.0,
         min_poses: 3,
     }
@@ -216,7 +221,7 @@ mod tests {
 
     #[test]
     fn a_ringing_arm_settles_when_the_swing_dies_down() {
-        let mut s = Settler::new(default_params(true));
+        let mut s = Settler::new(default_params());
         // Damped swing: 20 mm amplitude, decays with tau 400 ms, 1.5 Hz; a pose every 8 ms.
         let swing = (0..2000).map(|i| {
             let t = i as f64 * 8.0;
@@ -224,18 +229,19 @@ mod tests {
             obs(t, x, true)
         });
         let settled = run(&mut s, swing).unwrap().unwrap();
-        // |swing| < 0.5 mm once t > 400 ln(40) ≈ 1480 ms, judged over 700 ms.
+        // |swing| < 1.5 mm once t > 400 ln(13.3) ≈ 1040 ms, judged over 700 ms.
         assert!(
-            settled.settle_ms > 1500.0 && settled.settle_ms < 2600.0,
+            settled.settle_ms > 1000.0 && settled.settle_ms < 2000.0,
             "{settled:?}"
         );
+        // The window's mean is much nearer the rest than the threshold.
         assert!((settled.position_mm[0] - 100.0).abs() < 0.3, "{settled:?}");
         assert!((settled.quaternion_wxyz[0] - 1.0).abs() < 1e-9);
     }
 
     #[test]
     fn invalid_poses_are_left_out_of_the_mean() {
-        let mut s = Settler::new(default_params(false));
+        let mut s = Settler::new(default_params());
         let poses = (0..100).map(|i| {
             let valid = i % 3 != 0;
             obs(i as f64 * 10.0, if valid { 50.0 } else { 900.0 }, valid)
@@ -247,7 +253,7 @@ mod tests {
 
     #[test]
     fn no_valid_pose_is_a_failed_detection_at_the_timeout() {
-        let mut s = Settler::new(default_params(false));
+        let mut s = Settler::new(default_params());
         let poses = (0..2000).map(|i| obs(i as f64 * 10.0, 0.0, false));
         assert_eq!(
             run(&mut s, poses).unwrap().unwrap_err(),
@@ -257,7 +263,7 @@ mod tests {
 
     #[test]
     fn an_arm_that_never_stops_times_out() {
-        let mut s = Settler::new(default_params(true));
+        let mut s = Settler::new(default_params());
         let poses = (0..2000).map(|i| obs(i as f64 * 10.0, (i % 2) as f64 * 5.0, true));
         let err = run(&mut s, poses).unwrap().unwrap_err();
         assert!(matches!(err, Unsettled::StillMoving { spread_mm } if spread_mm > 2.0));

@@ -1,6 +1,8 @@
 //! A dataset straight from the physics, no cameras: the paper's sampling
 //! (§4.3) — random times below `t_max_ms`, at most two bladders per segment,
-//! inflated one after another, settle, measure, vent back to zero — with the
+//! inflated one after another (or together, as the rig file's
+//! `safety.fill_together` lets the bench), settle, measure, vent back to
+//! zero — with the
 //! true beacon plus configurable measurement noise. Samples come out of an
 //! iterator ([`Generator`]) so any sink (the MCAP writer, a publisher) can
 //! take them; every one is marked [`SampleSource::Generated`].
@@ -37,6 +39,9 @@ pub struct GeneratorConfig {
     /// Simulate the swing after the last inflation and report how long it
     /// took to settle (slow); otherwise jump to the equilibrium, `settle_ms` 0.
     pub simulate_settling: bool,
+    /// Open every inflation at once, each closed after its time, as the bench
+    /// does with `safety.fill_together` (the bladders share the supply).
+    pub fill_together: bool,
     /// Metadata: line pressure, bar.
     pub pressure_bar: f64,
     /// Metadata: ambient temperature, °C.
@@ -54,6 +59,7 @@ impl Default for GeneratorConfig {
             noise_mm: 0.3,
             seed: 0,
             simulate_settling: false,
+            fill_together: false,
             pressure_bar: 1.2,
             temperature_c: 21.0,
         }
@@ -106,17 +112,37 @@ impl Generator {
     pub fn measure(&mut self, times: &[f64]) -> DatasetSample {
         let quasi = !self.cfg.simulate_settling;
         self.arm.set_quasi_static(quasi);
-        for (c, &t) in times.iter().enumerate() {
-            if t > 0.0 {
-                let _ = self.arm.set_valve(c, ChannelMode::Inflate);
-                self.arm.advance(Duration::from_secs_f64(t * 1e-3));
-                let _ = self.arm.set_valve(c, ChannelMode::Hold);
+        if self.cfg.fill_together {
+            self.inflate_together(times);
+        } else {
+            for (c, &t) in times.iter().enumerate() {
+                if t > 0.0 {
+                    let _ = self.arm.set_valve(c, ChannelMode::Inflate);
+                    self.arm.advance(Duration::from_secs_f64(t * 1e-3));
+                    let _ = self.arm.set_valve(c, ChannelMode::Hold);
+                }
             }
         }
         let settle_ms = if quasi { 0.0 } else { self.settle() };
         let sample = self.sample(times, self.arm.spheres(), settle_ms);
         self.vent();
         sample
+    }
+
+    /// Opens every inflation of `times` at once and closes each after its time.
+    fn inflate_together(&mut self, times: &[f64]) {
+        let mut order: Vec<usize> = (0..times.len()).filter(|&c| times[c] > 0.0).collect();
+        order.sort_by(|&a, &b| times[a].total_cmp(&times[b]));
+        for &c in &order {
+            let _ = self.arm.set_valve(c, ChannelMode::Inflate);
+        }
+        let mut now = 0.0;
+        for &c in &order {
+            self.arm
+                .advance(Duration::from_secs_f64((times[c] - now).max(0.0) * 1e-3));
+            now = times[c];
+            let _ = self.arm.set_valve(c, ChannelMode::Hold);
+        }
     }
 
     /// Simulates until the tip stays within [`SETTLED_MM`] of its
@@ -240,6 +266,30 @@ mod tests {
         // only the per-opening flow noise differs
         assert!(d < 5.0, "{d}");
         assert!(d > 0.0, "flow noise makes repeats differ");
+    }
+
+    #[test]
+    fn bladders_filling_together_share_the_supply() {
+        let times = [600.0, 400.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let bend = |fill_together| {
+            let mut g = generator(GeneratorConfig {
+                noise_mm: 0.0,
+                fill_together,
+                ..GeneratorConfig::default()
+            });
+            let p = g.measure(&times).position_mm;
+            p[0].hypot(p[1])
+        };
+        let (alone, together) = (bend(false), bend(true));
+        // Each bladder gets less air beside the other: the segment bends less.
+        assert!(
+            together < 0.95 * alone,
+            "together {together} mm, alone {alone} mm"
+        );
+        assert!(
+            together > 0.3 * alone,
+            "together {together} mm, alone {alone} mm"
+        );
     }
 
     #[test]

@@ -1,8 +1,7 @@
 //! Runs valve requests over the [`Link`]: one actuation request at a time
 //! (checked by the [`Policy`] against the state at the moment it starts, then
 //! its exhausts together, then its inflations one after another, or all sent
-//! together when the rig file lets segments fill together: the bench then
-//! runs one per segment at a time), while
+//! together when the rig file lets bladders fill together), while
 //! `vent_all`, `rearm` and `led` go straight through. Plain and
 //! deterministic: the caller passes the clock and collects finished jobs.
 
@@ -241,8 +240,8 @@ impl Executor {
     }
 
     /// Starts the next inflation once nothing of the plan runs (every
-    /// inflation at once if the plan inflates segments together, the bench
-    /// keeping one per segment at a time); finishes the plan when all is done.
+    /// inflation at once if the plan inflates together); finishes the plan
+    /// when all is done.
     fn advance(&mut self, link: &mut Link, now: u64) {
         let Some(Active::Plan {
             plan,

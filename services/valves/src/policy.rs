@@ -6,8 +6,7 @@
 //! field. The rules (paper, "Open-Loop Control"):
 //! - at most `max_inflated_per_segment` (two) bladders of a segment hold air;
 //! - bladders are inflated one after another, never two at once; if the rig
-//!   file allows it (`safety.fill_segments_together`), bladders of different
-//!   segments together, never two of one segment at once;
+//!   file allows it (`safety.fill_together`), all of a request's at once;
 //! - an exhaust time is multiplied by the deflation factor (1.45 at 1.2 bar);
 //! - a move between two non-zero states is multiplied by the transition
 //!   factor (1.2), for the silicone's hysteresis;
@@ -23,7 +22,7 @@ use paul_common::RigConfig;
 use paul_protocol::ChannelMode;
 
 /// A bladder with at least this much air (ms-eq) counts as inflated.
-pub const INFLATED_EPS_MS: f64 = 0.5;
+pub const INFLATED_EPS_MS: f64 = paul_common::msg::EMPTY_MS;
 /// Longest timed step the gateway ever sends, ms (the wire carries a `u16`).
 pub const MAX_STEP_MS: f64 = 60_000.0;
 
@@ -89,15 +88,13 @@ pub struct Step {
 
 /// The steps for one request, in order: every exhaust first (they may run
 /// together), then the inflations, one after another (or, with
-/// `inflate_together`, all sent at once for the bench to run one per segment
-/// at a time, in their order).
+/// `inflate_together`, all sent at once for the bench to run together).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Plan {
     pub exhausts: Vec<Step>,
     pub inflations: Vec<Step>,
-    /// Send the inflations together: bladders of different segments fill at
-    /// once (the rig file's `safety.fill_segments_together`). They are in
-    /// rounds, each with at most one inflation per segment.
+    /// Send the inflations together: the bladders fill at once (the rig
+    /// file's `safety.fill_together`).
     pub inflate_together: bool,
     /// Nominal times after the plan, per channel.
     pub nominal_after: Vec<f64>,
@@ -241,8 +238,8 @@ impl Policy {
 
     /// Go from the current state to the inflation times `times_ms` (one per
     /// channel): exhausts first, then inflations one after another (with
-    /// `safety.fill_segments_together`, the segments' together, in rounds of
-    /// one per segment), with the deflation and transition factors applied.
+    /// `safety.fill_together`, all together), with the deflation and
+    /// transition factors applied.
     /// Every inflation millisecond counts as a full-flow one in `fill_after`,
     /// whether it runs alone or beside others.
     pub fn set(&self, views: &[ChannelView], times_ms: &[f64]) -> Result<Plan, PolicyError> {
@@ -367,19 +364,7 @@ impl Policy {
             }
             plan.nominal_after[c] = target;
         }
-        if self.safety.fill_segments_together {
-            // Rounds: each segment's first inflation, then each one's second...
-            let mut rank = vec![0usize; self.channels()];
-            let mut nth = vec![0usize; self.channels()];
-            for s in &plan.inflations {
-                let seg = self.segment(usize::from(s.channel));
-                rank[usize::from(s.channel)] = nth[seg];
-                nth[seg] += 1;
-            }
-            plan.inflations
-                .sort_by_key(|s| (rank[usize::from(s.channel)], s.channel));
-            plan.inflate_together = true;
-        }
+        plan.inflate_together = self.safety.fill_together;
         Ok(plan)
     }
 

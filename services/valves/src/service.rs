@@ -1,5 +1,7 @@
 //! The zenoh side of the gateway: `<ns>/valves/command` (queryable),
-//! `<ns>/valves/state` (publisher), `<ns>/valves/estop` (subscriber).
+//! `<ns>/valves/state` (publisher: every `valves.state_period_ms`, and at
+//! once when the link, a latch, a channel's mode or emptiness changes),
+//! `<ns>/valves/estop` (subscriber).
 //!
 //! A request is parsed here ([`crate::request`]), run by the driver thread,
 //! and answered when the bench has finished it; every failure is a
@@ -11,7 +13,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use paul_common::config::SafetySection;
-use paul_common::msg::{ErrorKind, ErrorReply};
+use paul_common::msg::{ErrorKind, ErrorReply, ValveState};
 use paul_common::query::reply;
 use paul_common::{Keys, LoadedConfig};
 use paul_protocol::MAX_HEARTBEAT_TIMEOUT_MS;
@@ -125,7 +127,11 @@ pub async fn run(
     let period = Duration::from_millis(u64::from(config.rig.valves.state_period_ms.max(5)));
     let mut tick = tokio::time::interval(period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let state = driver.state();
+    let mut state = driver.state();
+    // The state last published: a change of phase (link, latch, a channel's
+    // mode or emptiness) is published at once, so a client waiting for the
+    // bladders to be empty hears of it within one bench report, not a period.
+    let mut published = ValveState::default();
     let slots = Arc::new(Semaphore::new(MAX_PENDING_REQUESTS));
     let mut pending = JoinSet::new();
     tokio::pin!(shutdown);
@@ -148,14 +154,23 @@ pub async fn run(
                     driver.send(Request::EStop);
                 }
             }
-            _ = tick.tick() => {
-                // A copy, serialised outside the watch's lock: the serial
-                // thread (real-time) waits for that lock to publish.
-                let snap = state.borrow().clone();
-                let body = serde_json::to_vec(&valve_state(&snap)).unwrap_or_default();
-                if let Err(e) = publisher.put(body).await {
-                    tracing::warn!("cannot publish the valve state: {e}");
+            changed = state.changed() => {
+                if changed.is_err() {
+                    break;
                 }
+                // A copy, built outside the watch's lock: the serial thread
+                // (real-time) waits for that lock to publish.
+                let snap = state.borrow_and_update().clone();
+                let now = valve_state(&snap);
+                if now.phase_differs(&published) {
+                    publish_state(&publisher, &now).await;
+                    published = now;
+                }
+            }
+            _ = tick.tick() => {
+                let snap = state.borrow().clone();
+                published = valve_state(&snap);
+                publish_state(&publisher, &published).await;
             }
         }
     }
@@ -167,6 +182,13 @@ pub async fn run(
         let _ = tokio::task::spawn_blocking(move || d.shutdown()).await;
     }
     Ok(())
+}
+
+async fn publish_state(publisher: &zenoh::pubsub::Publisher<'_>, state: &ValveState) {
+    let body = serde_json::to_vec(state).unwrap_or_default();
+    if let Err(e) = publisher.put(body).await {
+        tracing::warn!("cannot publish the valve state: {e}");
+    }
 }
 
 /// Answers one `<ns>/valves/command` query.

@@ -127,7 +127,21 @@ fn the_protocols_experiment_writes_its_table_for_both_protocols() {
     assert_eq!(json["figures"].as_array().unwrap().len(), 2);
     assert_eq!(json["time_scale"], 10.0);
     let runs = json["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 2 + 2 * 2 + 1, "timed, repeats, held-out");
-    assert_eq!(csv(&report.join("repeatability.csv")).len(), 1 + 2);
+    assert_eq!(
+        runs.len(),
+        2 + 2 * 2 + 2 * 2 + 1,
+        "timed, repeats, repeats with the flow noise off, held-out"
+    );
+    let spreads = csv(&report.join("repeatability.csv"));
+    assert_eq!(spreads.len(), 1 + 2, "{spreads:?}");
+    assert_eq!(
+        spreads[0].len(),
+        5,
+        "ours, paper, and both quiet: {spreads:?}"
+    );
+    for cell in &spreads[1][1..] {
+        let mm: f64 = cell.parse().unwrap();
+        assert!((0.0..20.0).contains(&mm), "{spreads:?}");
+    }
     assert_eq!(csv(&report.join("fk-errors.csv")).len(), 1 + 2);
 }

@@ -3,7 +3,7 @@
 //! against, and the safety invariants checked after every tick.
 
 use crate::{Config, Controller};
-use paul_protocol::{paul, BenchMsg, ChannelMode, Completion, Frame, HostMsg, MAX_CHANNELS};
+use paul_protocol::{BenchMsg, ChannelMode, Completion, Frame, HostMsg, MAX_CHANNELS};
 
 pub struct Bench {
     pub c: Controller,
@@ -106,12 +106,7 @@ impl Bench {
     pub fn check_invariants(&self) {
         let out = self.c.outputs();
         let inflating = out.iter().filter(|&&m| m == ChannelMode::Inflate).count();
-        if self.c.limits().fill_segments_together {
-            for (s, seg) in out.chunks(paul::BLADDERS_PER_SEGMENT).enumerate() {
-                let n = seg.iter().filter(|&&m| m == ChannelMode::Inflate).count();
-                assert!(n <= 1, "{n} channels of segment {s} inflating: {out:?}");
-            }
-        } else {
+        if !self.c.limits().fill_together {
             assert!(inflating <= 1, "{inflating} channels inflating: {out:?}");
         }
         if self.c.latched().is_some() {

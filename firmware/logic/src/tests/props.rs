@@ -1,8 +1,8 @@
 //! The safety property over random command streams: whatever the host sends
 //! (valid, corrupted, resent, out of order, garbage between), with random
 //! ticks and e-stop toggles, no fill estimate passes its budget, no two
-//! channels inflate at once (with the limits' `fill_segments_together`, no
-//! two of one segment), no estimate falls below a plant's true fill (the
+//! channels inflate at once (unless the limits' `fill_together` lets
+//! them), no estimate falls below a plant's true fill (the
 //! inflate valves open at once sharing the supply), nothing inflates while
 //! latched, every delivered
 //! frame gets exactly one answer, finished commands ran exactly as asked,
@@ -55,7 +55,7 @@ fn limits() -> impl Strategy<Value = Limits> {
             budget_ms,
             heartbeat_timeout_ms: hb,
             deflation_milli: d,
-            fill_segments_together: together,
+            fill_together: together,
         })
 }
 
@@ -178,7 +178,7 @@ proptest! {
         let mut b = Bench::with(Config {
             assume_full_at_boot: full,
             state_period_ms: 50,
-            limits: Limits { fill_segments_together: together, ..Limits::default() },
+            limits: Limits { fill_together: together, ..Limits::default() },
             ..Config::default()
         });
         b.keepalive = keepalive;

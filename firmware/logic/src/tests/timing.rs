@@ -1,6 +1,6 @@
 //! Timing and bookkeeping rules: exact durations, fill accounting and the
-//! deflation factor, the one-inflation queue (one per segment with
-//! the limits' `fill_segments_together`), replies, reports, counters.
+//! deflation factor, the one-inflation queue (all at once with the
+//! limits' `fill_together`), replies, reports, counters.
 
 use super::bench::{completions, Bench};
 use crate::{Config, ConfigError, Controller, COMMAND_QUEUE_LEN};
@@ -145,32 +145,31 @@ fn second_inflation_waits_its_turn() {
 }
 
 #[test]
-fn segments_fill_together_when_the_limits_allow_it() {
+fn bladders_fill_together_when_the_limits_allow_it() {
     let mut b = Bench::new();
     let together = Limits {
-        fill_segments_together: true,
+        fill_together: true,
         ..Limits::default()
     };
     b.send(HostMsg::SetLimits(together));
-    // Segment 0 (channels 0 and 1) twice, segments 1 and 2 once each.
+    // Two bladders of segment 0 (channels 0 and 1), one of segments 1 and 2.
     let s0 = b.timed(0, Inflate, 100);
     let s1 = b.timed(1, Inflate, 50);
     let s3 = b.timed(3, Inflate, 80);
     let s6 = b.timed(6, Inflate, 120);
     b.drain();
     let modes = |b: &Bench| [0, 1, 3, 6].map(|c| b.mode(c));
-    assert_eq!(modes(&b), [Inflate, Exhaust, Inflate, Inflate]);
-    assert_eq!(b.c.state().queued, 1);
-    b.tick(80);
-    assert_eq!(modes(&b), [Inflate, Exhaust, Hold, Inflate]);
-    b.tick(20);
-    // Channel 1 waited for channel 0, its segment's inflation.
-    assert_eq!(modes(&b), [Hold, Inflate, Hold, Inflate]);
+    assert_eq!(modes(&b), [Inflate; 4]);
+    assert_eq!(b.c.state().queued, 0);
     b.tick(50);
+    assert_eq!(modes(&b), [Inflate, Hold, Inflate, Inflate]);
+    b.tick(30);
+    assert_eq!(modes(&b), [Inflate, Hold, Hold, Inflate]);
+    b.tick(40);
     assert_eq!(modes(&b), [Hold, Hold, Hold, Hold]);
     let done = completions(&b.drain());
     let order: Vec<_> = done.iter().map(|c| (c.seq, c.actual_ms)).collect();
-    assert_eq!(order, vec![(s3, 80), (s0, 100), (s6, 120), (s1, 50)]);
+    assert_eq!(order, vec![(s1, 50), (s3, 80), (s0, 100), (s6, 120)]);
     // Every open millisecond counted as full flow, in parallel or not.
     assert_eq!([0, 1, 3, 6].map(|c| b.fill(c)), [1000, 500, 800, 1200]);
 }

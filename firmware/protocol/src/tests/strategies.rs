@@ -32,7 +32,7 @@ pub fn limits() -> impl Strategy<Value = Limits> {
             budget_ms,
             heartbeat_timeout_ms: hb,
             deflation_milli: d,
-            fill_segments_together: together,
+            fill_together: together,
         })
 }
 

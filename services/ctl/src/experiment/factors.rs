@@ -319,7 +319,7 @@ mod tests {
             deflation_factor: 1.45,
             transition_factor: 1.2,
             heartbeat_timeout_ms: 300,
-            fill_segments_together: false,
+            fill_together: false,
         };
         let p = Pair {
             a: vec![100.0, 0.0, 200.0],

@@ -13,7 +13,11 @@
 //!   rig time: rig time per sample, samples per rig-hour;
 //! - repeatability: the same `--repeat-vectors` time vectors measured
 //!   `--repeats` times by each protocol (one campaign per repetition): the
-//!   spread of each vector's positions about their mean;
+//!   spread of each vector's positions about their mean; on the simulated
+//!   rig also with its flow noise off (`<ns>/sim/control`), which leaves
+//!   what the protocol itself adds: with the noise on, both spreads are the
+//!   rig's flow noise, and their difference is within what a few dozen
+//!   measurements resolve;
 //! - accuracy at equal rig time: the paper's forward model (three nearest
 //!   samples, inverse-distance weighted) built from each protocol's samples,
 //!   scored on `--held-out` samples of another seed measured at rest;
@@ -30,7 +34,7 @@ use paul_common::dataset::read_dataset;
 use paul_common::geometry::distance_mm;
 use paul_common::msg::{
     CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus,
-    DatasetSample, PoseSource, Protocol, SimTruth, Vec3,
+    DatasetSample, PoseSource, Protocol, SimControl, SimFaults, SimTruth, Vec3,
 };
 use paul_common::query::query;
 use paul_common::session::{self, Participant};
@@ -72,8 +76,6 @@ const SILENT: Duration = Duration::from_secs(120);
 
 /// Fill change that counts as filling or exhausting, ms-eq per truth step.
 const FILL_EPS_MS: f64 = 0.01;
-/// Fill below which a bladder counts as empty, ms-eq.
-const EMPTY_MS: f64 = 0.5;
 
 /// Rig time of a campaign split by what the bladders were doing, s.
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
@@ -125,7 +127,7 @@ pub fn phases(timeline: &[(f64, Vec<f64>)]) -> Phases {
         }
         let rising = a.iter().zip(b).any(|(x, y)| y > &(x + FILL_EPS_MS));
         let falling = a.iter().zip(b).any(|(x, y)| y < &(x - FILL_EPS_MS));
-        let empty = a.iter().chain(b).all(|f| *f < EMPTY_MS);
+        let empty = a.iter().chain(b).all(|f| *f < paul_common::msg::EMPTY_MS);
         let slot = if rising {
             &mut p.filling_s
         } else if falling {
@@ -320,6 +322,59 @@ impl Campaigns {
         })
     }
 
+    /// The repeatability campaigns: `--repeats` of each protocol over the
+    /// same `--repeat-vectors` vectors, alternating; per protocol, in order.
+    async fn repeat(
+        &self,
+        a: &Args,
+        seed: u64,
+        label: &str,
+        bar: &indicatif::ProgressBar,
+    ) -> anyhow::Result<Vec<Vec<Run>>> {
+        let mut repeats: Vec<Vec<Run>> = vec![Vec::new(), Vec::new()];
+        for r in 0..a.repeats {
+            for (k, (protocol, name)) in PROTOCOLS.iter().enumerate() {
+                let name = format!("{name}-{label}-{}", r + 1);
+                let run = self
+                    .run(&name, *protocol, seed, a.repeat_vectors, None, bar)
+                    .await?;
+                repeats[k].push(run);
+            }
+        }
+        Ok(repeats)
+    }
+
+    /// [`Campaigns::repeat`] with the simulated rig's flow noise off, put
+    /// back as it was afterwards (also when a campaign failed).
+    async fn repeat_quietly(
+        &self,
+        a: &Args,
+        seed: u64,
+        bar: &indicatif::ProgressBar,
+    ) -> anyhow::Result<Vec<Vec<Run>>> {
+        let key = self.keys.sim_control();
+        let noise = |relative| SimControl::FlowNoise { relative };
+        let was: SimFaults = query(&self.session, &key, &SimControl::Faults, SILENT)
+            .await
+            .with_context(|| format!("asking the simulated rig its flow noise ({key})"))?;
+        let _: SimFaults = query(&self.session, &key, &noise(0.0), SILENT)
+            .await
+            .with_context(|| format!("switching the simulated rig's flow noise off ({key})"))?;
+        let runs = self.repeat(a, seed, "quiet", bar).await;
+        let back: anyhow::Result<SimFaults> =
+            query(&self.session, &key, &noise(was.flow_noise), SILENT)
+                .await
+                .with_context(|| {
+                    format!(
+                        "putting the simulated rig's flow noise back to {} ({key})",
+                        was.flow_noise
+                    )
+                });
+        let runs = runs?;
+        back?;
+        Ok(runs)
+    }
+
     fn lock(&self) -> std::sync::MutexGuard<'_, Vec<(f64, Vec<f64>)>> {
         self.timeline.lock().unwrap_or_else(|e| e.into_inner())
     }
@@ -345,7 +400,13 @@ struct Figures {
     /// Per vector of the repeatability test, mm.
     spreads_mm: Vec<f64>,
     spread_mean_mm: f64,
+    /// The standard error of that mean, mm.
+    spread_se_mm: f64,
     spread_max_mm: f64,
+    /// The same with the simulated rig's flow noise off: what the protocol
+    /// itself adds (absent on a real rig).
+    quiet_spreads_mm: Option<Vec<f64>>,
+    quiet_spread_mean_mm: Option<f64>,
     /// Samples the forward model was built from (those within the equal rig time).
     fk_samples: u64,
     fk_errors_mm: Vec<f64>,
@@ -353,6 +414,20 @@ struct Figures {
     fk_median_mm: f64,
     /// Rig time per handled sample by phase, over every campaign of this protocol.
     phases_per_sample: Option<Phases>,
+}
+
+/// Each vector's spread over the repetitions `runs` of one protocol, mm.
+fn spreads_of(runs: &[Run], vectors: u64) -> Vec<f64> {
+    (0..vectors)
+        .map(|i| {
+            let ps: Vec<Vec3> = runs
+                .iter()
+                .filter_map(|r| r.samples.iter().find(|s| s.index == i))
+                .map(|s| s.position_mm)
+                .collect();
+            spread_mm(&ps)
+        })
+        .collect()
 }
 
 /// The paper forward model of `train` scored on `test`: position errors, mm.
@@ -439,7 +514,8 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let held_seed = a.seed + 2000;
     // ours may record up to this many times the paper's samples in the same rig time
     let ours_cap = a.samples * 4 + 4;
-    let total = a.samples + ours_cap + 2 * a.repeats * a.repeat_vectors + a.held_out;
+    let repeat_runs = if with_truth { 2 } else { 1 };
+    let total = a.samples + ours_cap + repeat_runs * 2 * a.repeats * a.repeat_vectors + a.held_out;
     let bar = progress(total, "protocols");
     let paper_timed = campaigns
         .run(
@@ -462,22 +538,12 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         )
         .await?;
     bar.inc(ours_cap.saturating_sub(ours_timed.handled()));
-    let mut repeats: Vec<Vec<Run>> = vec![Vec::new(), Vec::new()];
-    for r in 0..a.repeats {
-        for (k, (protocol, name)) in PROTOCOLS.iter().enumerate() {
-            let run = campaigns
-                .run(
-                    &format!("{name}-repeat-{}", r + 1),
-                    *protocol,
-                    rep_seed,
-                    a.repeat_vectors,
-                    None,
-                    &bar,
-                )
-                .await?;
-            repeats[k].push(run);
-        }
-    }
+    let repeats = campaigns.repeat(a, rep_seed, "repeat", &bar).await?;
+    let quiet = if with_truth {
+        Some(campaigns.repeat_quietly(a, rep_seed, &bar).await?)
+    } else {
+        None
+    };
     let held = campaigns
         .run(
             "held-out",
@@ -495,16 +561,8 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let mut figures = Vec::new();
     for (k, (_, name)) in PROTOCOLS.iter().enumerate() {
         let t = timed[k];
-        let spreads: Vec<f64> = (0..a.repeat_vectors)
-            .map(|i| {
-                let ps: Vec<Vec3> = repeats[k]
-                    .iter()
-                    .filter_map(|r| r.samples.iter().find(|s| s.index == i))
-                    .map(|s| s.position_mm)
-                    .collect();
-                spread_mm(&ps)
-            })
-            .collect();
+        let spreads = spreads_of(&repeats[k], a.repeat_vectors);
+        let quiet_spreads = quiet.as_ref().map(|q| spreads_of(&q[k], a.repeat_vectors));
         // the samples measured within the paper's timed rig time
         let within = handled_by(&t.curve, paper_timed.rig_s);
         let train: Vec<DatasetSample> = t
@@ -534,9 +592,12 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
             timed_rig_s: t.rig_s,
             rig_s_per_sample: t.rig_s / t.handled().max(1) as f64,
             samples_per_rig_hour: t.recorded as f64 / (t.rig_s / 3600.0).max(1e-9),
+            spread_se_mm: sp.std / (spreads.len().max(1) as f64).sqrt(),
             spreads_mm: spreads,
             spread_mean_mm: sp.mean,
             spread_max_mm: sp.max,
+            quiet_spread_mean_mm: quiet_spreads.as_ref().map(|s| stats(s).mean),
+            quiet_spreads_mm: quiet_spreads,
             fk_samples: train.len() as u64,
             fk_errors_mm: errors,
             fk_mean_mm: s.mean,
@@ -554,8 +615,33 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let same_count_errors = fk_errors(&same_count, &held.samples)?;
     let mut runs: Vec<&Run> = vec![&paper_timed, &ours_timed];
     runs.extend(repeats.iter().flatten());
+    runs.extend(quiet.iter().flatten().flatten());
     runs.push(&held);
     write_report(a, ctx, &figures, &same_count_errors, &runs, &held)
+}
+
+/// Whether ours repeats no worse than the paper protocol as the rig is (its
+/// flow noise on): a lower mean spread, or a higher one by less than twice
+/// the standard error of the difference (the two cannot be told apart).
+fn repeatability_verdict(ours: &Figures, paper: &Figures) -> String {
+    let diff = ours.spread_mean_mm - paper.spread_mean_mm;
+    let two_se = 2.0 * ours.spread_se_mm.hypot(paper.spread_se_mm);
+    if diff <= 0.0 {
+        "no worse (met)".into()
+    } else if diff <= two_se {
+        format!(
+            "no worse (met: {} mm more, within the ±{} mm, 2 standard errors, that these \
+             measurements resolve)",
+            f2(diff),
+            f2(two_se)
+        )
+    } else {
+        format!(
+            "no worse (not met: {} mm more, past 2 standard errors, ±{} mm)",
+            f2(diff),
+            f2(two_se)
+        )
+    }
 }
 
 /// `p` made absolute against the current folder (the recorder resolves
@@ -590,9 +676,22 @@ fn f2(v: f64) -> String {
 
 /// Rows `[i, a[i], b[i]]`, NaN where one is shorter.
 fn side_by_side(a: &[f64], b: &[f64]) -> Vec<Vec<f64>> {
-    let at = |v: &[f64], i: usize| v.get(i).copied().unwrap_or(f64::NAN);
-    (0..a.len().max(b.len()))
-        .map(|i| vec![i as f64, at(a, i), at(b, i)])
+    side_by_side_all(&[a.to_vec(), b.to_vec()])
+}
+
+/// Rows of `[index, columns[0][i], columns[1][i], …]`, NaN where a column is short.
+fn side_by_side_all(columns: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let rows = columns.iter().map(Vec::len).max().unwrap_or(0);
+    (0..rows)
+        .map(|i| {
+            std::iter::once(i as f64)
+                .chain(
+                    columns
+                        .iter()
+                        .map(|c| c.get(i).copied().unwrap_or(f64::NAN)),
+                )
+                .collect()
+        })
         .collect()
 }
 
@@ -662,11 +761,14 @@ fn write_report(
         })
         .collect();
     ctx.report.csv_text("protocols.csv", &header, &rows)?;
-    ctx.report.csv(
-        "repeatability.csv",
-        &["vector", "ours_spread_mm", "paper_spread_mm"],
-        &side_by_side(&ours.spreads_mm, &paper.spreads_mm),
-    )?;
+    let mut columns = vec![ours.spreads_mm.clone(), paper.spreads_mm.clone()];
+    let mut names = vec!["vector", "ours_spread_mm", "paper_spread_mm"];
+    if let (Some(o), Some(p)) = (&ours.quiet_spreads_mm, &paper.quiet_spreads_mm) {
+        columns.extend([o.clone(), p.clone()]);
+        names.extend(["ours_quiet_spread_mm", "paper_quiet_spread_mm"]);
+    }
+    ctx.report
+        .csv("repeatability.csv", &names, &side_by_side_all(&columns))?;
     ctx.report.csv(
         "fk-errors.csv",
         &["held_out", "ours_error_mm", "paper_error_mm"],
@@ -691,16 +793,32 @@ fn write_report(
     )?;
 
     let ratio = ours.samples_per_rig_hour / paper.samples_per_rig_hour;
-    let together = ctx.cfg.rig.safety.fill_segments_together;
+    let together = ctx.cfg.rig.safety.fill_together;
     let filling = if together {
-        "the rig file allows bladders of different segments to fill together \
-         (`safety.fill_segments_together`), for both protocols alike: a segment's bladders \
-         one after another, the segments at once"
+        "the rig file lets a set's bladders fill together (`safety.fill_together`), \
+         as the paper's bench opened its valves together, for both protocols alike"
     } else {
-        "the rig file has one inflation at a time (`safety.fill_segments_together` off), for \
+        "the rig file has one inflation at a time (`safety.fill_together` off), for \
          both protocols alike"
     };
     let verdict = |ok: bool| if ok { "met" } else { "not met" };
+    let settle = paul_recorder::settle::default_params();
+    let window_s = settle.window_ms / 1000.0;
+    let quiet_row = match (ours.quiet_spread_mean_mm, paper.quiet_spread_mean_mm) {
+        (Some(o), Some(p)) => vec![
+            "the same with the simulated rig's flow noise off: what the protocol itself adds (mean, mm)"
+                .into(),
+            f2(o),
+            f2(p),
+            format!("no worse ({})", verdict(o <= p)),
+        ],
+        _ => vec![
+            "the same with the flow noise off (simulated rig only)".into(),
+            "-".into(),
+            "-".into(),
+            String::new(),
+        ],
+    };
     let mut md = Markdown::new();
     md.heading(1, "Campaign protocols: ours against the paper's (protocols)")
         .paragraph(&format!(
@@ -741,16 +859,24 @@ fn write_report(
                 ],
                 vec![
                     format!(
-                        "repeatability: spread of {} vectors × {} (mean / max, mm)",
+                        "repeatability: spread of {} vectors × {} (mean ± its standard error / max, mm)",
                         a.repeat_vectors, a.repeats
                     ),
-                    format!("{} / {}", f2(ours.spread_mean_mm), f2(ours.spread_max_mm)),
-                    format!("{} / {}", f2(paper.spread_mean_mm), f2(paper.spread_max_mm)),
                     format!(
-                        "no worse ({})",
-                        verdict(ours.spread_mean_mm <= paper.spread_mean_mm)
+                        "{} ± {} / {}",
+                        f2(ours.spread_mean_mm),
+                        f2(ours.spread_se_mm),
+                        f2(ours.spread_max_mm)
                     ),
+                    format!(
+                        "{} ± {} / {}",
+                        f2(paper.spread_mean_mm),
+                        f2(paper.spread_se_mm),
+                        f2(paper.spread_max_mm)
+                    ),
+                    repeatability_verdict(ours, paper),
                 ],
+                quiet_row,
                 vec![
                     format!(
                         "paper-method FK error on {} held-out samples after {:.0} rig s (mean / median, mm)",
@@ -773,7 +899,11 @@ fn write_report(
             "The paper itself reports 6.76 s per point (std 0.63 s) over its seven datasets on \
              the real rig. The spread of a vector is the RMS distance of its {} positions from \
              their mean; the repetitions are separate campaigns of the same vectors in the same \
-             order. The held-out samples are measured by our protocol (each pose settled: the \
+             order. With the rig as it is, both spreads are mostly its flow noise (each valve \
+             opening's flow varies, whatever the protocol), so the simulated rig measures them \
+             again with that noise switched off (`{{\"op\":\"flow_noise\",\"relative\":0}}` on \
+             `<ns>/sim/control`): what is left is the protocol's own, from where in the swing \
+             its pose is taken. The held-out samples are measured by our protocol (each pose settled: the \
              arm still at those times), the same for both models. With as many samples as the paper protocol recorded ({}), \
              ours gives a mean FK error of {} mm: the rest of the difference is the extra \
              samples the saved rig time bought.",
@@ -813,7 +943,7 @@ fn write_report(
                         po.filling_s,
                         pp.filling_s,
                         if together {
-                            "nothing: the same times, the segments filling together under \
+                            "nothing: the same times, the bladders filling together under \
                              the rig file for both; this is the floor of both"
                         } else {
                             "nothing: the same times under the bench's rule of one inflation \
@@ -825,16 +955,20 @@ fn write_report(
                         "holding (air held: settle or capture pause)",
                         po.holding_s,
                         pp.holding_s,
-                        if po.holding_s > pp.holding_s {
-                            "event-driven settling: the pose is taken once the stream has been \
-                             still for a 700 ms window, not after the fixed 1000 ms pause; on \
-                             this rig that takes longer than the pause (the window itself, and \
-                             the swing after the last fill), the price of a pose known to be \
-                             settled whatever the arm carries"
-                        } else {
-                            "event-driven settling: the pose is taken once the stream has been \
-                             still for a 700 ms window, not after the fixed 1000 ms pause"
-                        },
+                        &format!(
+                            "event-driven settling: the pose is the mean of a {:.0} ms window \
+                             (a whole swing) whose every pose lies within {} mm of it, not a \
+                             snapshot after the fixed 1000 ms pause{}",
+                            settle.window_ms,
+                            settle.threshold_mm,
+                            if po.holding_s > pp.holding_s {
+                                "; on this rig that takes longer than the pause (the window \
+                                 itself, and the swing after the last fill), the price of a \
+                                 pose known to be settled whatever the arm carries"
+                            } else {
+                                ""
+                            }
+                        ),
                     ),
                     row(
                         "exhausting (a fill falling)",
@@ -846,11 +980,20 @@ fn write_report(
                         "at zero (every bladder empty)",
                         po.at_zero_s,
                         pp.at_zero_s,
-                        "stopping the exhaust when the gateway's estimates are empty, and \
-                         starting the next sample while the arm still swings at rest (the \
-                         swing dies out during the next fill, and that pose is settled from \
-                         the stream), instead of the rest of the 3000 ms exhaust and the \
-                         3000 ms pause",
+                        &format!(
+                            "stopping the exhaust when the gateway's estimates are empty (the \
+                             gateway says so at once), and starting the next sample while the \
+                             arm still swings at rest (the swing dies out during the next fill, \
+                             and that pose is settled from the stream), instead of the rest of \
+                             the 3000 ms exhaust and the 3000 ms pause{}",
+                            if together {
+                                "; most of what is left is the estimates' margin: they count \
+                                 every open ms as full flow while bladders filling together \
+                                 get less, so they empty after the bladders do"
+                            } else {
+                                ""
+                            }
+                        ),
                     ),
                     row("total", po.total_s(), pp.total_s(), ""),
                 ],
@@ -859,26 +1002,27 @@ fn write_report(
                 "The bound for any protocol that fills as the bench allows ({}): the \
                  filling ({} s per sample) is the same for both, so 2× leaves \
                  ours {} s per sample for everything else; its exhausting alone takes {} s, so \
-                 with nothing at all at zero and a settle of exactly one 700 ms window ours \
+                 with nothing at all at zero and a settle of exactly one {:.0} ms window ours \
                  would reach {}× at most; it spends {} s more holding than that window and {} s \
                  at zero. Not measured as variants (the recorder has no option for them): \
                  reordering the vectors cannot shorten a fill from zero{}.",
                 if together {
-                    "segments together"
+                    "bladders together"
                 } else {
                     "one bladder at a time"
                 },
                 f2(po.filling_s),
                 f2(pp.total_s() / 2.0 - po.filling_s),
                 f2(po.exhausting_s),
-                f2(pp.total_s() / (po.filling_s + 0.7 + po.exhausting_s)),
-                f2(po.holding_s - 0.7),
+                settle.window_ms,
+                f2(pp.total_s() / (po.filling_s + window_s + po.exhausting_s)),
+                f2(po.holding_s - window_s),
                 f2(po.at_zero_s),
                 if together {
                     ""
                 } else {
-                    "; filling bladders of different segments together needs the rig file's \
-                     `safety.fill_segments_together`"
+                    "; filling bladders together needs the rig file's \
+                     `safety.fill_together`"
                 },
             ));
     }

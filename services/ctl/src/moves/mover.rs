@@ -114,7 +114,7 @@ impl Mover {
         let mut mover = Self {
             rig,
             t_max_ms: cfg.rig.rig.t_max_ms.min(cfg.rig.safety.budget_ms),
-            settle: default_params(pose_source == PoseSource::Truth),
+            settle: default_params(),
             current: vec![0.0; cfg.rig.arm.channels()],
         };
         mover.current = mover.read_times().await?;

@@ -315,9 +315,7 @@ impl Campaigns {
                 per_segment: rig_cfg.safety.max_inflated_per_segment,
                 t_max_ms: request.t_max_ms,
             },
-            settle: request
-                .settle
-                .unwrap_or_else(|| default_params(request.pose_source == PoseSource::Truth)),
+            settle: request.settle.unwrap_or_else(default_params),
             meta: SampleMeta {
                 pressure_bar: rig_cfg.rig.line_pressure_bar,
                 // No temperature sensor on the bench: the lab's nominal 21 °C.

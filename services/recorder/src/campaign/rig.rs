@@ -47,9 +47,6 @@ pub struct Rig {
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
-/// Fill below which a bladder counts as empty, ms-equivalents.
-const EMPTY_MS: f64 = 0.5;
-
 /// Longest a valve command may take, wall.
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -175,7 +172,7 @@ impl Rig {
             let got = tokio::time::timeout(Duration::from_secs(1), state.recv_async()).await;
             if let Ok(Ok(s)) = got {
                 if let Ok(v) = serde_json::from_slice::<ValveState>(&s.payload().to_bytes()) {
-                    if v.connected && v.channels.iter().all(|c| c.fill_ms < EMPTY_MS) {
+                    if v.all_empty() {
                         return Ok(());
                     }
                 }

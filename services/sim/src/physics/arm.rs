@@ -158,6 +158,12 @@ impl Arm {
         self.body = Body::new(&self.p);
     }
 
+    /// Sets the relative std of each valve opening's flow, from the next
+    /// opening on (validated by the caller: 0 to 0.1, as `sim.flow_noise`).
+    pub fn set_flow_noise(&mut self, relative: f64) {
+        self.p.flow_noise = relative.max(0.0);
+    }
+
     /// Injects a fault.
     pub fn inject(&mut self, fault: Fault) -> Result<(), ArmError> {
         match fault {

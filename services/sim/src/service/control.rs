@@ -13,7 +13,7 @@ use crate::render::{default_camera, default_cameras, Checkerboard, AIM_POINT};
 pub fn parse_error(e: &serde_json::Error) -> String {
     format!(
         "{e}; expected e.g. {{\"op\":\"puncture\",\"channel\":3}}, {{\"op\":\"leak\",\"channel\":3,\"per_s\":0.01}}, \
-         {{\"op\":\"occlude\",\"camera\":\"cam0\",\"sphere\":\"red\"}}, {{\"op\":\"payload\",\"grams\":130}}, {{\"op\":\"show_board\",\"board\":{{\"at\":\"mark\"}}}} or {{\"op\":\"faults\"}}"
+         {{\"op\":\"occlude\",\"camera\":\"cam0\",\"sphere\":\"red\"}}, {{\"op\":\"payload\",\"grams\":130}}, {{\"op\":\"flow_noise\",\"relative\":0}}, {{\"op\":\"show_board\",\"board\":{{\"at\":\"mark\"}}}} or {{\"op\":\"faults\"}}"
     )
 }
 
@@ -93,6 +93,14 @@ pub fn apply(
             }
             plant.arm.set_payload_g(*grams);
         }
+        SimControl::FlowNoise { relative } => {
+            if !(relative.is_finite() && (0.0..=0.1).contains(relative)) {
+                return Err(bad(format!(
+                    "field `relative`: expected a relative std of the flow from 0 to 0.1 (as sim.flow_noise), got {relative}"
+                )));
+            }
+            plant.arm.set_flow_noise(*relative);
+        }
         SimControl::Faults => {}
         SimControl::ShowBoard { board } => faults.board = Some(place_board(board)?),
         SimControl::HideBoard => faults.board = None,
@@ -103,6 +111,7 @@ pub fn apply(
         leaking: faults.leaking.clone(),
         occluded: faults.occluded.iter().cloned().collect(),
         payload_g: plant.arm.params().payload_g,
+        flow_noise: plant.arm.params().flow_noise,
         board: faults.board,
     })
 }
@@ -249,6 +258,27 @@ mod tests {
         let bad = r#"{"op":"occlude","camera":"cam0","sphere":"purple"}"#;
         let e = serde_json::from_str::<SimControl>(bad).unwrap_err();
         assert!(parse_error(&e).contains("purple"), "{e:?}");
+    }
+
+    #[test]
+    fn flow_noise_is_set_reported_and_checked() {
+        let (mut p, mut f) = (plant(), Faults::default());
+        let was = apply(&SimControl::Faults, &mut p, &mut f)
+            .unwrap()
+            .flow_noise;
+        let r = apply(&SimControl::FlowNoise { relative: 0.0 }, &mut p, &mut f).unwrap();
+        assert_eq!(r.flow_noise, 0.0);
+        let r = apply(&SimControl::FlowNoise { relative: was }, &mut p, &mut f).unwrap();
+        assert_eq!(r.flow_noise, was);
+        for wrong in [-0.01, 0.5, f64::NAN] {
+            let e = apply(&SimControl::FlowNoise { relative: wrong }, &mut p, &mut f).unwrap_err();
+            assert!(e.detail.contains("field `relative`"), "{e:?}");
+        }
+        assert_eq!(
+            p.arm.params().flow_noise,
+            was,
+            "a refused request changes nothing"
+        );
     }
 
     #[test]

@@ -134,9 +134,9 @@ fn set_exhausts_first_then_inflates_one_after_another() {
 }
 
 #[test]
-fn set_fills_segments_together_when_the_rig_file_allows_it() {
+fn set_fills_together_when_the_rig_file_allows_it() {
     let mut p = policy();
-    p.safety.fill_segments_together = true;
+    p.safety.fill_together = true;
     let mut r = Rig::with(p);
     let start = r.trace.len();
     r.set(
@@ -166,10 +166,11 @@ fn set_fills_segments_together_when_the_rig_file_allows_it() {
             .filter(|b| m[seg * 3 + b] == ChannelMode::Inflate)
             .count()
     };
-    // Never two of one segment, but the three segments at once.
-    assert!(trace.iter().all(|m| (0..3).all(|s| inflating(m, s) <= 1)));
-    assert!(trace.iter().any(|m| (0..3).all(|s| inflating(m, s) == 1)));
-    // The longest segment (0: 200 + 300 ms) sets the time, not the sum (1000 ms).
+    // Both of segment 0's bladders and the other segments' at once.
+    assert!(trace
+        .iter()
+        .any(|m| inflating(m, 0) == 2 && inflating(m, 2) == 2));
+    // The longest inflation (300 ms) sets the time, not the sum (1000 ms).
     let first = trace
         .iter()
         .position(|m| m.contains(&ChannelMode::Inflate))
@@ -178,8 +179,7 @@ fn set_fills_segments_together_when_the_rig_file_allows_it() {
         .iter()
         .rposition(|m| m.contains(&ChannelMode::Inflate))
         .unwrap();
-    // (The trace samples after each tick: the first ms is not in it.)
-    assert_eq!(last + 1 - first, 499);
+    assert_eq!(last + 1 - first, 300);
     assert_eq!(
         r.exec.nominal(),
         [200.0, 300.0, 0.0, 250.0, 0.0, 0.0, 0.0, 100.0, 150.0]

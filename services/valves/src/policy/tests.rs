@@ -142,21 +142,16 @@ fn set_from_zero_inflates_one_after_another_without_factors() {
 }
 
 #[test]
-fn set_inflates_segments_together_in_rounds_when_the_rig_file_allows_it() {
+fn set_inflates_together_when_the_rig_file_allows_it() {
     let t = [100.0, 0.0, 300.0, 0.0, 0.0, 0.0, 50.0, 60.0, 0.0];
     let alone = policy().set(&empty(), &t).unwrap();
     assert!(!alone.inflate_together);
     let mut p = policy();
-    p.safety.fill_segments_together = true;
+    p.safety.fill_together = true;
     let plan = p.set(&empty(), &t).unwrap();
     assert!(plan.inflate_together);
-    // The same steps in rounds: segments 0's and 2's first, then their second.
-    let order: Vec<u8> = plan.inflations.iter().map(|s| s.channel).collect();
-    assert_eq!(order, [0, 6, 2, 7]);
-    let mut same = plan.inflations.clone();
-    same.sort_by_key(|s| s.channel);
-    assert_eq!(same, alone.inflations);
     // The same steps and the same (full-flow) estimates as one at a time.
+    assert_eq!(plan.inflations, alone.inflations);
     assert_eq!(plan.nominal_after, alone.nominal_after);
     assert_eq!(plan.fill_after, alone.fill_after);
     assert_eq!(plan.fill_after, t.to_vec());
@@ -242,16 +237,15 @@ fn random_sets_keep_the_invariants() {
 }
 
 #[test]
-fn random_sets_keep_the_invariants_with_segments_filling_together() {
+fn random_sets_keep_the_invariants_with_bladders_filling_together() {
     let mut p = policy();
-    p.safety.fill_segments_together = true;
+    p.safety.fill_together = true;
     random_sets(p);
 }
 
 /// Random sets from random states: after the exhausts and after each
 /// inflation (in whatever order the bench runs them), no segment holds more
-/// than two inflated bladders and no estimate passes the budget; with
-/// segments together, each round has one inflation per segment at most.
+/// than two inflated bladders and no estimate passes the budget.
 fn random_sets(p: Policy) {
     let mut v = empty();
     let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
@@ -279,17 +273,6 @@ fn random_sets(p: Policy) {
         for s in &plan.exhausts {
             let c = s.channel as usize;
             fill[c] = (fill[c] - f64::from(s.ms) / 1.45).max(0.0);
-        }
-        if plan.inflate_together {
-            // Each inflation's rank in its segment never goes down: rounds.
-            let mut last = [0usize; 3];
-            let mut ranks = Vec::new();
-            for s in &plan.inflations {
-                let seg = usize::from(s.channel) / 3;
-                ranks.push(last[seg]);
-                last[seg] += 1;
-            }
-            assert!(ranks.windows(2).all(|w| w[0] <= w[1]), "{plan:?}");
         }
         for s in &plan.inflations {
             fill[s.channel as usize] += f64::from(s.ms);
