@@ -3,8 +3,9 @@
 //! 20-sample campaign recorded alongside a recording of its samples; a
 //! campaign whose recorder is SIGKILLed, restarted and resumed (no index
 //! twice, at most one missing, the file read by Python `mcap`); the recording
-//! replayed at rate 4 (every message, in order); a campaign with no rig
-//! says what it waits for and gives up with a readable file.
+//! replayed at rate 4 (every message, in order); a campaign with no rig, no
+//! gateway or no triangulator says what it waits for and gives up with a
+//! readable file.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::BTreeSet;
@@ -13,6 +14,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use paul_common::dataset::{read_dataset, read_raw};
+use paul_common::msg::{CampaignProgress, CampaignState};
 use paul_integration::*;
 
 fn ok(out: Output) -> Output {
@@ -380,41 +382,8 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
     let cfg = scaled_config(d, 1.0);
     let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
     let out_file = d.join("alone.mcap");
-    let t0 = Instant::now();
-    let out = loop {
-        let out = paulctl(
-            &cfg,
-            &[
-                "campaign",
-                "start",
-                "--samples",
-                "5",
-                "--t-max-ms",
-                "800",
-                "--out",
-                out_file.to_str().unwrap(),
-                "--pose-source",
-                "truth",
-                "--wait-s",
-                "3",
-                "--follow",
-            ],
-            Duration::from_secs(120),
-        );
-        // Retry only while the recorder itself is not up yet.
-        if out_file.exists() || t0.elapsed() > Duration::from_secs(30) {
-            break out;
-        }
-        std::thread::sleep(Duration::from_millis(300));
-    };
-    assert!(!out.status.success(), "{out:?}");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        text.contains("gave up") && text.contains("paul/sim/truth"),
-        "{out:?}"
-    );
-    let d = read_dataset(&out_file).unwrap();
-    assert!(d.report.is_complete() && d.samples.is_empty());
+    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &out_file, "truth");
+    assert_waited_and_gave_up(&lines, &out, &out_file, "paul/sim/truth", "paul-sim");
     // A foreign file to replay or merge is named.
     let foreign = dir.path().join("foreign.mcap");
     std::fs::write(&foreign, b"hello").unwrap();
@@ -433,4 +402,110 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("foreign.mcap"), "{err}");
     }
+}
+
+/// `paulctl campaign start … --follow --json` with `--wait-s 3`: every
+/// progress line, and the exit status.
+fn campaign_alone(
+    cfg: &Path,
+    out_file: &Path,
+    pose_source: &str,
+) -> (Vec<CampaignProgress>, Output) {
+    let out = paulctl(
+        cfg,
+        &[
+            "campaign",
+            "start",
+            "--samples",
+            "5",
+            "--t-max-ms",
+            "800",
+            "--out",
+            out_file.to_str().unwrap(),
+            "--pose-source",
+            pose_source,
+            "--wait-s",
+            "3",
+            "--follow",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    let lines = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<CampaignProgress>(l).ok())
+        .collect();
+    (lines, out)
+}
+
+/// [`campaign_alone`], retried while the recorder itself is not up yet (it
+/// makes the file first).
+fn campaign_once_the_recorder_is_up(
+    cfg: &Path,
+    out_file: &Path,
+    pose_source: &str,
+) -> (Vec<CampaignProgress>, Output) {
+    wait_for(Duration::from_secs(30), Duration::from_millis(300), || {
+        let got = campaign_alone(cfg, out_file, pose_source);
+        out_file.exists().then_some(got)
+    })
+    .unwrap_or_else(|| panic!("the recorder never started a campaign"))
+}
+
+/// Asserts that a campaign said it waited for `key` of `service`, then gave
+/// up with a non-zero exit and a readable, empty file.
+fn assert_waited_and_gave_up(
+    lines: &[CampaignProgress],
+    out: &Output,
+    file: &Path,
+    key: &str,
+    service: &str,
+) {
+    assert!(!out.status.success(), "{out:?}");
+    let waited = lines.iter().filter_map(|p| p.waiting_for.as_deref());
+    assert!(
+        waited
+            .clone()
+            .any(|w| w.contains(key) && w.contains(service)),
+        "never said it waited for {key} ({service}): {:?}\n{out:?}",
+        waited.collect::<Vec<_>>()
+    );
+    let last = lines.last().expect("no progress line");
+    assert_eq!(last.state, CampaignState::Failed, "{out:?}");
+    let error = last.error.as_deref().unwrap_or_default();
+    assert!(error.contains("gave up") && error.contains(key), "{error}");
+    let d = read_dataset(file).unwrap();
+    assert!(d.report.is_complete() && d.samples.is_empty());
+}
+
+#[test]
+fn a_campaign_names_the_absent_gateway_then_the_absent_triangulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cfg = scaled_config(d, 10.0);
+    let _sim = start(&cfg, "sim", &d.join("sim.log"));
+    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    // The sim's truth flows but no gateway answers: the campaign waits for it.
+    let no_gateway = d.join("no-gateway.mcap");
+    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_gateway, "truth");
+    assert_waited_and_gave_up(
+        &lines,
+        &out,
+        &no_gateway,
+        "paul/valves/command",
+        "paul-valves",
+    );
+    // With the gateway up but no triangulator, a camera campaign waits for
+    // the beacon poses.
+    let _valves = start(&cfg, "valves", &d.join("valves.log"));
+    wait_for_bench(&cfg, d);
+    let no_triangulator = d.join("no-triangulator.mcap");
+    let (lines, out) = campaign_alone(&cfg, &no_triangulator, "beacon");
+    assert_waited_and_gave_up(
+        &lines,
+        &out,
+        &no_triangulator,
+        "paul/beacon/pose",
+        "paul-triangulator",
+    );
 }
