@@ -13,6 +13,7 @@
 //! a time (a `CV_8UC3` `Mat`, or a `paul_sim::render::Frame` through
 //! [`Detector::detect_bgr`]).
 
+mod bands;
 mod circle;
 mod colour;
 mod prefilter;
@@ -24,14 +25,14 @@ mod tests;
 pub use colour::{default_bands, HsvBand};
 
 use opencv::core::{Mat, Rect, Size, ToInputArray, Vec3b};
-use opencv::imgproc;
 use opencv::prelude::*;
 
 use paul_common::msg::Blob;
 use paul_common::msg::Sphere;
 
+use bands::BandMasks;
 use prefilter::{Gate, Prefilter};
-use search::{Masks, Scratch, Search};
+use search::{Scratch, Search};
 
 /// Why a frame could not be searched.
 #[derive(Debug, thiserror::Error)]
@@ -204,12 +205,11 @@ pub struct Detector {
     params: DetectorParams,
     tracks: [Option<Track>; 3],
     size: Size,
-    hsv: Mat,
     /// A copy of a frame that was not continuous in memory.
     copy: Mat,
     prefilter: Prefilter,
     rects: Vec<Rect>,
-    masks: Masks,
+    masks: BandMasks,
     scratch: Scratch,
 }
 
@@ -219,11 +219,10 @@ impl Detector {
             params,
             tracks: [None; 3],
             size: Size::default(),
-            hsv: Mat::default(),
             copy: Mat::default(),
             prefilter: Prefilter::default(),
             rects: Vec::new(),
-            masks: Masks::default(),
+            masks: BandMasks::default(),
             scratch: Scratch::default(),
         }
     }
@@ -305,10 +304,10 @@ impl Detector {
         });
         let mut searches = [None; 3];
         match shared {
-            Some(u) => self.search_region(frame, bytes, u, &tracked, &mut searches)?,
+            Some(u) => self.search_region(bytes, u, &tracked, &mut searches)?,
             None => {
                 for t in &tracked {
-                    self.search_region(frame, bytes, t.1, &[*t], &mut searches)?;
+                    self.search_region(bytes, t.1, &[*t], &mut searches)?;
                 }
             }
         }
@@ -337,7 +336,7 @@ impl Detector {
         }
         if !lost.is_empty() {
             let mut whole = [None; 3];
-            self.search_region(frame, bytes, full, &lost, &mut whole)?;
+            self.search_region(bytes, full, &lost, &mut whole)?;
             for (i, _) in lost {
                 let s = whole[i].unwrap_or(Search::NONE);
                 out[i].candidates = s.candidates;
@@ -364,12 +363,11 @@ impl Detector {
         Ok(FrameResult { colours: out })
     }
 
-    /// Searches `region` of `frame` (pixels `bytes`) for each of `colours`,
-    /// a colour index with its own search region inside `region`, into
-    /// `out`.
+    /// Searches `region` of the frame whose pixels are `bytes` for each of
+    /// `colours`, a colour index with its own search region inside
+    /// `region`, into `out`.
     fn search_region(
         &mut self,
-        frame: &(impl MatTraitConst + ToInputArray),
         bytes: &[u8],
         region: Rect,
         colours: &[(usize, Rect)],
@@ -397,13 +395,35 @@ impl Detector {
                 }
                 if !converted {
                     // Every colour's mask: a sphere's neighbours matter too.
-                    let view = Mat::roi(frame, rect)?;
-                    imgproc::cvt_color_def(&view, &mut self.hsv, imgproc::COLOR_BGR2HSV)?;
-                    self.masks.compute(&self.hsv, &self.params.bands)?;
+                    self.masks
+                        .compute(bytes, self.size.width, rect, &self.params.bands)?;
                     converted = true;
                 }
-                let local = Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height);
-                let view = Mat::roi(&self.hsv, local)?;
+                // Only around the colour's own pixels, with room for what its
+                // search reads beside a component (outline neighbours, other
+                // colours' pixels within a tile).
+                let Some(lit) = self.masks.lit[i] else {
+                    continue;
+                };
+                let room = prefilter::TILE + 1;
+                let around = Rect::new(
+                    lit.x - room,
+                    lit.y - room,
+                    lit.width + 2 * room,
+                    lit.height + 2 * room,
+                );
+                let local =
+                    Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height) & around;
+                if local.width <= 0 || local.height <= 0 {
+                    continue;
+                }
+                let sub = Rect::new(
+                    local.x + rect.x,
+                    local.y + rect.y,
+                    local.width,
+                    local.height,
+                );
+                let view = Mat::roi(&self.masks.value, local)?;
                 let [m0, m1, m2] = &self.masks.masks;
                 let (m0, m1, m2) = (
                     Mat::roi(m0, local)?,

@@ -22,6 +22,26 @@ pub const TILE: i32 = 16;
 /// is searched whole (a bright, colourful scene: grouping buys nothing).
 const MAX_SHARE: f64 = 0.5;
 
+/// Rows ahead of the scan whose bytes are asked of memory early: each row
+/// of a region is a short run in a different page of the frame, where the
+/// hardware's own prefetcher starts late.
+const PREFETCH_ROWS: i32 = 4;
+
+/// Asks for `bytes` to be brought into the cache (a hint: no effect on the
+/// result, none at all off x86-64).
+#[inline]
+fn prefetch(bytes: &[u8]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in bytes.chunks(64) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: SSE is part of x86-64, and a prefetch only hints: it
+        // reads nothing and faults on no address.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.as_ptr().cast()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = bytes;
+}
+
 /// The test a pixel must pass to be worth an HSV conversion.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gate {
@@ -89,9 +109,13 @@ impl Prefilter {
         self.flags.clear();
         self.flags.resize(tw_u * th_u, false);
         let tile_bytes = TILE as usize * 3;
+        let row_bytes = region.width as usize * 3;
         for y in 0..region.height {
             let start = ((region.y + y) as usize * width as usize + region.x as usize) * 3;
-            let row = &bgr[start..start + region.width as usize * 3];
+            if y + PREFETCH_ROWS < region.height {
+                prefetch(&bgr[start + PREFETCH_ROWS as usize * width as usize * 3..][..row_bytes]);
+            }
+            let row = &bgr[start..start + row_bytes];
             let flags = &mut self.flags[(y / TILE) as usize * tw_u..][..tw_u];
             for (flag, chunk) in flags.iter_mut().zip(row.chunks(tile_bytes)) {
                 if *flag {

@@ -7,13 +7,13 @@
 //! be placed is reported occluded. A whole sphere, one in front, keeps its
 //! centroid; its score is scaled by the share of its outline that is free.
 
-use opencv::core::{self, Mat, Rect, ToInputArray, Vec3b, CV_32S};
+use opencv::core::{self, Mat, Rect, ToInputArray, CV_32S};
 use opencv::imgproc;
 use opencv::prelude::*;
 
 use super::circle;
 use super::prefilter::TILE;
-use super::{DetectorParams, HsvBand};
+use super::DetectorParams;
 
 /// Least arc of free outline a fitted centre needs, radians (140°).
 const MIN_COVERAGE: f64 = 2.45;
@@ -102,32 +102,14 @@ pub fn circularity(area: i32, w: i32, h: i32) -> f64 {
     aspect * fill.min(1.0 / fill)
 }
 
-/// The band masks of the three colours over one HSV view (0/255,
-/// `CV_8UC1`), indexed like `DetectorParams::bands`.
-#[derive(Default)]
-pub struct Masks {
-    pub masks: [Mat; 3],
-    ranges: [Mat; 2],
-}
-
-impl Masks {
-    /// The masks of `hsv`.
-    pub fn compute(&mut self, hsv: &impl ToInputArray, bands: &[HsvBand; 3]) -> opencv::Result<()> {
-        for (band, mask) in bands.iter().zip(&mut self.masks) {
-            band.mask(hsv, mask, &mut self.ranges)?;
-        }
-        Ok(())
-    }
-}
-
-/// Searches `hsv`, the HSV pixels of rectangle `at` of a frame spanning
-/// `full`, for colour `colour` (an index of `p.bands`); `masks` are the three
-/// bands' masks of the same pixels. `region` is the search's whole region
+/// Searches `value`, the brightness (HSV value) of rectangle `at` of a frame
+/// spanning `full`, for colour `colour` (an index of `p.bands`); `masks` are
+/// the three bands' masks of the same pixels. `region` is the search's whole region
 /// (`at` is all of it or a part of it holding every pixel lit there): a
 /// component touching its border inside the frame may be cut.
 #[allow(clippy::too_many_arguments)]
 pub fn search<M: MatTraitConst + ToInputArray>(
-    hsv: &impl MatTraitConst,
+    value: &impl MatTraitConst,
     masks: [&M; 3],
     at: Rect,
     region: Rect,
@@ -185,10 +167,10 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     let mut peak = 0u8;
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
-        let pixels = hsv.at_row::<Vec3b>(row)?;
+        let pixels = value.at_row::<u8>(row)?;
         for col in x as usize..(x + w) as usize {
             if labels[col] == label {
-                peak = peak.max(pixels[col][2]);
+                peak = peak.max(pixels[col]);
             }
         }
     }
@@ -197,12 +179,12 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     let (mut sw, mut sx, mut sy, mut area) = (0.0, 0.0, 0.0, 0i32);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
-        let pixels = hsv.at_row::<Vec3b>(row)?;
+        let pixels = value.at_row::<u8>(row)?;
         for col in x..x + w {
             let c = col as usize;
             if labels[c] == label {
                 area += 1;
-                let wgt = f64::from(pixels[c][2]) - floor;
+                let wgt = f64::from(pixels[c]) - floor;
                 if wgt > 0.0 {
                     sw += wgt;
                     sx += wgt * f64::from(col);
@@ -228,7 +210,7 @@ pub fn search<M: MatTraitConst + ToInputArray>(
             floor,
             val_min: band.val_min,
         };
-        let (free, total) = core.outline(hsv, bbox, &mut s.outline, &mut s.blocked)?;
+        let (free, total) = core.outline(value, bbox, &mut s.outline, &mut s.blocked)?;
         if !s.blocked.is_empty() {
             // Something lit touches the core (another sphere, the arm): the
             // score tells how much of the outline is the sphere's own.
@@ -404,14 +386,14 @@ impl Core<'_> {
     /// the free edges and all the core's edges.
     fn outline(
         &self,
-        hsv: &impl MatTraitConst,
+        value: &impl MatTraitConst,
         [x, y, w, h]: [i32; 4],
         out: &mut Vec<[f64; 2]>,
         blocked: &mut Vec<[f64; 2]>,
     ) -> opencv::Result<(usize, usize)> {
         out.clear();
         blocked.clear();
-        let size = hsv.size()?;
+        let size = value.size()?;
         let (mut free, mut total) = (0, 0);
         // One edge between core pixel `a` and neighbour `b` (brightness,
         // label), `b` offset by `step` from `a` at `pos`.
@@ -429,27 +411,24 @@ impl Core<'_> {
         let is_core = |l: i32, v: u8| l == self.label && f64::from(v) > self.floor;
         for row in y..y + h {
             let labels = self.labels.at_row::<i32>(row)?;
-            let pixels = hsv.at_row::<Vec3b>(row)?;
+            let pixels = value.at_row::<u8>(row)?;
             for col in (x - 1).max(0)..(x + w).min(size.width - 1) {
                 let (i, j) = (col as usize, col as usize + 1);
-                let (ci, cj) = (
-                    is_core(labels[i], pixels[i][2]),
-                    is_core(labels[j], pixels[j][2]),
-                );
+                let (ci, cj) = (is_core(labels[i], pixels[i]), is_core(labels[j], pixels[j]));
                 let r = f64::from(row);
                 if ci && !cj {
                     edge(
                         [f64::from(col), r],
                         [1.0, 0.0],
-                        pixels[i][2],
-                        (pixels[j][2], labels[j]),
+                        pixels[i],
+                        (pixels[j], labels[j]),
                     );
                 } else if cj && !ci {
                     edge(
                         [f64::from(col) + 1.0, r],
                         [-1.0, 0.0],
-                        pixels[j][2],
-                        (pixels[i][2], labels[i]),
+                        pixels[j],
+                        (pixels[i], labels[i]),
                     );
                 }
             }
@@ -459,23 +438,18 @@ impl Core<'_> {
                 self.labels.at_row::<i32>(row)?,
                 self.labels.at_row::<i32>(row + 1)?,
             );
-            let (pa, pb) = (hsv.at_row::<Vec3b>(row)?, hsv.at_row::<Vec3b>(row + 1)?);
+            let (pa, pb) = (value.at_row::<u8>(row)?, value.at_row::<u8>(row + 1)?);
             for c in x as usize..(x + w) as usize {
-                let (ca, cb) = (is_core(la[c], pa[c][2]), is_core(lb[c], pb[c][2]));
+                let (ca, cb) = (is_core(la[c], pa[c]), is_core(lb[c], pb[c]));
                 let col = c as f64;
                 if ca && !cb {
-                    edge(
-                        [col, f64::from(row)],
-                        [0.0, 1.0],
-                        pa[c][2],
-                        (pb[c][2], lb[c]),
-                    );
+                    edge([col, f64::from(row)], [0.0, 1.0], pa[c], (pb[c], lb[c]));
                 } else if cb && !ca {
                     edge(
                         [col, f64::from(row) + 1.0],
                         [0.0, -1.0],
-                        pb[c][2],
-                        (pa[c][2], la[c]),
+                        pb[c],
+                        (pa[c], la[c]),
                     );
                 }
             }
