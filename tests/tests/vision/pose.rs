@@ -191,11 +191,21 @@ fn two_cameras_and_the_triangulator_track_the_moving_arm() {
         println!("invalid poses by reason: {why:?}");
         assert!(rate >= 25.0, "{rate:.1} poses/s");
         assert!(travel > 20.0, "the arm barely moved: {travel:.1} mm; refused: {:?}", refused.lock().unwrap());
-        // Issue 7 asks 99 %. The default cameras see the spheres overlapping
-        // even at rest (centres 12 px apart, radii 13 px: each camera looks
-        // nearly along one of the beacon's arms), so a small swing hides one
-        // behind another now and then, and the pose is then invalid by
-        // contract. Measured here: 94-96 %; this guards against worse.
+        // Issue 7 asks 99 % (measured on a quiet machine: 100 %, four runs).
+        // A camera that falls behind drops its frame (counted in its info),
+        // and the pose of that stamp is invalid by contract, naming it: on a
+        // loaded machine that alone has cost a fifth of the poses. So: 99 %
+        // of the poses both cameras had a frame for, 90 % of all of them.
+        let framed: Vec<_> = got
+            .iter()
+            .filter(|(p, _)| !p.reason.as_deref().is_some_and(|r| r.contains("no frame at this stamp")))
+            .collect();
+        let framed_valid = framed.iter().filter(|(p, _)| p.valid).count();
+        assert!(
+            framed_valid * 100 >= framed.len() * 99,
+            "{framed_valid} of {} poses with both frames valid; invalid: {invalid:?}",
+            framed.len()
+        );
         assert!(valid.len() * 100 >= got.len() * 90, "{} of {} valid; invalid: {invalid:?}", valid.len(), got.len());
         assert!(errors.len() * 2 >= valid.len(), "only {} of {} valid poses matched a truth stamp", errors.len(), valid.len());
         assert!(worst <= 1.5, "worst green error {worst:.2} mm (rms {rms:.2})");
