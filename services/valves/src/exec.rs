@@ -7,11 +7,11 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use paul_common::msg::{ErrorKind, ErrorReply, ValveCommand, ValveStep};
+use paul_common::msg::{ErrorKind, ErrorReply, ValveCommand, ValveStep, EMPTY_MS};
 use paul_protocol::{HostMsg, NakReason, Outcome};
 
 use crate::link::{fault_text, Link, LinkEvent, Token};
-use crate::policy::{ChannelView, Plan, Policy, Step, INFLATED_EPS_MS};
+use crate::policy::{ChannelView, Plan, Policy, Step};
 
 /// Identifies a request.
 pub type JobId = u64;
@@ -381,7 +381,7 @@ impl Executor {
             return;
         }
         for (c, n) in self.nominal.iter_mut().enumerate() {
-            if f64::from(s.channels[c].fill.as_ms_f32()) < INFLATED_EPS_MS {
+            if f64::from(s.channels[c].fill.as_ms_f32()) < EMPTY_MS {
                 *n = 0.0;
             }
         }

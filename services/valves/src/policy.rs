@@ -17,12 +17,10 @@
 //! factor. `set` moves the arm between states and applies both factors.
 
 use paul_common::config::{ArmSection, SafetySection};
-use paul_common::msg::ErrorKind;
+use paul_common::msg::{ErrorKind, EMPTY_MS};
 use paul_common::RigConfig;
 use paul_protocol::ChannelMode;
 
-/// A bladder with at least this much air (ms-eq) counts as inflated.
-pub const INFLATED_EPS_MS: f64 = paul_common::msg::EMPTY_MS;
 /// Longest timed step the gateway ever sends, ms (the wire carries a `u16`).
 pub const MAX_STEP_MS: f64 = 60_000.0;
 
@@ -72,7 +70,7 @@ pub struct ChannelView {
 impl ChannelView {
     /// Whether this bladder holds air.
     pub fn inflated(&self) -> bool {
-        self.fill_ms >= INFLATED_EPS_MS || self.nominal_ms > 0.0
+        self.fill_ms >= EMPTY_MS || self.nominal_ms > 0.0
     }
 }
 
@@ -277,7 +275,7 @@ impl Policy {
             }
         }
         let targets: Vec<usize> = (0..self.channels())
-            .filter(|&c| times_ms[c] >= INFLATED_EPS_MS)
+            .filter(|&c| times_ms[c] >= EMPTY_MS)
             .collect();
         for seg in 0..self.channels().div_ceil(self.arm.bladders_per_segment) {
             let inflated: Vec<usize> = targets
@@ -303,21 +301,17 @@ impl Policy {
         let mut plan = self.unchanged(views);
         for (c, (&target, v)) in times_ms.iter().zip(views).enumerate() {
             let field = || format!("times_ms[{c}]");
-            let target = if target < INFLATED_EPS_MS {
-                0.0
-            } else {
-                target
-            };
+            let target = if target < EMPTY_MS { 0.0 } else { target };
             let (cur, fill) = (v.nominal_ms, v.fill_ms);
             let step = if target == 0.0 {
                 // Back to zero: exhaust all the air there is.
                 let air = fill.max(cur);
-                (air >= INFLATED_EPS_MS).then_some((ChannelMode::Exhaust, air * df))
-            } else if cur <= 0.0 && fill < INFLATED_EPS_MS {
+                (air >= EMPTY_MS).then_some((ChannelMode::Exhaust, air * df))
+            } else if cur <= 0.0 && fill < EMPTY_MS {
                 Some((ChannelMode::Inflate, target))
             } else {
                 let d = target - cur;
-                if d.abs() * tf < INFLATED_EPS_MS {
+                if d.abs() * tf < EMPTY_MS {
                     None
                 } else if d > 0.0 {
                     Some((ChannelMode::Inflate, d * tf))
