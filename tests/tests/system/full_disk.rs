@@ -1,7 +1,7 @@
 //! A full disk under the recorder: as root, the test mounts a small tmpfs
 //! of its own, runs a campaign (poses from the simulated truth, 10× real
-//! time) and then a recording into it until it fills. The recorder must stop
-//! each cleanly with an error that says the disk is full (no crash, no hang:
+//! time) into it until it fills, then a recording into a second one until
+//! that fills. The recorder must stop each cleanly with an error that says the disk is full (no crash, no hang:
 //! it still answers afterwards), and the file so far must read back, with
 //! our reader and with the Python `mcap` reader. Not root (no mount): the
 //! test says loudly that it was skipped. The tmpfs is unmounted when the
@@ -171,10 +171,13 @@ fn a_full_disk_stops_the_recorder_cleanly_and_the_file_reads_back() {
         "python reads as we do"
     );
 
-    // A recording of the simulated truth until the disk is full again.
-    std::fs::remove_file(&file).unwrap();
-    let filler = disk.0.join("filler");
-    std::fs::write(&filler, vec![0u8; 16 * 1024]).unwrap();
+    // A recording of the simulated truth until a disk of its own is full:
+    // room beside the recorder's 32 kB reserve for several of its
+    // one-second chunks (about 12 kB each), so that some land before the one
+    // that does not fit.
+    let Some(disk) = small_disk(&d.join("larger"), "128k") else {
+        return;
+    };
     let rec = disk.0.join("truth.mcap");
     let truth = "paul/sim/truth";
     let out = paulctl(
