@@ -93,8 +93,8 @@ impl BandMasks {
             }
         }
         let t = tables();
-        let v_min = i32::from(bands.iter().map(|b| b.val_min).min().unwrap_or(0));
-        let s_min = i32::from(bands.iter().map(|b| b.sat_min).min().unwrap_or(0));
+        let (s_min, v_min) = super::colour::loosest(bands);
+        let (s_min, v_min) = (i32::from(s_min), i32::from(v_min));
         let [m0, m1, m2] = &mut self.masks;
         let (m0, m1, m2) = (
             m0.data_bytes_mut()?,

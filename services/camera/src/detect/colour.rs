@@ -75,6 +75,13 @@ impl HsvBand {
     }
 }
 
+/// The loosest thresholds of `bands`: the lowest `(sat_min, val_min)`, which
+/// every pixel passing some band passes.
+pub fn loosest(bands: &[HsvBand]) -> (u8, u8) {
+    let min = |f: fn(&HsvBand) -> u8| bands.iter().map(f).min().unwrap_or(0);
+    (min(|b| b.sat_min), min(|b| b.val_min))
+}
+
 /// The three bands, indexed like [`Sphere::ALL`].
 pub fn default_bands() -> [HsvBand; 3] {
     Sphere::ALL.map(HsvBand::default_for)

@@ -406,23 +406,17 @@ impl Detector {
                     continue;
                 };
                 let room = prefilter::TILE + 1;
-                let around = Rect::new(
-                    lit.x - room,
-                    lit.y - room,
-                    lit.width + 2 * room,
-                    lit.height + 2 * room,
-                );
-                let local =
-                    Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height) & around;
-                if local.width <= 0 || local.height <= 0 {
+                let sub = sub
+                    & Rect::new(
+                        rect.x + lit.x - room,
+                        rect.y + lit.y - room,
+                        lit.width + 2 * room,
+                        lit.height + 2 * room,
+                    );
+                if sub.width <= 0 || sub.height <= 0 {
                     continue;
                 }
-                let sub = Rect::new(
-                    local.x + rect.x,
-                    local.y + rect.y,
-                    local.width,
-                    local.height,
-                );
+                let local = Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height);
                 let view = Mat::roi(&self.masks.value, local)?;
                 let [m0, m1, m2] = &self.masks.masks;
                 let (m0, m1, m2) = (

@@ -56,16 +56,10 @@ pub struct Gate {
 impl Gate {
     /// The loosest of `bands`' thresholds.
     pub fn new(bands: &[HsvBand]) -> Gate {
+        let (sat_min, val_min) = super::colour::loosest(bands);
         Gate {
-            v_min: bands.iter().map(|b| b.val_min).min().unwrap_or(0),
-            s_floor: u32::from(
-                bands
-                    .iter()
-                    .map(|b| b.sat_min)
-                    .min()
-                    .unwrap_or(0)
-                    .saturating_sub(1),
-            ),
+            v_min: val_min,
+            s_floor: u32::from(sat_min.saturating_sub(1)),
         }
     }
 

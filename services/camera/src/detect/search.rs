@@ -102,11 +102,12 @@ pub fn circularity(area: i32, w: i32, h: i32) -> f64 {
     aspect * fill.min(1.0 / fill)
 }
 
-/// Searches `value`, the brightness (HSV value) of rectangle `at` of a frame
-/// spanning `full`, for colour `colour` (an index of `p.bands`); `masks` are
-/// the three bands' masks of the same pixels. `region` is the search's whole region
-/// (`at` is all of it or a part of it holding every pixel lit there): a
-/// component touching its border inside the frame may be cut.
+/// Searches `value`, the brightness (HSV value) of rectangle `at` of a
+/// frame spanning `full`, for colour `colour` (an index of `p.bands`);
+/// `masks` are the three bands' masks of the same pixels. `region` is the
+/// search's whole region (`at` is all of it or a part of it holding every
+/// pixel lit there): a component touching its border inside the frame may
+/// be cut.
 #[allow(clippy::too_many_arguments)]
 pub fn search<M: MatTraitConst + ToInputArray>(
     value: &impl MatTraitConst,
