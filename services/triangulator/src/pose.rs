@@ -3,12 +3,13 @@
 //! combination when a camera saw several candidates of one colour), gate on
 //! the reprojection error, fit the beacon's known geometry (Kabsch) for the
 //! orientation and check the fit, then refine the rigid beacon on the pixels
-//! of every view ([`crate::rigid`]). An invalid pose says why, naming the
+//! of every view ([`crate::rigid`]), each blob weighed by how surely its
+//! score says it was placed. An invalid pose says why, naming the
 //! camera and the sphere.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
-use paul_common::msg::{BeaconPose, Spheres};
+use paul_common::msg::{BeaconPose, Blob, Spheres};
 
 use crate::calib::{CalibError, Calibration, CameraCalibration};
 use crate::kabsch;
@@ -22,6 +23,15 @@ pub const SPHERES: [&str; 3] = ["green", "red", "blue"];
 
 /// Most candidate combinations tried for one sphere.
 const MAX_COMBINATIONS: usize = 64;
+
+/// A blob's centre error grows by this many pixels per unit of score below
+/// [`CLEAN_SCORE`] ([`centre_sigma_px`]).
+const CENTRE_SIGMA_SLOPE_PX: f64 = 1.6;
+/// The score of a blob as round and free as the spheres' images get.
+const CLEAN_SCORE: f64 = 0.9;
+/// Bounds of a blob centre's standard error, px.
+const MIN_CENTRE_SIGMA_PX: f64 = 0.08;
+const MAX_CENTRE_SIGMA_PX: f64 = 2.0;
 
 /// Radius of the beacon's LED spheres, mm (the simulator's
 /// `SPHERE_RADIUS_MM`, the paper's 20 mm balls).
@@ -105,11 +115,13 @@ fn not_ready(file: &std::path::Path, cam: &str, what: &str) -> CalibError {
     }
 }
 
-/// A sphere seen in one camera: undistorted pixel candidates.
+/// A sphere seen in one camera: undistorted pixel candidates and their
+/// standard errors.
 struct Seen<'a> {
     cam: &'a str,
     view: &'a Cam,
     candidates: Vec<[f64; 2]>,
+    sigmas: Vec<f64>,
 }
 
 /// The outcome for one sphere.
@@ -180,12 +192,12 @@ impl PoseSolver {
                 continue;
             };
             for (s, key) in SPHERES.iter().enumerate() {
-                let raw: Vec<[f64; 2]> = frame
+                let blobs: Vec<&Blob> = frame
                     .blobs
                     .iter()
                     .filter(|b| b.color == *key && b.u.is_finite() && b.v.is_finite())
-                    .map(|b| [b.u, b.v])
                     .collect();
+                let raw: Vec<[f64; 2]> = blobs.iter().map(|b| [b.u, b.v]).collect();
                 if raw.is_empty() {
                     missing[s].push(name);
                     continue;
@@ -195,6 +207,7 @@ impl PoseSolver {
                         cam: name,
                         view: cam,
                         candidates,
+                        sigmas: blobs.iter().map(|b| centre_sigma_px(b.score)).collect(),
                     }),
                     Err(e) => {
                         reasons.push(format!("{name}: cannot undistort {key}: {}", e.message))
@@ -325,6 +338,7 @@ impl PoseSolver {
                         r: s.view.r,
                         t: s.view.t,
                         px: s.candidates[c],
+                        sigma_px: s.sigmas[c],
                     }
                 })
                 .collect();
@@ -406,6 +420,19 @@ impl PoseSolver {
             _ => Some((all, views)),
         }
     }
+}
+
+/// The standard error of a blob's centre, pixels, from its score (the
+/// camera's circularity scaled by the share of the outline that is the
+/// sphere's own). A lone round blob is placed to a tenth of a pixel; one
+/// that another sphere's image, its glow or the arm crowds is off by
+/// several tenths, and more the less of it is free. Measured on the
+/// simulated rig (`examples/accuracy.rs diag`, 1 200 views, RMS error by
+/// score): 0.8 px below 0.5, 0.45–0.5 px from 0.5 to 0.8, 0.1 px above;
+/// this line through them weighs the beacon's fit on the pixels.
+fn centre_sigma_px(score: f64) -> f64 {
+    let score = if score.is_finite() { score } else { 0.0 };
+    (CENTRE_SIGMA_SLOPE_PX * (CLEAN_SCORE - score)).clamp(MIN_CENTRE_SIGMA_PX, MAX_CENTRE_SIGMA_PX)
 }
 
 /// The spheres of the beacon `model` placed by a rigid pose.

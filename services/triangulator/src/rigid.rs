@@ -5,7 +5,10 @@
 //! Fitting the rigid beacon to the pixels weighs each camera's depth
 //! uncertainty as the pixels do, where a 3-D fit of three separately
 //! triangulated centres counts every direction alike; so the orientation,
-//! fixed by points only 25 mm apart, comes out nearer the truth.
+//! fixed by points only 25 mm apart, comes out nearer the truth. Each
+//! residual is divided by its view's `sigma_px`, so a blob the detector
+//! placed less surely (crowded by another sphere's image) pulls the pose
+//! less; the residuals reported are in pixels.
 
 use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
 
@@ -47,7 +50,8 @@ fn residuals(
     obs.iter()
         .map(|o| {
             let p = o.view.project(&(q * model[o.sphere] + t))?;
-            Some([p.x - o.view.px[0], p.y - o.view.px[1]])
+            let w = 1.0 / o.view.sigma_px;
+            Some([w * (p.x - o.view.px[0]), w * (p.y - o.view.px[1])])
         })
         .collect()
 }
@@ -80,8 +84,9 @@ pub fn refine(
             let p = o.view.k * c;
             // d(u, v)/d(camera point): (K_row - pixel * K_row2) / p_z.
             let (u, v) = (p.x / p.z, p.y / p.z);
-            let du = (o.view.k.row(0) - u * o.view.k.row(2)) / p.z;
-            let dv = (o.view.k.row(1) - v * o.view.k.row(2)) / p.z;
+            let w = 1.0 / o.view.sigma_px;
+            let du = w * (o.view.k.row(0) - u * o.view.k.row(2)) / p.z;
+            let dv = w * (o.view.k.row(1) - v * o.view.k.row(2)) / p.z;
             // d(camera point)/d(omega, tau) = R_c [-[a]x | I].
             let d_omega = o.view.r * -skew(&a);
             let d_tau = o.view.r;
@@ -122,6 +127,12 @@ pub fn refine(
             break;
         }
     }
+    // Back from standard errors to pixels.
+    let r: Vec<[f64; 2]> = r
+        .iter()
+        .zip(obs)
+        .map(|(e, o)| [e[0] * o.view.sigma_px, e[1] * o.view.sigma_px])
+        .collect();
     let residuals_px: Vec<f64> = r.iter().map(|e| e[0].hypot(e[1])).collect();
     let rms_px = (cost(&r) / r.len() as f64).sqrt();
     Some(RigidPose {
@@ -168,6 +179,7 @@ mod tests {
                     r,
                     t: ct,
                     px: [0.0; 2],
+                    sigma_px: 1.0,
                 };
                 let p = v.project(&(q * m + t)).unwrap();
                 // A deterministic wobble standing in for detection noise.
@@ -205,6 +217,29 @@ mod tests {
         assert!(fit.rms_px > 2.0, "{fit:?}");
         let clean = refine(&model(), &observe(&q, &t, 0.5), (q, t)).unwrap();
         assert!(clean.rms_px < 1.0, "{clean:?}");
+    }
+
+    #[test]
+    fn an_uncertain_blob_pulls_the_pose_less() {
+        // One blob 3 px off: counted like the others it tilts the beacon;
+        // given its larger standard error, much less.
+        let q = UnitQuaternion::from_euler_angles(0.2, 0.1, -0.4);
+        let t = Vector3::new(5.0, 8.0, -12.0);
+        let mut obs = observe(&q, &t, 0.0);
+        obs[1].view.px[0] += 3.0;
+        let tilt = |obs: &[Observation]| {
+            let fit = refine(&model(), obs, (q, t)).unwrap();
+            (fit.rotation.angle_to(&q).to_degrees(), fit)
+        };
+        let (even, _) = tilt(&obs);
+        for (i, o) in obs.iter_mut().enumerate() {
+            o.view.sigma_px = if i == 1 { 1.0 } else { 0.1 };
+        }
+        let (weighted, fit) = tilt(&obs);
+        assert!(even > 1.0, "{even}");
+        assert!(weighted < 0.2 * even, "{weighted} vs {even}");
+        // The residuals stay in pixels: the moved blob keeps most of its 3 px.
+        assert!(fit.residuals_px[1] > 2.0, "{fit:?}");
     }
 
     #[test]

@@ -6,13 +6,17 @@ use nalgebra::{Matrix3, Matrix3x4, OMatrix, Vector2, Vector3, U4};
 
 /// One camera's view of a point: the camera (intrinsics `k`, rig → camera
 /// `r`, `t` in mm, OpenCV's `X_c = R X + t`) and the point's undistorted
-/// pixel (an ideal pinhole pixel with the same `k`).
+/// pixel (an ideal pinhole pixel with the same `k`), with the pixel's
+/// standard error.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct View {
     pub k: Matrix3<f64>,
     pub r: Matrix3<f64>,
     pub t: Vector3<f64>,
     pub px: [f64; 2],
+    /// Standard error of `px`, pixels: how far the detector's centre may
+    /// be off (the beacon's fit on the pixels weighs each view by it).
+    pub sigma_px: f64,
 }
 
 impl View {
@@ -181,6 +185,7 @@ mod tests {
                     r,
                     t,
                     px: [0.0; 2],
+                    sigma_px: 1.0,
                 };
                 let p = v.project(x).unwrap();
                 v.px = [p.x + n[0], p.y + n[1]];

@@ -137,12 +137,19 @@ fn recover(
     let base = align(&(model[b] - model[a]), &axis);
     let cam = lone.seen.view;
     let mut fits: Vec<RigidPose> = Vec::new();
-    for px in lone.seen.candidates.iter().take(MAX_CANDIDATES) {
+    for (px, sigma) in lone
+        .seen
+        .candidates
+        .iter()
+        .zip(&lone.seen.sigmas)
+        .take(MAX_CANDIDATES)
+    {
         let view = View {
             k: cam.k,
             r: cam.r,
             t: cam.t,
             px: *px,
+            sigma_px: *sigma,
         };
         let pose_at = |deg: f64| {
             let q = UnitQuaternion::from_axis_angle(&axis, deg.to_radians()) * base;
