@@ -26,11 +26,11 @@ const MAX_COMBINATIONS: usize = 64;
 
 /// A blob's centre error grows by this many pixels per unit of score below
 /// [`CLEAN_SCORE`] ([`centre_sigma_px`]).
-const CENTRE_SIGMA_SLOPE_PX: f64 = 1.6;
+const CENTRE_SIGMA_SLOPE_PX: f64 = 0.8;
 /// The score of a blob as round and free as the spheres' images get.
 const CLEAN_SCORE: f64 = 0.9;
 /// Bounds of a blob centre's standard error, px.
-const MIN_CENTRE_SIGMA_PX: f64 = 0.08;
+const MIN_CENTRE_SIGMA_PX: f64 = 0.05;
 const MAX_CENTRE_SIGMA_PX: f64 = 2.0;
 
 /// Radius of the beacon's LED spheres, mm (the simulator's
@@ -424,12 +424,14 @@ impl PoseSolver {
 
 /// The standard error of a blob's centre, pixels, from its score (the
 /// camera's circularity scaled by the share of the outline that is the
-/// sphere's own). A lone round blob is placed to a tenth of a pixel; one
-/// that another sphere's image, its glow or the arm crowds is off by
-/// several tenths, and more the less of it is free. Measured on the
-/// simulated rig (`examples/accuracy.rs diag`, 1 200 views, RMS error by
-/// score): 0.8 px below 0.5, 0.45–0.5 px from 0.5 to 0.8, 0.1 px above;
-/// this line through them weighs the beacon's fit on the pixels.
+/// sphere's own). A round blob with its outline free is placed to a few
+/// hundredths of a pixel; one that another sphere's image or the arm
+/// crowds is off by tenths, and more the less of it is free. Measured on
+/// the simulated rig (`examples/accuracy.rs diag`, 1 115 found of 1 200
+/// views, RMS error by score): 0.57 px below 0.3, 0.26 px from 0.3 to 0.5,
+/// 0.20, 0.12 and 0.07 px in the next tenths, 0.05 px above 0.8; this line
+/// near them weighs the beacon's fit on the pixels (bright LEDs, 200
+/// poses: orientation 0.71° RMS counting every blob alike, 0.52° weighed).
 fn centre_sigma_px(score: f64) -> f64 {
     let score = if score.is_finite() { score } else { 0.0 };
     (CENTRE_SIGMA_SLOPE_PX * (CLEAN_SCORE - score)).clamp(MIN_CENTRE_SIGMA_PX, MAX_CENTRE_SIGMA_PX)

@@ -70,6 +70,9 @@ pub struct BandMasks {
     pub lit: [Option<Rect>; 3],
     /// `max(B, G, R)`: HSV's value.
     pub value: Mat,
+    /// The pixels' saturation (HSV S, 0–255) where they are bright enough
+    /// for some band, else 0.
+    pub saturation: Mat,
 }
 
 impl BandMasks {
@@ -82,7 +85,11 @@ impl BandMasks {
         rect: Rect,
         bands: &[HsvBand; 3],
     ) -> opencv::Result<()> {
-        for m in self.masks.iter_mut().chain([&mut self.value]) {
+        for m in self
+            .masks
+            .iter_mut()
+            .chain([&mut self.value, &mut self.saturation])
+        {
             if m.rows() != rect.height || m.cols() != rect.width || m.typ() != CV_8UC1 {
                 *m = Mat::new_rows_cols_with_default(
                     rect.height,
@@ -102,6 +109,7 @@ impl BandMasks {
             m2.data_bytes_mut()?,
         );
         let value = self.value.data_bytes_mut()?;
+        let saturation = self.saturation.data_bytes_mut()?;
         // Per mask: x0, y0, x1, y1 (inclusive) of its pixels.
         let mut boxes = [[i32::MAX, i32::MAX, i32::MIN, i32::MIN]; 3];
         let (w, stride) = (rect.width as usize, width as usize * 3);
@@ -114,14 +122,17 @@ impl BandMasks {
                 &mut m1[out.clone()],
                 &mut m2[out.clone()],
             );
-            let vrow = &mut value[out];
+            let vrow = &mut value[out.clone()];
+            let srow = &mut saturation[out];
             for (x, px) in row.chunks_exact(3).enumerate() {
                 let (b, g, r) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
                 let (v, vmin) = (b.max(g).max(r), b.min(g).min(r));
                 vrow[x] = v as u8;
                 let mut hit = [0u8; 3];
+                srow[x] = 0;
                 if v >= v_min {
                     let (h, s) = hue_sat(t, [b, g, r], v, vmin);
+                    srow[x] = s as u8;
                     if s >= s_min {
                         let hsv = [h as u8, s as u8, v as u8];
                         for (k, band) in bands.iter().enumerate() {

@@ -1,9 +1,10 @@
 //! The beacon detector of DESIGN §7, run on every frame: per colour an HSV
 //! threshold (red wraps at hue 0/180), `connectedComponentsWithStats`, the
 //! most circular component of plausible size, and its intensity-weighted
-//! sub-pixel centroid (the centre of a circle fitted to its free outline
-//! when another sphere's image or the arm hides part of it; none when too
-//! little of it shows). A colour found in the last frame is searched
+//! sub-pixel centroid over the pixels vivid enough to be the sphere's own
+//! (not its glow on a pale surface); the centre of a circle fitted to its
+//! free outline when another sphere's image or the arm hides part of it;
+//! none when too little of it shows. A colour found in the last frame is searched
 //! only in a region of interest around it (tracking); a lost one in the
 //! full frame. Either way a cheap pass over the BGR pixels first picks the
 //! parts of the region where something is lit, and only those are converted
@@ -68,6 +69,12 @@ pub struct DetectorParams {
     /// Where the centroid's brightness weights start, as a fraction of the
     /// way from the band's `val_min` to the component's peak (0–1).
     pub weight_floor: f64,
+    /// The core's least saturation, as a fraction of the way from the
+    /// band's `sat_min` to the component's peak (0–1): the sphere's glow on
+    /// a pale surface is as bright as its disc but paler, and is left out
+    /// of the centroid and of the outline (outside the inner half of the
+    /// component, where a lit disc is whiter).
+    pub sat_floor: f64,
     /// Track spheres from frame to frame; `false` searches every frame whole.
     pub tracking: bool,
     /// Convert to HSV and search only the parts of a region where a pixel
@@ -91,6 +98,7 @@ impl Default for DetectorParams {
             roi_margin_px: 48,
             roi_radius_factor: 4.0,
             weight_floor: 0.7,
+            sat_floor: 0.5,
             tracking: true,
             prefilter: true,
             outline_fit: true,
@@ -418,6 +426,7 @@ impl Detector {
                 }
                 let local = Rect::new(sub.x - rect.x, sub.y - rect.y, sub.width, sub.height);
                 let view = Mat::roi(&self.masks.value, local)?;
+                let sat = Mat::roi(&self.masks.saturation, local)?;
                 let [m0, m1, m2] = &self.masks.masks;
                 let (m0, m1, m2) = (
                     Mat::roi(m0, local)?,
@@ -426,6 +435,7 @@ impl Detector {
                 );
                 let s = search::search(
                     &view,
+                    &sat,
                     [&m0, &m1, &m2],
                     sub,
                     own,

@@ -1,6 +1,8 @@
 //! One colour's search in one HSV view: the band's mask, its connected
 //! components, the plausible ones counted, the most circular one kept and
-//! its centroid refined with the pixels' brightness as weights. A sphere
+//! its centroid refined with the pixels' brightness as weights, over its
+//! core: the pixels bright and saturated enough to be the sphere's own disc
+//! (its glow on a pale surface beside it is as bright, but paler). A sphere
 //! partly hidden by another sphere's image or by the arm is centred instead
 //! on a circle fitted to the free part of its outline (its centroid would
 //! lean away from the hidden side), and one showing too little outline to
@@ -111,6 +113,7 @@ pub fn circularity(area: i32, w: i32, h: i32) -> f64 {
 #[allow(clippy::too_many_arguments)]
 pub fn search<M: MatTraitConst + ToInputArray>(
     value: &impl MatTraitConst,
+    saturation: &impl MatTraitConst,
     masks: [&M; 3],
     at: Rect,
     region: Rect,
@@ -165,28 +168,45 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     // band's threshold and the component's peak: the glowing core counts
     // fully, the threshold's jagged edge and the halo around the rim (where
     // a neighbour's glow also tints it) little or not at all.
-    let mut peak = 0u8;
+    let (mut peak, mut sat_peak) = (0u8, 0u8);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
         let pixels = value.at_row::<u8>(row)?;
+        let sats = saturation.at_row::<u8>(row)?;
         for col in x as usize..(x + w) as usize {
             if labels[col] == label {
                 peak = peak.max(pixels[col]);
+                sat_peak = sat_peak.max(sats[col]);
             }
         }
     }
+    // The sphere's own light is vivid; its glow on a pale surface beside it
+    // (the arm, a wall) is as bright but paler, and would pull the centre.
+    let pale = Pale {
+        sat_floor: f64::from(band.sat_min)
+            + p.sat_floor * f64::from(sat_peak.saturating_sub(band.sat_min)),
+        centre: [
+            *s.centroids.at_2d::<f64>(label, 0)?,
+            *s.centroids.at_2d::<f64>(label, 1)?,
+        ],
+        inner_sq: {
+            let area = f64::from(*s.stats.at_2d::<i32>(label, imgproc::CC_STAT_AREA)?);
+            area / std::f64::consts::PI * PALE_INNER_SHARE.powi(2)
+        },
+    };
     let floor =
         f64::from(band.val_min) + p.weight_floor * f64::from(peak.saturating_sub(band.val_min));
     let (mut sw, mut sx, mut sy, mut area) = (0.0, 0.0, 0.0, 0i32);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
         let pixels = value.at_row::<u8>(row)?;
+        let sats = saturation.at_row::<u8>(row)?;
         for col in x..x + w {
             let c = col as usize;
             if labels[c] == label {
                 area += 1;
                 let wgt = f64::from(pixels[c]) - floor;
-                if wgt > 0.0 {
+                if wgt > 0.0 && !pale.is(col, row, sats[c]) {
                     sw += wgt;
                     sx += wgt * f64::from(col);
                     sy += wgt * f64::from(row);
@@ -209,9 +229,11 @@ pub fn search<M: MatTraitConst + ToInputArray>(
             labels: &s.labels,
             label,
             floor,
+            pale,
             val_min: band.val_min,
         };
-        let (free, total) = core.outline(value, bbox, &mut s.outline, &mut s.blocked)?;
+        let (free, total) =
+            core.outline(value, saturation, bbox, &mut s.outline, &mut s.blocked)?;
         if !s.blocked.is_empty() {
             // Something lit touches the core (another sphere, the arm): the
             // score tells how much of the outline is the sphere's own.
@@ -370,12 +392,38 @@ impl<'a> Foreign<'a> {
     }
 }
 
-/// The glowing core of one component: its pixels brighter than `floor`.
+/// The glowing core of one component: its pixels brighter than `floor`
+/// and not [`Pale`] (the sphere's own disc, not its glow on a pale
+/// surface).
 struct Core<'a> {
     labels: &'a Mat,
     label: i32,
     floor: f64,
+    pale: Pale,
     val_min: u8,
+}
+
+/// Share of a component's equivalent radius, around its centroid, inside
+/// which a pale pixel still counts: a lit sphere's disc is whiter at its
+/// centre, its glow on a pale surface lies outside its rim.
+const PALE_INNER_SHARE: f64 = 0.5;
+
+/// Which of a component's pixels are too pale to be the sphere's disc:
+/// less saturated than `sat_floor`, outside the inner disc around the
+/// component's centroid.
+#[derive(Debug, Clone, Copy)]
+struct Pale {
+    sat_floor: f64,
+    centre: [f64; 2],
+    inner_sq: f64,
+}
+
+impl Pale {
+    fn is(&self, col: i32, row: i32, sat: u8) -> bool {
+        f64::from(sat) < self.sat_floor
+            && (f64::from(col) - self.centre[0]).powi(2) + (f64::from(row) - self.centre[1]).powi(2)
+                > self.inner_sq
+    }
 }
 
 impl Core<'_> {
@@ -383,11 +431,13 @@ impl Core<'_> {
     /// dark (sub-pixel: where the brightness crosses the floor between a
     /// core pixel and its row or column neighbour), into `out`. An edge
     /// against anything else lit (another sphere, another colour's glow,
-    /// the arm) is not the sphere's own outline and is left out. Returns
+    /// the arm, its own glow on a pale surface) is not the sphere's own
+    /// outline and is left out. Returns
     /// the free edges and all the core's edges.
     fn outline(
         &self,
         value: &impl MatTraitConst,
+        saturation: &impl MatTraitConst,
         [x, y, w, h]: [i32; 4],
         out: &mut Vec<[f64; 2]>,
         blocked: &mut Vec<[f64; 2]>,
@@ -409,13 +459,19 @@ impl Core<'_> {
             let t = (va - self.floor) / (va - vb);
             out.push([pos[0] + t * step[0], pos[1] + t * step[1]]);
         };
-        let is_core = |l: i32, v: u8| l == self.label && f64::from(v) > self.floor;
+        let is_core = |l: i32, v: u8, s: u8, col: usize, row: i32| {
+            l == self.label && f64::from(v) > self.floor && !self.pale.is(col as i32, row, s)
+        };
         for row in y..y + h {
             let labels = self.labels.at_row::<i32>(row)?;
             let pixels = value.at_row::<u8>(row)?;
+            let sats = saturation.at_row::<u8>(row)?;
             for col in (x - 1).max(0)..(x + w).min(size.width - 1) {
                 let (i, j) = (col as usize, col as usize + 1);
-                let (ci, cj) = (is_core(labels[i], pixels[i]), is_core(labels[j], pixels[j]));
+                let (ci, cj) = (
+                    is_core(labels[i], pixels[i], sats[i], i, row),
+                    is_core(labels[j], pixels[j], sats[j], j, row),
+                );
                 let r = f64::from(row);
                 if ci && !cj {
                     edge(
@@ -440,8 +496,15 @@ impl Core<'_> {
                 self.labels.at_row::<i32>(row + 1)?,
             );
             let (pa, pb) = (value.at_row::<u8>(row)?, value.at_row::<u8>(row + 1)?);
+            let (sa, sb) = (
+                saturation.at_row::<u8>(row)?,
+                saturation.at_row::<u8>(row + 1)?,
+            );
             for c in x as usize..(x + w) as usize {
-                let (ca, cb) = (is_core(la[c], pa[c]), is_core(lb[c], pb[c]));
+                let (ca, cb) = (
+                    is_core(la[c], pa[c], sa[c], c, row),
+                    is_core(lb[c], pb[c], sb[c], c, row + 1),
+                );
                 let col = c as f64;
                 if ca && !cb {
                     edge([col, f64::from(row)], [0.0, 1.0], pa[c], (pb[c], lb[c]));

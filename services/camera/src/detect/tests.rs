@@ -108,7 +108,9 @@ fn blobs_carry_the_colour_keys_and_sizes() {
     assert_eq!(keys, ["green", "red", "blue"]);
     for b in &blobs {
         assert!(b.radius_px > 5.0 && b.radius_px < 40.0, "{b:?}");
-        assert!(b.score > 0.7 && b.score <= 1.0, "{b:?}");
+        // Blue's glow lies partly on the pale arm behind it: that side of
+        // its outline is not its own, and its score says so.
+        assert!(b.score > 0.5 && b.score <= 1.0, "{b:?}");
     }
 }
 
@@ -360,18 +362,29 @@ fn the_prefilter_changes_nothing_but_the_time() {
     }
 }
 
+/// Where green stands in the scenes built around it.
+const GREEN: [f64; 3] = [30.0, -20.0, -320.0];
+
+/// Unit directions at [`GREEN`] as `r`'s camera sees it: across its image
+/// (`x` right, `y` down) and along its line of sight (`z`, away).
+fn sight(r: &CameraRenderer) -> [[f64; 3]; 3] {
+    let cam = r.camera();
+    let eye = cam.centre();
+    let d: Vec<f64> = (0..3).map(|i| GREEN[i] - eye[i]).collect();
+    let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    [
+        cam.dir_to_rig([1.0, 0.0, 0.0]),
+        cam.dir_to_rig([0.0, 1.0, 0.0]),
+        [d[0] / n, d[1] / n, d[2] / n],
+    ]
+}
+
 /// A frame of camera 0 with blue `lateral` mm beside green across the line
 /// of sight and 25 mm from it in all (behind it when `behind`), red well
 /// apart; no arm.
 fn overlapping(r: &CameraRenderer, lateral: f64, behind: bool, led: u8) -> (Frame, Spheres) {
-    let cam = r.camera();
-    let green = [30.0, -20.0, -320.0];
-    let eye = cam.centre();
-    let d: Vec<f64> = (0..3).map(|i| green[i] - eye[i]).collect();
-    let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-    let z = [d[0] / n, d[1] / n, d[2] / n];
-    let x = cam.dir_to_rig([1.0, 0.0, 0.0]);
-    let y = cam.dir_to_rig([0.0, 1.0, 0.0]);
+    let green = GREEN;
+    let [x, y, z] = sight(r);
     let along = (25.0f64.powi(2) - lateral.powi(2)).sqrt() * if behind { 1.0 } else { -1.0 };
     let spheres = Spheres {
         green,
@@ -446,9 +459,12 @@ fn whole_spheres_keep_their_centroid() {
             let old = detect(&mut Detector::new(plain.clone()), &frame);
             for (a, b) in fit.detections().zip(old.detections()) {
                 if a.hidden {
-                    // The arm in front of it: the outline's centre is nearer.
+                    // Something in front of it (the arm, clutter): centred
+                    // on its free outline, within a pixel. (A small notch
+                    // barely moves the centroid either: scene 3's blue,
+                    // 0.77 px against 0.46.)
                     let t = truth(&r, a.colour, &spheres);
-                    assert!(error_px(a, t) < error_px(b, t), "{a:?} vs {b:?}");
+                    assert!(error_px(a, t) < 1.0, "{a:?} vs {b:?}");
                 } else {
                     assert!(error_px(a, [b.u, b.v]) < 0.05, "{a:?} vs {b:?}");
                 }
@@ -456,4 +472,48 @@ fn whole_spheres_keep_their_centroid() {
             assert_eq!(fit.blobs().len(), 3);
         }
     }
+}
+
+#[test]
+fn a_spheres_glow_on_a_pale_surface_does_not_pull_its_centre() {
+    // Green in front of the pale arm body, whose edge passes beside it at
+    // several offsets: its glow on the body is as bright as its disc.
+    let r = &renderers()[0];
+    let green = GREEN;
+    let [x, y, z] = sight(r);
+    let spheres = Spheres {
+        green,
+        red: [0, 1, 2].map(|i| green[i] - 70.0 * y[i]),
+        blue: [0, 1, 2].map(|i| green[i] + 70.0 * y[i] + 40.0 * x[i]),
+    };
+    let unsaturated = DetectorParams {
+        sat_floor: 0.0,
+        ..DetectorParams::default()
+    };
+    let (mut worst, mut worst_any_sat): (f64, f64) = (0.0, 0.0);
+    for offset in [18.0, 22.0, 26.0, 30.0, 34.0] {
+        let body: Vec<[f64; 3]> = (-4..=4)
+            .map(|k| {
+                let s = 30.0 * f64::from(k);
+                [0, 1, 2].map(|i| green[i] + 60.0 * z[i] + offset * x[i] + s * y[i])
+            })
+            .collect();
+        let mut scene = Scene::new(spheres, [255; 3], &body);
+        scene.body_radius_mm = 15.0;
+        let frame = r.render(&scene, offset as u64).unwrap();
+        let t = truth(r, Sphere::Green, &spheres);
+        let a = detect(&mut Detector::new(DetectorParams::default()), &frame);
+        let b = detect(&mut Detector::new(unsaturated.clone()), &frame);
+        let (a, b) = (
+            a.of(Sphere::Green).detection.unwrap(),
+            b.of(Sphere::Green).detection.unwrap(),
+        );
+        worst = worst.max(error_px(&a, t));
+        worst_any_sat = worst_any_sat.max(error_px(&b, t));
+    }
+    assert!(worst < 0.3, "worst centre {worst:.2} px off");
+    assert!(
+        worst_any_sat > 1.0,
+        "counting the pale glow leans the centre off: {worst_any_sat:.2} px"
+    );
 }
