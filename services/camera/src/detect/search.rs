@@ -43,6 +43,7 @@ pub struct Scratch {
     outline: Vec<[f64; 2]>,
     near: Vec<u32>,
     blocked: Vec<[f64; 2]>,
+    core: Vec<bool>,
 }
 
 /// The best candidate of a search, in full-frame pixels.
@@ -232,8 +233,14 @@ pub fn search<M: MatTraitConst + ToInputArray>(
             pale,
             val_min: band.val_min,
         };
-        let (free, total) =
-            core.outline(value, saturation, bbox, &mut s.outline, &mut s.blocked)?;
+        let (free, total) = core.outline(
+            value,
+            saturation,
+            bbox,
+            &mut s.outline,
+            &mut s.blocked,
+            &mut s.core,
+        )?;
         if !s.blocked.is_empty() {
             // Something lit touches the core (another sphere, the arm): the
             // score tells how much of the outline is the sphere's own.
@@ -441,6 +448,7 @@ impl Core<'_> {
         [x, y, w, h]: [i32; 4],
         out: &mut Vec<[f64; 2]>,
         blocked: &mut Vec<[f64; 2]>,
+        mask: &mut Vec<bool>,
     ) -> opencv::Result<(usize, usize)> {
         out.clear();
         blocked.clear();
@@ -459,19 +467,36 @@ impl Core<'_> {
             let t = (va - self.floor) / (va - vb);
             out.push([pos[0] + t * step[0], pos[1] + t * step[1]]);
         };
-        let is_core = |l: i32, v: u8, s: u8, col: usize, row: i32| {
-            l == self.label && f64::from(v) > self.floor && !self.pale.is(col as i32, row, s)
+        // Which pixels of the box are core, each decided once.
+        let (bw, bh) = (w as usize, h as usize);
+        mask.clear();
+        mask.resize(bw * bh, false);
+        for r in 0..bh {
+            let row = y + r as i32;
+            let (labels, pixels, sats) = (
+                self.labels.at_row::<i32>(row)?,
+                value.at_row::<u8>(row)?,
+                saturation.at_row::<u8>(row)?,
+            );
+            for c in 0..bw {
+                let col = x as usize + c;
+                mask[r * bw + c] = labels[col] == self.label
+                    && f64::from(pixels[col]) > self.floor
+                    && !self.pale.is(col as i32, row, sats[col]);
+            }
+        }
+        // Outside the box nothing is core.
+        let is_core = |col: i32, row: i32| {
+            (x..x + w).contains(&col)
+                && (y..y + h).contains(&row)
+                && mask[(row - y) as usize * bw + (col - x) as usize]
         };
         for row in y..y + h {
             let labels = self.labels.at_row::<i32>(row)?;
             let pixels = value.at_row::<u8>(row)?;
-            let sats = saturation.at_row::<u8>(row)?;
             for col in (x - 1).max(0)..(x + w).min(size.width - 1) {
                 let (i, j) = (col as usize, col as usize + 1);
-                let (ci, cj) = (
-                    is_core(labels[i], pixels[i], sats[i], i, row),
-                    is_core(labels[j], pixels[j], sats[j], j, row),
-                );
+                let (ci, cj) = (is_core(col, row), is_core(col + 1, row));
                 let r = f64::from(row);
                 if ci && !cj {
                     edge(
@@ -496,15 +521,8 @@ impl Core<'_> {
                 self.labels.at_row::<i32>(row + 1)?,
             );
             let (pa, pb) = (value.at_row::<u8>(row)?, value.at_row::<u8>(row + 1)?);
-            let (sa, sb) = (
-                saturation.at_row::<u8>(row)?,
-                saturation.at_row::<u8>(row + 1)?,
-            );
             for c in x as usize..(x + w) as usize {
-                let (ca, cb) = (
-                    is_core(la[c], pa[c], sa[c], c, row),
-                    is_core(lb[c], pb[c], sb[c], c, row + 1),
-                );
+                let (ca, cb) = (is_core(c as i32, row), is_core(c as i32, row + 1));
                 let col = c as f64;
                 if ca && !cb {
                     edge([col, f64::from(row)], [0.0, 1.0], pa[c], (pb[c], lb[c]));
