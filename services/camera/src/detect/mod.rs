@@ -4,11 +4,11 @@
 //! sub-pixel centroid over the pixels vivid enough to be the sphere's own
 //! (not its glow on a pale surface); the centre of a circle fitted to its
 //! free outline when another sphere's image or the arm hides part of it;
-//! none when too little of it shows. A colour found in the last frame is searched
-//! only in a region of interest around it (tracking); a lost one in the
-//! full frame. Either way a cheap pass over the BGR pixels first picks the
-//! parts of the region where something is lit, and only those are converted
-//! to HSV and searched.
+//! none when too little of it shows. A colour found in the last frame is
+//! searched only in a region of interest around it (tracking); a lost one
+//! in the full frame. Either way a cheap pass over the BGR pixels first
+//! picks the parts of the region where something is lit, and only those are
+//! converted to HSV and searched.
 //!
 //! Plain and synchronous: one [`Detector`] per camera, fed one BGR8 frame at
 //! a time (a `CV_8UC3` `Mat`, or a `paul_sim::render::Frame` through

@@ -197,17 +197,24 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     };
     let floor =
         f64::from(band.val_min) + p.weight_floor * f64::from(peak.saturating_sub(band.val_min));
+    // The core (the pixels that weigh), box row by box row: the outline
+    // below is traced around it.
+    let (bw, bh) = (w as usize, h as usize);
+    s.core.clear();
+    s.core.resize(bw * bh, false);
     let (mut sw, mut sx, mut sy, mut area) = (0.0, 0.0, 0.0, 0i32);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
         let pixels = value.at_row::<u8>(row)?;
         let sats = saturation.at_row::<u8>(row)?;
+        let core_row = &mut s.core[(row - y) as usize * bw..][..bw];
         for col in x..x + w {
             let c = col as usize;
             if labels[c] == label {
                 area += 1;
                 let wgt = f64::from(pixels[c]) - floor;
                 if wgt > 0.0 && !pale.is(col, row, sats[c]) {
+                    core_row[(col - x) as usize] = true;
                     sw += wgt;
                     sx += wgt * f64::from(col);
                     sy += wgt * f64::from(row);
@@ -228,19 +235,12 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     if p.outline_fit {
         let core = Core {
             labels: &s.labels,
+            mask: &s.core,
             label,
             floor,
-            pale,
             val_min: band.val_min,
         };
-        let (free, total) = core.outline(
-            value,
-            saturation,
-            bbox,
-            &mut s.outline,
-            &mut s.blocked,
-            &mut s.core,
-        )?;
+        let (free, total) = core.outline(value, bbox, &mut s.outline, &mut s.blocked)?;
         if !s.blocked.is_empty() {
             // Something lit touches the core (another sphere, the arm): the
             // score tells how much of the outline is the sphere's own.
@@ -401,12 +401,12 @@ impl<'a> Foreign<'a> {
 
 /// The glowing core of one component: its pixels brighter than `floor`
 /// and not [`Pale`] (the sphere's own disc, not its glow on a pale
-/// surface).
+/// surface), marked in `mask` over the component's box, row by row.
 struct Core<'a> {
     labels: &'a Mat,
+    mask: &'a [bool],
     label: i32,
     floor: f64,
-    pale: Pale,
     val_min: u8,
 }
 
@@ -444,11 +444,9 @@ impl Core<'_> {
     fn outline(
         &self,
         value: &impl MatTraitConst,
-        saturation: &impl MatTraitConst,
         [x, y, w, h]: [i32; 4],
         out: &mut Vec<[f64; 2]>,
         blocked: &mut Vec<[f64; 2]>,
-        mask: &mut Vec<bool>,
     ) -> opencv::Result<(usize, usize)> {
         out.clear();
         blocked.clear();
@@ -467,29 +465,11 @@ impl Core<'_> {
             let t = (va - self.floor) / (va - vb);
             out.push([pos[0] + t * step[0], pos[1] + t * step[1]]);
         };
-        // Which pixels of the box are core, each decided once.
-        let (bw, bh) = (w as usize, h as usize);
-        mask.clear();
-        mask.resize(bw * bh, false);
-        for r in 0..bh {
-            let row = y + r as i32;
-            let (labels, pixels, sats) = (
-                self.labels.at_row::<i32>(row)?,
-                value.at_row::<u8>(row)?,
-                saturation.at_row::<u8>(row)?,
-            );
-            for c in 0..bw {
-                let col = x as usize + c;
-                mask[r * bw + c] = labels[col] == self.label
-                    && f64::from(pixels[col]) > self.floor
-                    && !self.pale.is(col as i32, row, sats[col]);
-            }
-        }
         // Outside the box nothing is core.
         let is_core = |col: i32, row: i32| {
             (x..x + w).contains(&col)
                 && (y..y + h).contains(&row)
-                && mask[(row - y) as usize * bw + (col - x) as usize]
+                && self.mask[(row - y) as usize * w as usize + (col - x) as usize]
         };
         for row in y..y + h {
             let labels = self.labels.at_row::<i32>(row)?;
