@@ -89,6 +89,21 @@ pub struct SettleParams {
     pub min_poses: u32,
 }
 
+/// How a campaign chooses its time vectors (all under the paper's rules).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CampaignStrategy {
+    /// Random times, uniform below `t_max_ms`; index `i`'s vector depends on
+    /// the seed and `i` alone, so a resumed campaign measures what the first
+    /// run would have.
+    #[default]
+    Uniform,
+    /// Asked of the solver (`<ns>/solver/suggest`) a round at a time: where
+    /// its model expects to learn most, given every sample it holds (the
+    /// campaign's own ones arrive live). A resumed campaign asks anew.
+    Adaptive,
+}
+
 /// A new campaign.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -97,6 +112,8 @@ pub struct CampaignRequest {
     pub samples: u64,
     pub t_max_ms: f64,
     pub seed: u64,
+    #[serde(default)]
+    pub strategy: CampaignStrategy,
     /// Output MCAP file (absolute, or relative to `[recorder] dir`).
     pub out: PathBuf,
     /// Tip payload, g (set on the simulated rig, recorded in every sample).
@@ -158,6 +175,8 @@ pub struct CampaignProgress {
     pub waiting_for: Option<String>,
     pub protocol: Protocol,
     pub pose_source: PoseSource,
+    #[serde(default)]
+    pub strategy: CampaignStrategy,
     /// Indices of the campaign.
     pub total: u64,
     /// Samples recorded (in this file, resumed ones included).

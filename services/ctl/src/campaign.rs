@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use paul_common::msg::{
-    CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus, PoseSource,
-    Protocol,
+    CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus,
+    CampaignStrategy, PoseSource, Protocol,
 };
 use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
@@ -42,7 +42,7 @@ pub struct Follow {
 /// What to do with campaigns.
 #[derive(Debug, Clone, clap::Subcommand)]
 pub enum CampaignCmd {
-    /// Start a campaign: random times under the paper's rules, settled poses.
+    /// Start a campaign: times under the paper's rules, settled poses.
     Start {
         #[arg(long)]
         samples: u64,
@@ -50,6 +50,11 @@ pub enum CampaignCmd {
         t_max_ms: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// `uniform`: random times from the seed. `adaptive`: times the
+        /// solver (`paul-solver`, running) suggests, a round at a time, where
+        /// its model expects to learn most from the samples so far.
+        #[arg(long, value_enum, default_value = "uniform")]
+        strategy: StrategyArg,
         /// Output MCAP file (must not exist).
         #[arg(long)]
         out: PathBuf,
@@ -88,6 +93,12 @@ pub enum CampaignCmd {
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum StrategyArg {
+    Uniform,
+    Adaptive,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum ProtocolArg {
     Ours,
     Paper,
@@ -116,6 +127,7 @@ pub async fn run(a: CampaignArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode
             samples,
             t_max_ms,
             seed,
+            strategy,
             out,
             payload_g,
             protocol,
@@ -128,6 +140,10 @@ pub async fn run(a: CampaignArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode
                 samples,
                 t_max_ms,
                 seed,
+                strategy: match strategy {
+                    StrategyArg::Uniform => CampaignStrategy::Uniform,
+                    StrategyArg::Adaptive => CampaignStrategy::Adaptive,
+                },
                 out: absolute(out),
                 payload_g,
                 protocol: match protocol {
@@ -192,9 +208,10 @@ fn print_progress(p: &CampaignProgress, json: bool) -> anyhow::Result<()> {
 /// One line about a campaign.
 pub fn describe(p: &CampaignProgress) -> String {
     let mut s = format!(
-        "campaign {} {:?}: {}/{} recorded, {} discarded, {} retried, {:.0} samples per rig-hour ({})",
+        "campaign {} {:?} ({:?} times): {}/{} recorded, {} discarded, {} retried, {:.0} samples per rig-hour ({})",
         p.id,
         p.state,
+        p.strategy,
         p.recorded,
         p.total,
         p.failures,

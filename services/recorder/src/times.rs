@@ -1,7 +1,9 @@
-//! Random inflation times under the paper's rules (§4.3): below `t_max_ms`,
-//! at most `per_segment` bladders of a segment inflated. The vector of index
-//! `i` depends only on the seed and `i` (its own random stream), so a resumed
-//! campaign measures exactly the vectors the first run would have.
+//! Inflation times under the paper's rules (§4.3): below `t_max_ms`, at most
+//! `per_segment` bladders of a segment inflated. Uniform ones: the vector of
+//! index `i` depends only on the seed and `i` (its own random stream), so a
+//! resumed campaign measures exactly the vectors the first run would have.
+//! Vectors from elsewhere (the solver's suggestions) are checked against the
+//! same rules.
 
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
@@ -32,6 +34,32 @@ pub fn times_for(rules: &TimeRules, seed: u64, index: u64) -> Vec<f64> {
     times
 }
 
+/// `times` (ms) checked against `rules` and rounded down to whole
+/// milliseconds, or what breaks them.
+pub fn within_rules(rules: &TimeRules, times: &[f64]) -> Result<Vec<f64>, String> {
+    let channels = rules.segments * rules.bladders_per_segment;
+    if times.len() != channels {
+        return Err(format!("{} times, expected {channels}", times.len()));
+    }
+    if let Some(t) = times
+        .iter()
+        .find(|t| !(t.is_finite() && (0.0..rules.t_max_ms).contains(*t)))
+    {
+        return Err(format!("time {t} ms is outside 0..{} ms", rules.t_max_ms));
+    }
+    let times: Vec<f64> = times.iter().map(|t| t.floor()).collect();
+    for (s, seg) in times.chunks(rules.bladders_per_segment).enumerate() {
+        let inflated = seg.iter().filter(|&&t| t > 0.0).count();
+        if inflated > rules.per_segment {
+            return Err(format!(
+                "segment {s} inflates {inflated} bladders, at most {} allowed",
+                rules.per_segment
+            ));
+        }
+    }
+    Ok(times)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -53,6 +81,25 @@ mod tests {
                 assert!(seg.iter().filter(|&&x| x > 0.0).count() <= 2, "{t:?}");
             }
         }
+    }
+
+    #[test]
+    fn vectors_from_elsewhere_are_checked_against_the_rules() {
+        let ok = [0.0, 10.7, 500.2, 0.0, 0.0, 999.9, 1.0, 0.0, 2.0];
+        assert_eq!(
+            within_rules(&RULES, &ok),
+            Ok(vec![0.0, 10.0, 500.0, 0.0, 0.0, 999.0, 1.0, 0.0, 2.0])
+        );
+        let three = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let err = within_rules(&RULES, &three).expect_err("three in segment 0");
+        assert!(err.contains("segment 0 inflates 3"), "{err}");
+        for bad in [1000.0, -1.0, f64::NAN] {
+            let mut t = ok;
+            t[1] = bad;
+            let err = within_rules(&RULES, &t).expect_err("out of range");
+            assert!(err.contains("outside 0..1000"), "{err}");
+        }
+        assert!(within_rules(&RULES, &ok[..8]).is_err());
     }
 
     #[test]

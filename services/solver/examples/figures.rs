@@ -45,9 +45,10 @@ fn fit(train: &[DatasetSample], t_max_ms: f64) -> Solver {
     let t0 = std::time::Instant::now();
     s.fit().expect("fit");
     eprintln!(
-        "  fitted {} samples in {:.1} s",
+        "  fitted {} samples in {:.1} s (valve rise {:.1} ms)",
         train.len(),
-        t0.elapsed().as_secs_f64()
+        t0.elapsed().as_secs_f64(),
+        s.model().map_or(0.0, |m| m.params().rise * t_max_ms)
     );
     s
 }

@@ -314,7 +314,7 @@ impl Gp {
         let inv_len = params.length.map(|l| 1.0 / l);
         let u: Vec<Times> = x
             .iter()
-            .map(|v| std::array::from_fn(|d| v[d] * inv_len[d]))
+            .map(|v| std::array::from_fn(|d| gp_fit::warp(v[d], params.rise) * inv_len[d]))
             .collect();
         let mut gp = Gp {
             params,
@@ -406,23 +406,36 @@ impl Gp {
         &self.u
     }
 
-    /// `times` (ms) in the length-scaled space.
+    /// `times` (ms) in the length-scaled space (through the valve's rise, [`gp_fit::warp`]).
     pub fn scaled(&self, times: &Times) -> Times {
-        std::array::from_fn(|d| times[d] / self.t_scale * self.inv_len[d])
+        std::array::from_fn(|d| {
+            gp_fit::warp(times[d] / self.t_scale, self.params.rise) * self.inv_len[d]
+        })
+    }
+
+    /// `d scaled / d times` (per ms), channel by channel.
+    fn scaled_slope(&self, times: &Times) -> Times {
+        std::array::from_fn(|d| {
+            gp_fit::warp_slope(times[d] / self.t_scale, self.params.rise) * self.inv_len[d]
+                / self.t_scale
+        })
     }
 
     /// The model's outputs at `times` (ms), and their Jacobian if asked.
     pub fn eval(&self, times: &Times, want_jac: bool) -> (Out, Option<Jacobian>) {
         let u = self.scaled(times);
         match &self.alpha {
-            Some(_) if want_jac => self.finish(self.sum_blocks::<true>(&u)),
-            Some(_) => self.finish(self.sum_blocks::<false>(&u)),
+            Some(_) if want_jac => self.finish(times, self.sum_blocks::<true>(&u)),
+            Some(_) => self.finish(times, self.sum_blocks::<false>(&u)),
             None => {
                 let idx = self.local_rows(&u);
                 let alpha = self
                     .solve(&idx)
                     .unwrap_or_else(|| vec![[0.0; OUT]; idx.len()]);
-                self.sum(&u, idx.iter().copied().zip(alpha.iter()), want_jac)
+                self.finish(
+                    times,
+                    self.sum(&u, idx.iter().copied().zip(alpha.iter()), want_jac),
+                )
             }
         }
     }
@@ -479,7 +492,7 @@ impl Gp {
                 }
             }
         }
-        self.finish((acc, want_jac.then_some(jac)))
+        (acc, want_jac.then_some(jac))
     }
 
     /// The exact GP's kernel-weighted sums over every block: the standardised
@@ -550,14 +563,17 @@ impl Gp {
         (out, jac)
     }
 
-    /// Standardised outputs and Jacobian (by scaled inputs) to outputs and
-    /// Jacobian by the times in ms.
-    fn finish(&self, (acc, jac): (Out, Option<Jacobian>)) -> (Out, Option<Jacobian>) {
+    /// Standardised outputs and Jacobian (by scaled inputs) at `times` to
+    /// outputs and Jacobian by the times in ms.
+    fn finish(
+        &self,
+        times: &Times,
+        (acc, jac): (Out, Option<Jacobian>),
+    ) -> (Out, Option<Jacobian>) {
         let out = std::array::from_fn(|c| self.y_mean[c] + self.y_std[c] * acc[c]);
         let jac = jac.map(|jac| {
-            std::array::from_fn(|c| {
-                std::array::from_fn(|d| jac[c][d] * self.y_std[c] * self.inv_len[d] / self.t_scale)
-            })
+            let slope = self.scaled_slope(times);
+            std::array::from_fn(|c| std::array::from_fn(|d| jac[c][d] * self.y_std[c] * slope[d]))
         });
         (out, jac)
     }
@@ -637,7 +653,7 @@ mod tests {
             let t: Times = std::array::from_fn(|d| s.times_pct[d] * 10.0 + 3.0);
             let u = gp.scaled(&t);
             let (o, j) = gp.eval(&t, true);
-            let (o2, j2) = gp.sum(&u, alpha.iter().enumerate(), true);
+            let (o2, j2) = gp.finish(&t, gp.sum(&u, alpha.iter().enumerate(), true));
             let (j, j2) = (j.expect("jacobian"), j2.expect("jacobian"));
             for c in 0..OUT {
                 assert!(
@@ -649,6 +665,23 @@ mod tests {
                 }
             }
             assert_eq!(gp.eval(&t, false).0, o);
+            // The Jacobian by the times (through the valve's rise) against
+            // central differences of the outputs.
+            for d in 0..CHANNELS {
+                let (mut lo, mut hi) = (t, t);
+                lo[d] -= 1e-3;
+                hi[d] += 1e-3;
+                let (ol, oh) = (gp.eval(&lo, false).0, gp.eval(&hi, false).0);
+                for c in 0..OUT {
+                    let fd = (oh[c] - ol[c]) / 2e-3;
+                    assert!(
+                        (j[c][d] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "output {c} by time {d}: {} analytic, {fd} numeric",
+                        j[c][d]
+                    );
+                }
+            }
         }
+        assert!(gp.params().rise > 0.0, "{:?}", gp.params());
     }
 }

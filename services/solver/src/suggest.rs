@@ -40,10 +40,11 @@
 //! stationary kernel of that length scale does not follow, wherever the
 //! samples are.
 //!
-//! With no model yet: uniform draws.
+//! With too few samples for a model: uniform draws; while the model of
+//! enough samples is being fitted: `unavailable` (retry shortly).
 
 use nalgebra::{DMatrix, DVector};
-use paul_common::msg::{ErrorReply, SuggestReply, SuggestRequest};
+use paul_common::msg::{ErrorKind, ErrorReply, SuggestReply, SuggestRequest};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -157,6 +158,13 @@ pub fn suggest_with(
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let Some(gp) = solver.model() else {
+        if crate::service::refit_due(solver.table().len(), 0) {
+            // A model is being fitted: suggestions that ignore it would waste samples.
+            return Err(ErrorReply::new(
+                ErrorKind::Unavailable,
+                "the `default` model is being fitted (suggestions follow it); retry shortly",
+            ));
+        }
         return Ok(SuggestReply {
             times_ms: (0..req.count)
                 .map(|_| draw(&mut rng, t_max).to_vec())
@@ -290,7 +298,8 @@ mod tests {
     use crate::{SolverConfig, Table};
     use paul_sim::generator::{Generator, GeneratorConfig};
 
-    fn solver(n: u64) -> Solver {
+    /// A table of `n` samples of the physics.
+    fn table(n: u64) -> Table {
         let arm = paul_sim::physics::Arm::new(&paul_common::config::SimParams::default(), 3)
             .expect("arm");
         let samples: Vec<_> = Generator::new(
@@ -302,7 +311,11 @@ mod tests {
             },
         )
         .collect();
-        let table = Table::from_samples(None, &samples).expect("table");
+        Table::from_samples(None, &samples).expect("table")
+    }
+
+    fn solver(n: u64) -> Solver {
+        let table = table(n);
         let mut cfg = SolverConfig::new(1000.0);
         cfg.fit = FitOptions {
             iterations: 15,
@@ -385,8 +398,12 @@ mod tests {
         };
         let r = suggest(&s, &req, 1).expect("suggest");
         assert_eq!((r.times_ms.len(), r.strategy.as_str()), (600, STRATEGY));
+        // Not fitted yet: unavailable, or with too few samples for a model, uniform.
         let bare = Solver::new(SolverConfig::new(1000.0), s.table().clone());
-        let r = suggest(&bare, &req, 1).expect("suggest");
+        let e = suggest(&bare, &req, 1).expect_err("no model yet");
+        assert_eq!(e.error, ErrorKind::Unavailable, "{e:?}");
+        let few = Solver::new(SolverConfig::new(1000.0), table(5));
+        let r = suggest(&few, &req, 1).expect("suggest");
         assert_eq!((r.times_ms.len(), r.strategy.as_str()), (600, "uniform"));
         for t in [0, MAX_COUNT + 1] {
             let bad = SuggestRequest {

@@ -5,7 +5,8 @@
 //! twice, at most one missing, the file read by Python `mcap`); the recording
 //! replayed at rate 4 (every message, in order); a campaign with no rig, no
 //! gateway or no triangulator says what it waits for and gives up with a
-//! readable file.
+//! readable file; an adaptive campaign waits for the solver, then measures
+//! where it suggests while the solver takes its samples live.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::collections::BTreeSet;
@@ -74,6 +75,16 @@ fn wait_for_bench(cfg: &Path, dir: &Path) {
     }
 }
 
+/// The simulated rig at 10× real time in `d` (its rig file, the sim and
+/// the gateway), the gateway connected to the bench.
+fn rig_at_10x(d: &Path) -> (PathBuf, [Guard; 2]) {
+    let cfg = scaled_config(d, 10.0);
+    let sim = start(&cfg, "sim", &d.join("sim.log"));
+    let valves = start(&cfg, "valves", &d.join("valves.log"));
+    wait_for_bench(&cfg, d);
+    (cfg, [sim, valves])
+}
+
 fn status(cfg: &Path) -> serde_json::Value {
     let out = ok(paulctl(
         cfg,
@@ -108,11 +119,8 @@ fn indices(file: &Path) -> Vec<u64> {
 fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let cfg = scaled_config(d, 10.0);
-    let _sim = start(&cfg, "sim", &d.join("sim.log"));
-    let _valves = start(&cfg, "valves", &d.join("valves.log"));
+    let (cfg, _rig) = rig_at_10x(d);
     let mut recorder = start(&cfg, "recorder", &d.join("recorder.log"));
-    wait_for_bench(&cfg, d);
     let long = Duration::from_secs(600);
 
     // A recording of the campaign's samples and progress, beside it.
@@ -382,7 +390,7 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
     let cfg = scaled_config(d, 1.0);
     let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
     let out_file = d.join("alone.mcap");
-    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &out_file, "truth");
+    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &out_file, "truth", "uniform");
     assert_waited_and_gave_up(&lines, &out, &out_file, "paul/sim/truth", "paul-sim");
     // A foreign file to replay or merge is named.
     let foreign = dir.path().join("foreign.mcap");
@@ -410,6 +418,7 @@ fn campaign_alone(
     cfg: &Path,
     out_file: &Path,
     pose_source: &str,
+    strategy: &str,
 ) -> (Vec<CampaignProgress>, Output) {
     let out = paulctl(
         cfg,
@@ -420,6 +429,8 @@ fn campaign_alone(
             "5",
             "--t-max-ms",
             "800",
+            "--strategy",
+            strategy,
             "--out",
             out_file.to_str().unwrap(),
             "--pose-source",
@@ -444,9 +455,10 @@ fn campaign_once_the_recorder_is_up(
     cfg: &Path,
     out_file: &Path,
     pose_source: &str,
+    strategy: &str,
 ) -> (Vec<CampaignProgress>, Output) {
     wait_for(Duration::from_secs(30), Duration::from_millis(300), || {
-        let got = campaign_alone(cfg, out_file, pose_source);
+        let got = campaign_alone(cfg, out_file, pose_source, strategy);
         out_file.exists().then_some(got)
     })
     .unwrap_or_else(|| panic!("the recorder never started a campaign"))
@@ -487,7 +499,7 @@ fn a_campaign_names_the_absent_gateway_then_the_absent_triangulator() {
     let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
     // The sim's truth flows but no gateway answers: the campaign waits for it.
     let no_gateway = d.join("no-gateway.mcap");
-    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_gateway, "truth");
+    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_gateway, "truth", "uniform");
     assert_waited_and_gave_up(
         &lines,
         &out,
@@ -500,12 +512,154 @@ fn a_campaign_names_the_absent_gateway_then_the_absent_triangulator() {
     let _valves = start(&cfg, "valves", &d.join("valves.log"));
     wait_for_bench(&cfg, d);
     let no_triangulator = d.join("no-triangulator.mcap");
-    let (lines, out) = campaign_alone(&cfg, &no_triangulator, "beacon");
+    let (lines, out) = campaign_alone(&cfg, &no_triangulator, "beacon", "uniform");
     assert_waited_and_gave_up(
         &lines,
         &out,
         &no_triangulator,
         "paul/beacon/pose",
         "paul-triangulator",
+    );
+}
+
+/// Time vectors of a dataset, ms.
+fn times_ms(file: &Path) -> Vec<Vec<f64>> {
+    read_dataset(file)
+        .unwrap()
+        .samples
+        .iter()
+        .map(|s| s.times_pct.iter().map(|p| p * s.t_max_ms / 100.0).collect())
+        .collect()
+}
+
+/// Samples per bladder pattern (which bladder of each segment is at zero,
+/// base 3) of `times`.
+fn per_pattern(times: &[Vec<f64>]) -> [usize; 27] {
+    let mut n = [0; 27];
+    for t in times {
+        let p = t.chunks(3).fold(0, |p, s| {
+            3 * p + s.iter().position(|&v| v == 0.0).expect("a bladder at zero")
+        });
+        n[p] += 1;
+    }
+    n
+}
+
+#[test]
+fn adaptive_campaigns_wait_for_the_solver_then_measure_where_it_suggests() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (cfg, _rig) = rig_at_10x(d);
+    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    // No solver: the campaign says it waits for one, then gives up.
+    let no_solver = d.join("no-solver.mcap");
+    let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_solver, "truth", "adaptive");
+    assert_waited_and_gave_up(
+        &lines,
+        &out,
+        &no_solver,
+        "paul/solver/suggest",
+        "paul-solver",
+    );
+    assert!(lines
+        .iter()
+        .all(|p| p.strategy == paul_common::msg::CampaignStrategy::Adaptive));
+
+    // With the solver (the shipped dataset): twelve samples where it suggests.
+    let _solver = start(&cfg, "solver", &d.join("solver.log"));
+    let file = d.join("adaptive.mcap");
+    let out = paulctl(
+        &cfg,
+        &[
+            "campaign",
+            "start",
+            "--samples",
+            "12",
+            "--t-max-ms",
+            "1000",
+            "--strategy",
+            "adaptive",
+            "--out",
+            file.to_str().unwrap(),
+            "--pose-source",
+            "truth",
+            "--follow",
+        ],
+        Duration::from_secs(600),
+    );
+    let solver_log = std::fs::read_to_string(d.join("solver.log")).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "{out:?}\n{}--- solver:\n{solver_log}",
+        logs(d)
+    );
+    let p = status(&cfg);
+    assert_eq!(
+        (&p["state"], &p["strategy"]),
+        (&"done".into(), &"adaptive".into()),
+        "{p}"
+    );
+    let picks = times_ms(&file);
+    let recorded = picks.len() as u64;
+    assert_eq!(recorded + p["failures"].as_u64().unwrap(), 12, "{p}");
+    for t in &picks {
+        assert!(t.iter().all(|v| (0.0..1000.0).contains(v)), "{t:?}");
+        assert!(
+            t.chunks(3)
+                .all(|s| s.iter().filter(|&&v| v > 0.0).count() <= 2),
+            "{t:?}"
+        );
+    }
+    // The suggestions even out the shipped table: they go to the bladder
+    // patterns it holds fewest samples of (water-filling: no pattern that got
+    // a pick ends up with more than one sample more than any other pattern).
+    let shipped = times_ms(&root().join("recordings/sim-paul-1200.mcap"));
+    let have = per_pattern(&shipped);
+    let got = per_pattern(&picks);
+    let top = (0..27)
+        .filter(|&p| got[p] > 0)
+        .map(|p| have[p] + got[p])
+        .max()
+        .unwrap();
+    println!(
+        "FIGURES adaptive campaign: {recorded} samples; table per pattern {have:?}, picks {got:?}"
+    );
+    assert!(
+        (0..27).all(|p| have[p] + got[p] + 1 >= top),
+        "table {have:?}, picks {got:?}"
+    );
+    // The solver took the campaign's samples live: its table grew by them.
+    let rig = paul_common::RigConfig::load(&cfg).unwrap();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let rows = rt.block_on(async {
+        let session = paul_common::session::open(
+            &rig,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        )
+        .await
+        .unwrap();
+        let key = paul_common::Keys::new(rig.rig.rig.namespace.clone()).solver_info();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let info = paul_common::query::query::<paul_common::msg::SolverInfo>(
+                &session,
+                &key,
+                &(),
+                Duration::from_secs(5),
+            )
+            .await;
+            let rows = info.map(|i| i.samples).unwrap_or(0);
+            if rows == shipped.len() as u64 + recorded || Instant::now() > deadline {
+                let _ = session.close().await;
+                return rows;
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+    });
+    assert_eq!(
+        rows,
+        shipped.len() as u64 + recorded,
+        "the solver's table: the shipped dataset and the campaign's samples"
     );
 }

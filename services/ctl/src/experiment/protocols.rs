@@ -34,7 +34,7 @@ use paul_common::dataset::read_dataset;
 use paul_common::geometry::distance_mm;
 use paul_common::msg::{
     CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus,
-    DatasetSample, PoseSource, Protocol, SimControl, SimFaults, SimTruth, Vec3,
+    CampaignStrategy, DatasetSample, PoseSource, Protocol, SimControl, SimFaults, SimTruth, Vec3,
 };
 use paul_common::query::query;
 use paul_common::session::{self, Participant};
@@ -245,6 +245,7 @@ impl Campaigns {
             samples,
             t_max_ms: self.t_max_ms,
             seed,
+            strategy: CampaignStrategy::Uniform,
             out: out.clone(),
             payload_g: None,
             protocol,

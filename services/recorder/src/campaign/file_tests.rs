@@ -9,6 +9,7 @@ fn request(out: &Path) -> CampaignRequest {
         samples: 10,
         t_max_ms: 1000.0,
         seed: 4,
+        strategy: Default::default(),
         out: out.to_path_buf(),
         payload_g: None,
         protocol: Protocol::Ours,

@@ -272,6 +272,7 @@ impl Campaigns {
             waiting_for: None,
             protocol: request.protocol,
             pose_source: request.pose_source,
+            strategy: request.strategy,
             total: request.samples,
             recorded,
             failures,

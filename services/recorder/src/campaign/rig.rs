@@ -1,11 +1,13 @@
 //! The campaign's view of the rig over zenoh: the valve gateway (set a
-//! state, vent, re-arm), the pose stream as [`Obs`], the rig's clock. Waits
-//! for an absent service while saying what it waits for, then gives up.
+//! state, vent, re-arm), the pose stream as [`Obs`], the rig's clock, and
+//! the solver's suggestions (adaptive campaigns). Waits for an absent
+//! service while saying what it waits for, then gives up.
 
 use std::time::{Duration, Instant};
 
 use paul_common::msg::{
-    BeaconPose, ErrorKind, PoseSource, SimTruth, ValveCommand, ValveReply, ValveState,
+    BeaconPose, ErrorKind, PoseSource, SimTruth, SuggestReply, SuggestRequest, ValveCommand,
+    ValveReply, ValveState,
 };
 use paul_common::query::{query, QueryError};
 use paul_common::Keys;
@@ -49,6 +51,8 @@ pub struct Rig {
 
 /// Longest a valve command may take, wall.
 const COMMAND_TIMEOUT: Duration = Duration::from_secs(60);
+/// Longest a suggest query may take, wall.
+const SUGGEST_TIMEOUT: Duration = Duration::from_secs(30);
 
 impl Rig {
     /// Subscribes to the pose stream of `pose_source`.
@@ -146,6 +150,43 @@ impl Rig {
                 }
                 Err(_) => {
                     let what = format!("the valve gateway (paul-valves) on {key}");
+                    self.wait_a_bit(started, what).await?;
+                }
+            }
+        }
+    }
+
+    /// `count` time vectors from the solver's `suggest` (ms, unchecked),
+    /// waiting for an absent solver, or one whose model is not fitted yet,
+    /// up to `wait`.
+    pub async fn suggest(&mut self, count: usize, t_max_ms: f64) -> Result<Vec<Vec<f64>>, Abort> {
+        let key = self.keys.solver_suggest();
+        let req = SuggestRequest {
+            count,
+            t_max_ms: Some(t_max_ms),
+        };
+        let started = Instant::now();
+        loop {
+            if self.stopped() {
+                return Err(Abort::Stopped);
+            }
+            match query::<SuggestReply>(&self.session, &key, &req, SUGGEST_TIMEOUT).await {
+                Ok(reply) => {
+                    self.waiting.send_replace(None);
+                    return Ok(reply.times_ms);
+                }
+                Err(QueryError::Refused { reply, .. }) if reply.error == ErrorKind::Unavailable => {
+                    let what = format!("the solver's model ({})", reply.detail);
+                    self.wait_a_bit(started, what).await?;
+                }
+                Err(QueryError::Refused { reply, .. }) => {
+                    return Err(Abort::Refused(format!(
+                        "the solver refused to suggest times ({}: {})",
+                        reply.error, reply.detail
+                    )));
+                }
+                Err(_) => {
+                    let what = format!("the solver (paul-solver) on {key}");
                     self.wait_a_bit(started, what).await?;
                 }
             }

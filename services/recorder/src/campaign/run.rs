@@ -1,15 +1,17 @@
 //! One campaign run: for every index still to do, set the state through the
 //! gateway, wait until the pose has settled (or, `--protocol paper`, pause
 //! for fixed times), record the sample, vent back to zero. A failed detection
-//! is retried once, then the index is discarded and counted.
+//! is retried once, then the index is discarded and counted. The times are
+//! uniform draws, or (`--strategy adaptive`) the solver's suggestions, asked
+//! [`ADAPTIVE_ROUND`] at a time.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeSet, VecDeque};
 use std::time::Instant;
 
 use paul_common::dataset::DatasetInfo;
 use paul_common::msg::{
-    CampaignEvent, CampaignRequest, CampaignState, DatasetSample, Protocol, SampleMeta,
-    SettleParams, ValveCommand,
+    CampaignEvent, CampaignRequest, CampaignState, CampaignStrategy, DatasetSample, Protocol,
+    SampleMeta, SettleParams, ValveCommand,
 };
 use zenoh::bytes::Encoding;
 
@@ -18,7 +20,7 @@ use super::rig::{Abort, Rig};
 use super::Shared;
 use crate::seal::{is_disk_full, seal, Reserve};
 use crate::settle::{Settled, Settler, Unsettled};
-use crate::times::{times_for, TimeRules};
+use crate::times::{times_for, within_rules, TimeRules};
 
 /// The paper's exhaust-all: 2 × 1500 ms (PAUL.m `Deflate()`), then a 3 s pause.
 pub const PAPER_EXHAUST_MS: f64 = 3000.0;
@@ -27,6 +29,11 @@ pub const PAPER_REST_PAUSE_MS: f64 = 3000.0;
 pub const PAPER_CAPTURE_PAUSE_MS: f64 = 1000.0;
 /// The paper's camera retries when a sphere is not found.
 pub const PAPER_CAPTURE_TRIES: u32 = 10;
+
+/// Time vectors an adaptive campaign asks the solver for at once: few
+/// enough that each round sees the samples of the last (the solver takes
+/// them live and refits as they add up).
+pub const ADAPTIVE_ROUND: u64 = 25;
 
 /// What one run needs besides the rig.
 pub struct Plan {
@@ -140,6 +147,7 @@ async fn campaign(
     let after = paul_common::now_ns();
     let _ = settle(rig, plan, after).await?;
 
+    let mut suggested = VecDeque::new();
     for index in 0..plan.request.samples {
         if plan.done.contains(&index) {
             continue;
@@ -149,7 +157,10 @@ async fn campaign(
         }
         shared.update(|p| p.index = Some(index));
         shared.publish().await;
-        let times = times_for(&plan.rules, plan.request.seed, index);
+        let times = match plan.request.strategy {
+            CampaignStrategy::Uniform => times_for(&plan.rules, plan.request.seed, index),
+            CampaignStrategy::Adaptive => next_suggested(rig, plan, index, &mut suggested).await?,
+        };
         let (result, retried) = measure_again_on_link(rig, plan, &times, index).await?;
         let rig_ms_now = rig_now_ms(rig, started, first_rig_ms);
         match result {
@@ -349,4 +360,31 @@ fn build_sample(plan: &Plan, index: u64, times: &[f64], s: &Settled) -> DatasetS
         meta: plan.meta.clone(),
         source: plan.info.source,
     }
+}
+
+/// The next of the solver's suggestions, asking for a round of them (at
+/// most what is left to do from `index` on) when none is left.
+async fn next_suggested(
+    rig: &mut Rig,
+    plan: &Plan,
+    index: u64,
+    suggested: &mut VecDeque<Vec<f64>>,
+) -> Result<Vec<f64>, Abort> {
+    if suggested.is_empty() {
+        let to_do = (index..plan.request.samples)
+            .filter(|i| !plan.done.contains(i))
+            .count() as u64;
+        let count = to_do.clamp(1, ADAPTIVE_ROUND) as usize;
+        for t in rig.suggest(count, plan.rules.t_max_ms).await? {
+            let t = within_rules(&plan.rules, &t).map_err(|e| {
+                Abort::Refused(format!(
+                    "the solver suggested times this rig does not allow ({e})"
+                ))
+            })?;
+            suggested.push_back(t);
+        }
+    }
+    suggested
+        .pop_front()
+        .ok_or_else(|| Abort::Refused("the solver suggested no times".into()))
 }
