@@ -1,7 +1,8 @@
 //! The `default` forward model: a Gaussian process (ARD RBF kernel) from the
-//! nine times to the pose (position and the quaternion's four components,
-//! standardised), with hyper-parameters from the marginal likelihood
-//! ([`crate::gp_fit`]).
+//! nine times, each seen through the valves' learnt rise
+//! ([`gp_fit::warp`]), to the pose (position and the quaternion's four
+//! components, standardised), with hyper-parameters from the marginal
+//! likelihood and leave-one-out error ([`crate::gp_fit`]).
 //!
 //! Up to [`FULL_MAX`] samples it is the exact GP (one Cholesky factorisation
 //! at fit time, a kernel-weighted sum per query, four rows at a time, with
@@ -24,8 +25,11 @@ use crate::SolverError;
 pub const OUT: usize = 7;
 /// Largest table fitted as one exact GP.
 pub const FULL_MAX: usize = 3000;
-/// Neighbours of a local GP query.
-pub const LOCAL_K: usize = 64;
+/// Neighbours of a local GP query. The arm's length scales are long (more
+/// than `t_max`), so a local GP needs many: FK error at 4 800 samples 2.78 mm
+/// with 64, 2.27 with 128, 2.04 with 256 (the exact GP at 2 400: 1.92), at
+/// 1.3 ms a query on 100 000 samples (`examples/figures.rs floor`, `benches`).
+pub const LOCAL_K: usize = 256;
 /// Squared scaled distance beyond which a kernel term is dropped (e^-30).
 const CUT: f64 = 60.0;
 

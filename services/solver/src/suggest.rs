@@ -16,29 +16,24 @@
 //!
 //! Measured (`examples/figures.rs adaptive`: 300 uniform samples, then rounds
 //! of 150 to 1 200, FK `default` error on 300 uniform held-out samples, seeds
-//! 0, 1, 2): 0.950× the error of 1 200 uniform samples (0.966, 0.964, 0.921).
-//! In the same run, the strategies tried before or beside it:
-//! leave-one-out-weighted integrated variance reduction (ALC) 0.959× (0.941,
-//! 0.983, 0.953) at about 5 s a request, and draws around the samples with the
-//! largest leave-one-out errors 1.008× (1.027, 1.033, 0.965); this one takes
-//! milliseconds.
+//! 0, 1, 2): 0.941× the error of 1 200 uniform samples (0.930, 0.968,
+//! 0.924); against the noise-free physics 0.894× (0.900, 0.892, 0.889). It
+//! takes milliseconds. In the same run, with the same model, greedy
+//! integrated-variance reduction (ALC: 2 000 candidates, 600 reference
+//! points) gave 0.933× (0.911, 0.985, 0.902) at about a second a request.
+//! With the rise from the likelihood alone, candidates drawn denser near 0
+//! and `t_max` gave 1.007×. With no valve rise in the model, ALC gave 0.959×
+//! and draws around the largest leave-one-out errors 1.008×.
 //!
-//! The target of 0.8× is not reached, and no choice of samples is likely to
-//! reach it with this model (`figures -- floor` and `-- diag`, seed 0). The
-//! measurement floor is low: a repeat of the same times lies 1.40 mm (mean)
-//! from the mean pose, so a perfect model would err about 1.4 mm against
-//! measured poses, against 4.63 mm for the 1 200-uniform model (4.34 mm
-//! against the noise-free physics); about 90 % of its squared error is the
-//! model's. But that error falls slowly with data: 2 400 uniform samples give
-//! 0.857× the 1 200-uniform error, 4 800 0.902× (the local GP), 9 600 0.792×,
-//! so 0.8× at 1 200 samples would take a design worth about eight times as
-//! many uniform samples (seed 1, 10 repeats: floor 1.39 mm, 1 200 uniform
-//! 4.33 mm; 2 400 0.858×, 4 800 0.960×, 9 600 0.844×: not even that). The learnt length scales are long (1.4–3.1 `t_max`)
-//! and the error is largest where the shortest inflated time is short (held-out
-//! quartiles by it, against the noise-free physics: below 49 ms 4.87 mm,
-//! 49–103 ms 5.18, 103–188 ms 4.03, above 189 ms 3.27): structure a
-//! stationary kernel of that length scale does not follow, wherever the
-//! samples are.
+//! The target of 0.8× is not reached (`figures -- floor`, seed 0):
+//! - *The measurement floor.* A repeat of the same times lies 1.40 mm (mean)
+//!   from the mean pose. The 1 200-uniform model errs 2.36 mm against
+//!   measured poses, 1.78 mm against the noise-free physics. So a measured
+//!   error falls by less than the model's own.
+//! - *What 0.8× takes.* The model's own error at about 0.65×. 2 400 uniform
+//!   samples give 0.814× measured (0.69× noise-free), 4 800 0.866× and 9 600
+//!   0.793× (the local GP). So 0.8× needs a design worth about twice as many
+//!   uniform samples; the designs here are worth about 1.2×.
 //!
 //! With too few samples for a model: uniform draws; while the model of
 //! enough samples is being fitted: `unavailable` (retry shortly).
