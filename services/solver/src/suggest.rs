@@ -18,9 +18,15 @@
 //! of 150 to 1 200, FK `default` error on 300 uniform held-out samples, seeds
 //! 0, 1, 2): 0.941× the error of 1 200 uniform samples (0.930, 0.968,
 //! 0.924); against the noise-free physics 0.894× (0.900, 0.892, 0.889). It
-//! takes milliseconds. In the same run, with the same model, greedy
+//! takes milliseconds. From 100 uniform samples in rounds of 100: 0.929×
+//! (0.916, 0.959, 0.913). In the same run, with the same model, greedy
 //! integrated-variance reduction (ALC: 2 000 candidates, 600 reference
-//! points) gave 0.933× (0.911, 0.985, 0.902) at about a second a request.
+//! points) gave 0.933× (0.911, 0.985, 0.902) at about a second a request,
+//! and centroidal Voronoi picks (Lloyd's iterations per pattern, the table
+//! fixed) 1.073× on seed 0: they keep away from `t_max`, where the error is
+//! largest (`figures -- diag`, against the noise-free physics: the held-out
+//! quarter with a time above 954 ms errs 2.29 mm, the quarter with every
+//! time below 801 ms 1.30 mm).
 //! With the rise from the likelihood alone, candidates drawn denser near 0
 //! and `t_max` gave 1.007×. With no valve rise in the model, ALC gave 0.959×
 //! and draws around the largest leave-one-out errors 1.008×.
