@@ -44,10 +44,13 @@ pub struct Follow {
 pub enum CampaignCmd {
     /// Start a campaign: times under the paper's rules, settled poses.
     Start {
+        /// Time vectors to measure.
         #[arg(long)]
         samples: u64,
+        /// Longest inflation time, ms (at most the rig's `[safety] budget_ms`).
         #[arg(long)]
         t_max_ms: f64,
+        /// Seed of the uniform times (vector `i` depends on it and `i` alone).
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// `uniform`: random times from the seed. `adaptive`: times the
@@ -67,7 +70,7 @@ pub enum CampaignCmd {
         /// Dataset id (default: the file's stem).
         #[arg(long)]
         dataset: Option<String>,
-        /// Give up after this long waiting for the gateway or the poses, s.
+        /// Give up after this long waiting for the gateway, the poses or the solver, s.
         #[arg(long)]
         wait_s: Option<f64>,
         #[command(flatten)]
