@@ -28,7 +28,8 @@ pub const FULL_MAX: usize = 3000;
 /// Neighbours of a local GP query. The arm's length scales are long (more
 /// than `t_max`), so a local GP needs many: FK error at 4 800 samples 2.78 mm
 /// with 64, 2.27 with 128, 2.04 with 256 (the exact GP at 2 400: 1.92), at
-/// 1.3 ms a query on 100 000 samples (`examples/figures.rs floor`, `benches`).
+/// 1.3 ms a query on 100 000 samples, IK 25 ms on fixed neighbourhoods
+/// (`examples/figures.rs floor`, `benches`).
 pub const LOCAL_K: usize = 256;
 /// Squared scaled distance beyond which a kernel term is dropped (e^-30).
 const CUT: f64 = 60.0;
@@ -51,6 +52,23 @@ pub struct Gp {
     blocks: Vec<Block>,
     /// The local GP's neighbour search over the scaled inputs.
     index: Option<TimesIndex>,
+}
+
+/// A local GP on one fixed set of rows ([`Gp::neighbourhood`]).
+pub struct Neighbourhood<'a> {
+    gp: &'a Gp,
+    rows: Vec<usize>,
+    alpha: Vec<Out>,
+}
+
+impl Neighbourhood<'_> {
+    /// The outputs at `times` (ms), and their Jacobian if asked, from this
+    /// neighbourhood's rows (what [`Gp::eval`] gives at its centre).
+    pub fn eval(&self, times: &Times, want_jac: bool) -> (Out, Option<Jacobian>) {
+        let u = self.gp.scaled(times);
+        let terms = self.rows.iter().copied().zip(self.alpha.iter());
+        self.gp.finish(times, self.gp.sum(&u, terms, want_jac))
+    }
 }
 
 /// Rows evaluated together (the loops over a block vectorise).
@@ -446,6 +464,23 @@ impl Gp {
 
     fn local_rows(&self, u: &Times) -> Vec<usize> {
         self.nearest_rows(u, LOCAL_K)
+    }
+
+    /// The local GP of the neighbourhood of `times`, fixed, for many queries
+    /// near it (the inverse solver's iterations): each costs a kernel sum
+    /// instead of a neighbour search and a factorisation. `None` for the
+    /// exact GP (its queries are sums already) or a singular neighbourhood.
+    pub fn neighbourhood(&self, times: &Times) -> Option<Neighbourhood<'_>> {
+        if self.alpha.is_some() {
+            return None;
+        }
+        let rows = self.local_rows(&self.scaled(times));
+        let alpha = self.solve(&rows)?;
+        Some(Neighbourhood {
+            gp: self,
+            rows,
+            alpha,
+        })
     }
 
     /// The `k` training rows nearest `u` in the scaled space.

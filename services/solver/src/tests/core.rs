@@ -271,3 +271,57 @@ fn suggestions_follow_the_papers_rules() {
     };
     assert!(crate::suggest::suggest(solver, &bad, 1).is_err());
 }
+
+#[test]
+fn a_local_gp_solves_ik_on_fixed_neighbourhoods() {
+    // A table past the exact GP's size: 3 200 samples labelled by the fitted
+    // model itself, so the local GP's answers can be checked against it.
+    let (small, _) = fitted();
+    let model = small.model().unwrap();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(9);
+    let mut base = samples()[0].clone();
+    let big: Vec<DatasetSample> = (0..3200u64)
+        .map(|i| {
+            let t = crate::suggest::draw(&mut rng, 1000.0);
+            let p = model.pose(&t);
+            base.index = i;
+            base.times_pct = t.iter().map(|v| v / 10.0).collect();
+            base.position_mm = p.position_mm;
+            base.quaternion_wxyz = p.quaternion_wxyz;
+            base.euler_zyx_deg = p.euler_zyx_deg;
+            base.clone()
+        })
+        .collect();
+    let mut s = Solver::new(
+        SolverConfig::new(1000.0),
+        Table::from_samples(None, &big).unwrap(),
+    );
+    s.fit().unwrap();
+    let gp = s.model().unwrap();
+    assert!(gp.is_local());
+    // At its centre a neighbourhood is the local GP itself.
+    let t = crate::suggest::draw(&mut rng, 1000.0);
+    let (a, ja) = gp.eval(&t, true);
+    let (b, jb) = gp
+        .neighbourhood(&t)
+        .expect("a neighbourhood")
+        .eval(&t, true);
+    assert_eq!(a, b);
+    assert_eq!(ja, jb);
+    // IK lands where it says, inside the policy.
+    for target in &big[..5] {
+        let r = s.ik(&ik_req(target.position_mm, Method::Default)).unwrap();
+        let t: [f64; 9] = r.times_ms.clone().try_into().unwrap();
+        assert!(within_policy(&t), "{t:?}");
+        let reached = model.pose(&t).position_mm;
+        let miss = paul_common::geometry::distance_mm(reached, target.position_mm);
+        assert!(
+            miss < 0.5 && r.predicted_error_mm < 0.5,
+            "{miss:.2} mm, reply {r:?}"
+        );
+        eprintln!(
+            "local IK: {miss:.3} mm from the target, predicted {:.3}",
+            r.predicted_error_mm
+        );
+    }
+}
