@@ -151,24 +151,13 @@ fn clamp_theta(t: &mut [f64; P]) {
 pub fn nlml(raw: &[[f64; CHANNELS]], y: &DMatrix<f64>, p: &GpParams) -> Option<(f64, [f64; P])> {
     let m = raw.len();
     let dout = y.ncols() as f64;
-    let inv_l2: Vec<f64> = p.length.iter().map(|l| 1.0 / (l * l)).collect();
-    let x: Vec<[f64; CHANNELS]> = raw.iter().map(|v| v.map(|t| warp(t, p.rise))).collect();
+    let inv_l2 = inv_l2(p);
+    let x = warped(raw, p.rise);
     let dx: Vec<[f64; CHANNELS]> = raw
         .iter()
         .map(|v| v.map(|t| warp_by_log_rise(t, p.rise)))
         .collect();
-    let mut kf = DMatrix::<f64>::zeros(m, m);
-    for i in 0..m {
-        kf[(i, i)] = p.signal_var;
-        for j in 0..i {
-            let r2: f64 = (0..CHANNELS)
-                .map(|d| (x[i][d] - x[j][d]).powi(2) * inv_l2[d])
-                .sum();
-            let v = p.signal_var * (-0.5 * r2).exp();
-            kf[(i, j)] = v;
-            kf[(j, i)] = v;
-        }
-    }
+    let kf = signal_kernel(&x, p);
     let mut k = kf.clone();
     for i in 0..m {
         k[(i, i)] += p.noise_var;
@@ -336,24 +325,52 @@ fn with_log_rise(p: &GpParams, l: f64) -> GpParams {
 /// form: the residual of sample `i` is `[K⁻¹y]ᵢ / [K⁻¹]ᵢᵢ`).
 pub fn loo_mse(raw: &[[f64; CHANNELS]], y: &DMatrix<f64>, p: &GpParams) -> Option<f64> {
     let m = raw.len();
-    let inv_l2: Vec<f64> = p.length.iter().map(|l| 1.0 / (l * l)).collect();
-    let x: Vec<[f64; CHANNELS]> = raw.iter().map(|v| v.map(|t| warp(t, p.rise))).collect();
-    let k = DMatrix::from_fn(m, m, |i, j| {
-        let r2: f64 = (0..CHANNELS)
-            .map(|d| (x[i][d] - x[j][d]).powi(2) * inv_l2[d])
-            .sum();
-        p.signal_var * (-0.5 * r2).exp() + if i == j { p.noise_var } else { 0.0 }
-    });
+    let mut k = signal_kernel(&warped(raw, p.rise), p);
+    for i in 0..m {
+        k[(i, i)] += p.noise_var;
+    }
     let chol = k.cholesky()?;
     let a = chol.solve(y);
-    let kinv = chol.inverse();
+    // [K⁻¹]ᵢᵢ is the squared norm of column i of L⁻¹ (one triangular solve,
+    // not the whole inverse).
+    let l_inv = chol.l().solve_lower_triangular(&DMatrix::identity(m, m))?;
     let mut sum = 0.0;
     for i in 0..m {
+        let kinv_ii = l_inv.column(i).norm_squared();
         for c in 0..y.ncols() {
-            sum += (a[(i, c)] / kinv[(i, i)]).powi(2);
+            sum += (a[(i, c)] / kinv_ii).powi(2);
         }
     }
     Some(sum / (m * y.ncols()) as f64)
+}
+
+/// `1 / length²` per channel.
+fn inv_l2(p: &GpParams) -> [f64; CHANNELS] {
+    p.length.map(|l| 1.0 / (l * l))
+}
+
+/// Times `raw` (units of `t_max`) through the rise map ([`warp`]).
+fn warped(raw: &[[f64; CHANNELS]], rise: f64) -> Vec<[f64; CHANNELS]> {
+    raw.iter().map(|v| v.map(|t| warp(t, rise))).collect()
+}
+
+/// The kernel matrix of `x` (warped) without the noise: `σ² e^(−r²/2)`.
+fn signal_kernel(x: &[[f64; CHANNELS]], p: &GpParams) -> DMatrix<f64> {
+    let m = x.len();
+    let inv_l2 = inv_l2(p);
+    let mut kf = DMatrix::<f64>::zeros(m, m);
+    for i in 0..m {
+        kf[(i, i)] = p.signal_var;
+        for j in 0..i {
+            let r2: f64 = (0..CHANNELS)
+                .map(|d| (x[i][d] - x[j][d]).powi(2) * inv_l2[d])
+                .sum();
+            let v = p.signal_var * (-0.5 * r2).exp();
+            kf[(i, j)] = v;
+            kf[(j, i)] = v;
+        }
+    }
+    kf
 }
 
 #[cfg(test)]
