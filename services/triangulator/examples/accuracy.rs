@@ -17,13 +17,8 @@
 #[path = "../tests/support/harness.rs"]
 mod harness;
 
-// The camera service's detector, built from its source (the triangulator
-// does not depend on the camera crate).
-#[allow(dead_code)]
-#[path = "../../camera/src/detect/mod.rs"]
-mod detect;
-
 use harness::{calibrate_rig, dimmed, measure, Detect, SimpleDetector};
+use paul_camera::detect;
 use paul_common::msg::Blob;
 use paul_sim::render::{default_cameras, Frame};
 

@@ -6,12 +6,7 @@
 
 mod support;
 
-// The camera service's detector, built from its source (the triangulator
-// does not depend on the camera crate).
-#[allow(dead_code)]
-#[path = "../../camera/src/detect/mod.rs"]
-mod detect;
-
+use paul_camera::detect;
 use paul_common::msg::Blob;
 use paul_sim::render::Frame;
 use support::harness::{calibrate_rig, dimmed, measure, Detect};
