@@ -121,18 +121,24 @@ fn main() {
     }
     println!("== data scaling, t_max 1000 ms, the same {holdout} held-out samples");
     let test = generate(holdout, 1000.0, 777);
+    // The measured held-out poses carry the rig's repeatability (about
+    // 1.4 mm); against the noise-free physics the model's own error shows.
+    let truth = noise_free_truth(&test, 1000.0);
     let mut rows = Vec::new();
     for mult in [1usize, 2, 4, 10] {
         let n = 1146 * mult;
         println!("-- {n} training samples ({mult}x)");
         let train = generate(n, 1000.0, 1000 + mult as u64);
         let s = fit(&train, 1000.0);
-        rows.push((n, figures(&s, &test, 1000.0)));
+        let own = stats(&eval::fk_errors(&s, &truth, Method::Default)).mean;
+        rows.push((n, figures(&s, &test, 1000.0), own));
     }
-    println!("samples | FK paper | FK default | IK paper | IK default  (mean mm)");
-    for (n, f) in &rows {
+    println!(
+        "samples | FK paper | FK default | IK paper | IK default  (mean mm) | FK default vs noise-free"
+    );
+    for (n, f, own) in &rows {
         println!(
-            "{n:7} | {:8.2} | {:10.2} | {:8.2} | {:10.2}",
+            "{n:7} | {:8.2} | {:10.2} | {:8.2} | {:10.2}             | {own:6.2}",
             f[0], f[1], f[2], f[3]
         );
     }
@@ -287,7 +293,8 @@ fn mean_rms(e: &[f64]) -> (f64, f64) {
 /// 300 uniform samples): (a) the FK `default` error with more and more
 /// uniform samples (the adaptive comparison's uniform stream, extended),
 /// against the measured held-out poses and against the noise-free physics;
-/// (b) repeatability: the held-out time vectors run `repeats` times more, each
+/// and trained on the same times run on the noise-free physics (what the
+/// training noise costs); (b) repeatability: the held-out time vectors run `repeats` times more, each
 /// after 1 to 3 random samples (fresh sphere noise, flow noise and history),
 /// the mean distance of a run from the per-vector mean of the runs (and
 /// that scaled by √(R/(R−1)), the distance from the true mean), and of the
@@ -354,13 +361,17 @@ fn floor() {
     );
     // (a) data scaling
     let all = generate(*sizes.iter().max().expect("a size"), t_max, 31 + seed);
-    println!("samples | vs measured: mean  rms | vs noise-free: mean  rms  (FK default, mm)");
+    println!(
+        "samples | vs measured: mean  rms | vs noise-free: mean  rms | trained noise-free, vs noise-free: mean  (FK default, mm)"
+    );
     let mut rows = Vec::new();
     for &n in &sizes {
         let s = fit(&all[..n], t_max);
         let (mm, mr) = mean_rms(&eval::fk_errors(&s, &test, Method::Default));
         let (tm, tr) = mean_rms(&eval::fk_errors(&s, &truth, Method::Default));
-        println!("{n:7} | {mm:17.3} {mr:5.3} | {tm:19.3} {tr:5.3}");
+        let clean = fit(&noise_free_truth(&all[..n], t_max), t_max);
+        let (cm, _) = mean_rms(&eval::fk_errors(&clean, &truth, Method::Default));
+        println!("{n:7} | {mm:17.3} {mr:5.3} | {tm:19.3} {tr:5.3} | {cm:38.3}");
         rows.push((n, mm, mr, tm, tr));
     }
     let (_, m0, r0, _, _) = rows[0];

@@ -4,37 +4,40 @@
 //! components, standardised), with hyper-parameters from the marginal
 //! likelihood and leave-one-out error ([`crate::gp_fit`]).
 //!
-//! Up to [`FULL_MAX`] samples it is the exact GP (one Cholesky factorisation
-//! at fit time, a kernel-weighted sum per query, four rows at a time, with
-//! AVX2 where the CPU has it). Beyond that, the same kernel as a local GP on
-//! the [`LOCAL_K`] samples nearest the query in the length-scaled time space
-//! ([`TimesIndex`]: KD-trees per zero pattern), so fit time and memory stay
-//! linear and a query costs a small factorisation. Gradients with respect to
-//! the times are analytic (the inverse solver's least squares uses them).
+//! Up to [`FitOptions::basis`] samples it is the exact GP (one Cholesky
+//! factorisation at fit time). A larger table is projected on that many of
+//! its rows, drawn at random, with every row in the fit
+//! ([`crate::projection`]), so fit time and memory stay linear in the rows.
+//! Either way a query is a kernel-weighted sum over at most
+//! [`BASIS`] rows, four at a time, with AVX2 where the CPU has it.
+//! Gradients with respect to the times are analytic (the inverse solver's
+//! least squares uses them).
 
 use nalgebra::{DMatrix, UnitQuaternion};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
 use paul_common::msg::Pose;
+use rand::seq::index::sample;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 use crate::gp_fit::{self, FitOptions, GpParams};
 use crate::paper::TimesIndex;
 use crate::table::{Table, Times, CHANNELS};
-use crate::SolverError;
+use crate::{projection, SolverError};
 
 /// Outputs: position x, y, z (mm), quaternion w, x, y, z.
 pub const OUT: usize = 7;
-/// Largest table fitted as one exact GP.
-pub const FULL_MAX: usize = 3000;
-/// Neighbours of a local GP query. The arm's length scales are long (more
-/// than `t_max`), so a local GP needs many: FK error at 4 800 samples 2.78 mm
-/// with 64, 2.27 with 128, 2.04 with 256 (the exact GP at 2 400: 1.92), at
-/// 1.3 ms a query on 100 000 samples, IK 25 ms on fixed neighbourhoods
-/// (`examples/figures.rs floor`, `benches`).
-pub const LOCAL_K: usize = 256;
+/// Largest table fitted as one exact GP, and the rows a larger one is
+/// projected on. On the simulated rig 1 500, 2 000 and 3 000 rows give a
+/// 9 600-row table's FK error as 0.615, 0.609 and 0.607 mm against the
+/// noise-free physics (`examples/figures.rs floor`); the fit's cost grows
+/// with the square (100 000 rows on 2 000: 18 s, `benches/solver.rs`).
+pub const BASIS: usize = 2000;
 /// Squared scaled distance beyond which a kernel term is dropped (e^-30).
 const CUT: f64 = 60.0;
 
-type Out = [f64; OUT];
+/// One row's outputs ([`OUT`]).
+pub type Out = [f64; OUT];
 /// Derivatives of every output by every time (per ms).
 pub type Jacobian = [[f64; CHANNELS]; OUT];
 
@@ -47,28 +50,13 @@ pub struct Gp {
     y: Vec<Out>,
     y_mean: Out,
     y_std: Out,
-    alpha: Option<Vec<Out>>,
-    /// The exact GP's inputs and weights, [`LANES`] rows a block.
+    /// Rows whose kernels the predictions sum: every row, or the
+    /// projection's basis.
+    basis: usize,
+    /// The basis's scaled inputs and weights, [`LANES`] rows a block.
     blocks: Vec<Block>,
-    /// The local GP's neighbour search over the scaled inputs.
+    /// Neighbour search over the scaled inputs, for a projected table.
     index: Option<TimesIndex>,
-}
-
-/// A local GP on one fixed set of rows ([`Gp::neighbourhood`]).
-pub struct Neighbourhood<'a> {
-    gp: &'a Gp,
-    rows: Vec<usize>,
-    alpha: Vec<Out>,
-}
-
-impl Neighbourhood<'_> {
-    /// The outputs at `times` (ms), and their Jacobian if asked, from this
-    /// neighbourhood's rows (what [`Gp::eval`] gives at its centre).
-    pub fn eval(&self, times: &Times, want_jac: bool) -> (Out, Option<Jacobian>) {
-        let u = self.gp.scaled(times);
-        let terms = self.rows.iter().copied().zip(self.alpha.iter());
-        self.gp.finish(times, self.gp.sum(&u, terms, want_jac))
-    }
 }
 
 /// Rows evaluated together (the loops over a block vectorise).
@@ -292,7 +280,7 @@ impl std::fmt::Debug for Gp {
         f.debug_struct("Gp")
             .field("samples", &self.u.len())
             .field("params", &self.params)
-            .field("local", &self.alpha.is_none())
+            .field("basis", &self.basis)
             .finish()
     }
 }
@@ -330,9 +318,8 @@ impl Gp {
             .iter()
             .map(|r| std::array::from_fn(|c| (r[c] - y_mean[c]) / y_std[c]))
             .collect();
-        let local = n > FULL_MAX;
         let pos = DMatrix::from_fn(n, 3, |r, c| y[r][c]);
-        let params = gp_fit::fit(&x, &pos, &FitOptions { local, ..*opts });
+        let params = gp_fit::fit(&x, &pos, opts);
         let inv_len = params.length.map(|l| 1.0 / l);
         let u: Vec<Times> = x
             .iter()
@@ -346,30 +333,37 @@ impl Gp {
             y,
             y_mean,
             y_std,
-            alpha: None,
+            basis: n,
             blocks: Vec::new(),
             index: None,
         };
-        if local {
+        let (basis, weights) = if n > opts.basis {
+            let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+            let mut basis = sample(&mut rng, n, opts.basis).into_vec();
+            basis.sort_unstable();
+            let w = projection::weights(&gp.u, &gp.y, &basis, &gp.params);
             gp.index = Some(TimesIndex::from_points(&gp.u));
+            (basis, w)
         } else {
             let all: Vec<usize> = (0..n).collect();
-            let alpha = gp.solve(&all).ok_or(SolverError::Singular)?;
-            gp.blocks = blocks(&gp.u, &alpha);
-            gp.alpha = Some(alpha);
-        }
+            let w = gp.solve(&all);
+            (all, w)
+        };
+        let weights = weights.ok_or(SolverError::Singular)?;
+        let ub: Vec<Times> = basis.iter().map(|&r| gp.u[r]).collect();
+        gp.blocks = blocks(&ub, &weights);
+        gp.basis = basis.len();
         Ok(gp)
     }
 
     /// K⁻¹ Y over the rows `idx`.
     fn solve(&self, idx: &[usize]) -> Option<Vec<Out>> {
         let m = idx.len();
-        let sf = self.params.signal_var;
         let mut k = DMatrix::<f64>::zeros(m, m);
         for a in 0..m {
-            k[(a, a)] = sf + self.params.noise_var;
+            k[(a, a)] = self.params.signal_var + self.params.noise_var;
             for b in 0..a {
-                let v = sf * (-0.5 * sq(&self.u[idx[a]], &self.u[idx[b]])).exp();
+                let v = kernel(&self.params, &self.u[idx[a]], &self.u[idx[b]]);
                 k[(a, b)] = v;
                 k[(b, a)] = v;
             }
@@ -404,15 +398,16 @@ impl Gp {
         self.u.is_empty()
     }
 
-    /// Whether queries use the local GP.
-    pub fn is_local(&self) -> bool {
-        self.alpha.is_none()
+    /// Whether the model is projected on a basis of its rows
+    /// ([`crate::projection`]) rather than the exact GP of all.
+    pub fn is_projected(&self) -> bool {
+        self.basis < self.u.len()
     }
 
     /// Approximate memory held, bytes.
     pub fn memory_bytes(&self) -> usize {
         let n = self.u.len();
-        n * (CHANNELS + 2 * OUT) * 8
+        n * (CHANNELS + OUT) * 8
             + self.blocks.len() * std::mem::size_of::<Block>()
             + self.index.as_ref().map_or(0, |_| n * (6 * 8 + 8 + 8))
     }
@@ -446,41 +441,11 @@ impl Gp {
     /// The model's outputs at `times` (ms), and their Jacobian if asked.
     pub fn eval(&self, times: &Times, want_jac: bool) -> (Out, Option<Jacobian>) {
         let u = self.scaled(times);
-        match &self.alpha {
-            Some(_) if want_jac => self.finish(times, self.sum_blocks::<true>(&u)),
-            Some(_) => self.finish(times, self.sum_blocks::<false>(&u)),
-            None => {
-                let idx = self.local_rows(&u);
-                let alpha = self
-                    .solve(&idx)
-                    .unwrap_or_else(|| vec![[0.0; OUT]; idx.len()]);
-                self.finish(
-                    times,
-                    self.sum(&u, idx.iter().copied().zip(alpha.iter()), want_jac),
-                )
-            }
+        if want_jac {
+            self.finish(times, self.sum_blocks::<true>(&u))
+        } else {
+            self.finish(times, self.sum_blocks::<false>(&u))
         }
-    }
-
-    fn local_rows(&self, u: &Times) -> Vec<usize> {
-        self.nearest_rows(u, LOCAL_K)
-    }
-
-    /// The local GP of the neighbourhood of `times`, fixed, for many queries
-    /// near it (the inverse solver's iterations): each costs a kernel sum
-    /// instead of a neighbour search and a factorisation. `None` for the
-    /// exact GP (its queries are sums already) or a singular neighbourhood.
-    pub fn neighbourhood(&self, times: &Times) -> Option<Neighbourhood<'_>> {
-        if self.alpha.is_some() {
-            return None;
-        }
-        let rows = self.local_rows(&self.scaled(times));
-        let alpha = self.solve(&rows)?;
-        Some(Neighbourhood {
-            gp: self,
-            rows,
-            alpha,
-        })
     }
 
     /// The `k` training rows nearest `u` in the scaled space.
@@ -502,39 +467,7 @@ impl Gp {
         d[..k].iter().map(|v| v.0).collect()
     }
 
-    /// Kernel-weighted sum over `(row, weight)` terms (the local GP).
-    fn sum<'a>(
-        &self,
-        u: &Times,
-        terms: impl Iterator<Item = (usize, &'a Out)>,
-        want_jac: bool,
-    ) -> (Out, Option<Jacobian>) {
-        let sf = self.params.signal_var;
-        let mut acc = [0.0; OUT];
-        let mut jac = [[0.0; CHANNELS]; OUT];
-        for (i, a) in terms {
-            let ui = &self.u[i];
-            let r2 = sq(u, ui);
-            if r2 > CUT {
-                continue;
-            }
-            let k = sf * (-0.5 * r2).exp();
-            for c in 0..OUT {
-                acc[c] += k * a[c];
-            }
-            if want_jac {
-                for c in 0..OUT {
-                    let ka = k * a[c];
-                    for d in 0..CHANNELS {
-                        jac[c][d] += ka * (ui[d] - u[d]);
-                    }
-                }
-            }
-        }
-        (acc, want_jac.then_some(jac))
-    }
-
-    /// The exact GP's kernel-weighted sums over every block: the standardised
+    /// The kernel-weighted sums over every block of the basis: the standardised
     /// outputs and, if `JAC`, their derivatives by the scaled inputs. With
     /// AVX2 and FMA when the CPU has them (checked once, at run time).
     fn sum_blocks<const JAC: bool>(&self, u: &Times) -> (Out, Option<Jacobian>) {
@@ -633,7 +566,13 @@ pub fn to_pose(o: &Out) -> Pose {
     }
 }
 
-fn sq(a: &Times, b: &Times) -> f64 {
+/// The kernel between two scaled inputs.
+pub fn kernel(p: &GpParams, a: &Times, b: &Times) -> f64 {
+    p.signal_var * (-0.5 * sq(a, b)).exp()
+}
+
+/// The squared distance of two scaled inputs.
+pub fn sq(a: &Times, b: &Times) -> f64 {
     let mut s = 0.0;
     for d in 0..CHANNELS {
         let v = a[d] - b[d];
@@ -668,6 +607,38 @@ mod tests {
         assert!(exp_lanes(&[-1e9; LANES])[0] < 1e-300);
     }
 
+    /// Kernel-weighted sum over `(row, weight)` terms, plainly.
+    fn plain_sum<'a>(
+        gp: &Gp,
+        u: &Times,
+        terms: impl Iterator<Item = (usize, &'a Out)>,
+        want_jac: bool,
+    ) -> (Out, Option<Jacobian>) {
+        let sf = gp.params.signal_var;
+        let mut acc = [0.0; OUT];
+        let mut jac = [[0.0; CHANNELS]; OUT];
+        for (i, a) in terms {
+            let ui = &gp.u[i];
+            let r2 = sq(u, ui);
+            if r2 > CUT {
+                continue;
+            }
+            let k = sf * (-0.5 * r2).exp();
+            for c in 0..OUT {
+                acc[c] += k * a[c];
+            }
+            if want_jac {
+                for c in 0..OUT {
+                    let ka = k * a[c];
+                    for d in 0..CHANNELS {
+                        jac[c][d] += ka * (ui[d] - u[d]);
+                    }
+                }
+            }
+        }
+        (acc, want_jac.then_some(jac))
+    }
+
     #[test]
     fn blocked_sums_match_the_plain_sum() {
         let arm = paul_sim::physics::Arm::new(&paul_common::config::SimParams::default(), 3)
@@ -687,12 +658,13 @@ mod tests {
             ..FitOptions::default()
         };
         let gp = Gp::fit(&table, &opts).expect("fit");
-        let alpha = gp.alpha.clone().expect("exact GP");
+        let all: Vec<usize> = (0..gp.len()).collect();
+        let alpha = gp.solve(&all).expect("weights");
         for s in samples.iter().take(20) {
             let t: Times = std::array::from_fn(|d| s.times_pct[d] * 10.0 + 3.0);
             let u = gp.scaled(&t);
             let (o, j) = gp.eval(&t, true);
-            let (o2, j2) = gp.finish(&t, gp.sum(&u, alpha.iter().enumerate(), true));
+            let (o2, j2) = gp.finish(&t, plain_sum(&gp, &u, alpha.iter().enumerate(), true));
             let (j, j2) = (j.expect("jacobian"), j2.expect("jacobian"));
             for c in 0..OUT {
                 assert!(

@@ -14,9 +14,9 @@
 //! FK error: `examples/figures.rs`).
 //!
 //! The likelihood is evaluated on a subset of at most `subset` samples (its
-//! cost is cubic): a random subset for tables the full GP can hold, the
-//! samples nearest a random one for larger tables (so the length scales fit
-//! the data's density). Dense algebra stays in nalgebra (no BLAS threads).
+//! cost is cubic): a random subset for tables the exact GP can hold, the
+//! samples nearest a random one for larger, projected tables (so the length
+//! scales fit the data's density). Dense algebra stays in nalgebra (no BLAS threads).
 
 use nalgebra::DMatrix;
 use rand::seq::index::sample;
@@ -89,8 +89,10 @@ pub struct FitOptions {
     pub iterations: usize,
     /// Seed of the subset draw.
     pub seed: u64,
-    /// Whether to take a local subset (nearest a random sample).
-    pub local: bool,
+    /// Largest table fitted as one exact GP; a larger one is projected on
+    /// this many of its rows ([`crate::projection`]), and its likelihood's
+    /// subset is the samples nearest a random one.
+    pub basis: usize,
     /// Largest subset the rise time's leave-one-out error is evaluated on
     /// (0: the likelihood's rise is kept).
     pub loo_subset: usize,
@@ -102,7 +104,7 @@ impl Default for FitOptions {
             subset: 400,
             iterations: 50,
             seed: 7,
-            local: false,
+            basis: crate::gp::BASIS,
             loo_subset: 1000,
         }
     }
@@ -197,7 +199,7 @@ pub fn subset(x: &[[f64; CHANNELS]], opts: &FitOptions) -> Vec<usize> {
         return (0..n).collect();
     }
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
-    if !opts.local {
+    if n <= opts.basis {
         let mut idx = sample(&mut rng, n, opts.subset).into_vec();
         idx.sort_unstable();
         return idx;

@@ -12,8 +12,7 @@
 //! 3. each start is refined by bounded Levenberg–Marquardt on the forward
 //!    model (the GP, analytic Jacobian), with that zero bladder of each
 //!    segment held at zero (at most two inflated per segment) and every time
-//!    inside `0..=t_max` (on a local GP: on the start's neighbourhood, then
-//!    the answer's, each fixed, so an iteration costs no factorisation);
+//!    inside `0..=t_max`;
 //! 4. each solution is scored by its predicted error plus the model's
 //!    predictive standard deviation there; of those within
 //!    `prefer_within_mm` of the best score, the one nearest
@@ -26,7 +25,7 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion};
 use paul_common::geometry::{angle_between_deg, quat_from_wxyz};
 use paul_common::msg::{Pose, Vec3};
 
-use crate::gp::{to_pose, Gp, Neighbourhood, OUT};
+use crate::gp::{to_pose, Gp, OUT};
 use crate::table::{Table, Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 
 /// Free variables: two bladders per segment.
@@ -119,8 +118,6 @@ struct Problem<'a> {
     gp: &'a Gp,
     target: &'a IkTarget,
     t_hi: f64,
-    /// A local GP's neighbourhood the iterations run on, fixed.
-    near: Option<Neighbourhood<'a>>,
 }
 
 type Res = SVector<f64, OUT>;
@@ -128,10 +125,7 @@ type Res = SVector<f64, OUT>;
 impl Problem<'_> {
     /// Residual (mm-equivalents; unused rows zero) and optionally its Jacobian.
     fn residual(&self, t: &Times, jac: bool) -> (Res, Option<SMatrix<f64, OUT, CHANNELS>>) {
-        let (o, j) = match &self.near {
-            Some(n) => n.eval(t, jac),
-            None => self.gp.eval(t, jac),
-        };
+        let (o, j) = self.gp.eval(t, jac);
         let mut r = Res::zeros();
         let mut rows = [0.0; OUT];
         for c in 0..3 {
@@ -150,30 +144,6 @@ impl Problem<'_> {
         }
         let j = j.map(|j| SMatrix::from_fn(|c, d| rows[c] * j[c][d]));
         (r, j)
-    }
-
-    /// [`Self::descend`] from `start`; on a local GP, on the start's
-    /// neighbourhood fixed, then on the answer's (a neighbour search and a
-    /// factorisation each, not one per iteration), the cost from the model.
-    fn refine(&self, start: &Times, iterations: usize) -> (Times, f64) {
-        let on = |near: Neighbourhood<'_>, from: &Times| {
-            let p = Problem {
-                gp: self.gp,
-                target: self.target,
-                t_hi: self.t_hi,
-                near: Some(near),
-            };
-            p.descend(from, iterations).0
-        };
-        let Some(near) = self.gp.neighbourhood(start) else {
-            return self.descend(start, iterations);
-        };
-        let x = on(near, start);
-        let x = match self.gp.neighbourhood(&x) {
-            Some(near) => on(near, &x),
-            None => x,
-        };
-        (x, self.residual(&x, false).0.norm_squared())
     }
 
     /// Bounded Levenberg–Marquardt over the free channels from `start`.
@@ -252,12 +222,7 @@ pub fn solve(
     t_hi: f64,
     opts: &IkOptions,
 ) -> Option<IkSolution> {
-    let p = Problem {
-        gp,
-        target,
-        t_hi,
-        near: None,
-    };
+    let p = Problem { gp, target, t_hi };
     let mut cands = table.nearest_position(&target.position_mm, opts.candidates);
     if cands.is_empty() {
         return None;
@@ -312,7 +277,7 @@ pub fn solve(
     let sols: Vec<(Times, f64)> = starts
         .iter()
         .map(|s| {
-            let (t, cost) = p.refine(s, opts.iterations);
+            let (t, cost) = p.descend(s, opts.iterations);
             let var = crate::suggest::local_variance(gp, &gp.scaled(&t));
             (
                 t,

@@ -5,8 +5,10 @@
 //! - [`table`]: every sample of the loaded MCAP datasets (and live ones from
 //!   `<ns>/dataset/sample`), KD-trees over time and position space;
 //! - [`paper`]: the paper's table look-up, exactly (the `paper` method);
-//! - [`gp`], [`gp_fit`]: the `default` forward model, a Gaussian process whose
-//!   hyper-parameters come from the marginal likelihood of the data it is given;
+//! - [`gp`], [`gp_fit`], [`projection`]: the `default` forward model, a
+//!   Gaussian process whose hyper-parameters come from the marginal
+//!   likelihood of the data it is given, projected on a basis of its rows
+//!   when the table is large;
 //! - [`ik`]: the `default` inverse, one solution branch at a time, bounded
 //!   least squares on the forward model, always inside the rig policy;
 //! - [`suggest`]: the next samples to measure, even over the bladder
@@ -24,6 +26,7 @@ pub mod gp;
 pub mod gp_fit;
 pub mod ik;
 pub mod paper;
+pub mod projection;
 pub mod service;
 pub mod solver;
 pub mod suggest;

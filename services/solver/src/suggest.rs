@@ -37,9 +37,10 @@
 //!   measured poses, 1.78 mm against the noise-free physics. So a measured
 //!   error falls by less than the model's own.
 //! - *What 0.8× takes.* The model's own error at about 0.65×. 2 400 uniform
-//!   samples give 0.814× measured (0.69× noise-free), 4 800 0.866× and 9 600
-//!   0.793× (the local GP). So 0.8× needs a design worth about twice as many
-//!   uniform samples; the designs here are worth about 1.2×.
+//!   samples give 0.793× measured (0.65× noise-free), 4 800 0.698× and
+//!   9 600 0.646× (projected on 2 000 rows). So 0.8× needs a design worth
+//!   about twice as many uniform samples; the designs here are worth about
+//!   1.2×.
 //!
 //! With too few samples for a model: uniform draws; while the model of
 //! enough samples is being fitted: `unavailable` (retry shortly).
@@ -50,7 +51,7 @@ use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::gp::Gp;
+use crate::gp::{kernel, sq, Gp};
 use crate::paper::TimesIndex;
 use crate::table::{Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 use crate::Solver;
@@ -104,7 +105,7 @@ pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
     if k == 0 {
         return p.signal_var;
     }
-    let kern = |a: &Times, b: &Times| p.signal_var * (-0.5 * sq(a, b)).exp();
+    let kern = |a: &Times, b: &Times| kernel(p, a, b);
     let km = DMatrix::from_fn(k, k, |a, b| {
         kern(&xs[rows[a]], &xs[rows[b]]) + if a == b { p.noise_var } else { 0.0 }
     });
@@ -113,15 +114,6 @@ pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
         Some(c) => (p.signal_var - ks.dot(&c.solve(&ks))).max(0.0),
         None => p.signal_var,
     }
-}
-
-fn sq(a: &Times, b: &Times) -> f64 {
-    let mut s = 0.0;
-    for d in 0..CHANNELS {
-        let v = a[d] - b[d];
-        s += v * v;
-    }
-    s
 }
 
 /// Answers a suggest request with the default strategy.

@@ -273,9 +273,9 @@ fn suggestions_follow_the_papers_rules() {
 }
 
 #[test]
-fn a_local_gp_solves_ik_on_fixed_neighbourhoods() {
+fn a_table_past_the_exact_gp_is_projected_and_solves_fk_and_ik() {
     // A table past the exact GP's size: 3 200 samples labelled by the fitted
-    // model itself, so the local GP's answers can be checked against it.
+    // model itself, so the projected model's answers can be checked against it.
     let (small, _) = fitted();
     let model = small.model().unwrap();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(9);
@@ -298,16 +298,20 @@ fn a_local_gp_solves_ik_on_fixed_neighbourhoods() {
     );
     s.fit().unwrap();
     let gp = s.model().unwrap();
-    assert!(gp.is_local());
-    // At its centre a neighbourhood is the local GP itself.
-    let t = crate::suggest::draw(&mut rng, 1000.0);
-    let (a, ja) = gp.eval(&t, true);
-    let (b, jb) = gp
-        .neighbourhood(&t)
-        .expect("a neighbourhood")
-        .eval(&t, true);
-    assert_eq!(a, b);
-    assert_eq!(ja, jb);
+    assert!(gp.is_projected());
+    // FK follows the model that labelled the table, away from its rows too.
+    let misses: Vec<f64> = (0..50)
+        .map(|_| {
+            let t = crate::suggest::draw(&mut rng, 1000.0);
+            paul_common::geometry::distance_mm(gp.pose(&t).position_mm, model.pose(&t).position_mm)
+        })
+        .collect();
+    let worst = misses.iter().cloned().fold(0.0, f64::max);
+    eprintln!(
+        "projected FK: mean {:.3} mm, worst {worst:.3} from the labelling model",
+        misses.iter().sum::<f64>() / 50.0
+    );
+    assert!(worst < 0.5, "{misses:?}");
     // IK lands where it says, inside the policy.
     for target in &big[..5] {
         let r = s.ik(&ik_req(target.position_mm, Method::Default)).unwrap();
@@ -320,7 +324,7 @@ fn a_local_gp_solves_ik_on_fixed_neighbourhoods() {
             "{miss:.2} mm, reply {r:?}"
         );
         eprintln!(
-            "local IK: {miss:.3} mm from the target, predicted {:.3}",
+            "projected IK: {miss:.3} mm from the target, predicted {:.3}",
             r.predicted_error_mm
         );
     }
