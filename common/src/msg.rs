@@ -248,9 +248,32 @@ pub struct SolverInfo {
     pub datasets: Vec<String>,
     pub t_max_ms: f64,
     pub methods: Vec<Method>,
+    /// The `default` model in use; absent until its first fit is done.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelInfo>,
     /// Service, instance, version, namespace, rig and config summary.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
     pub service: Option<ServiceInfo>,
+}
+
+/// What the solver's `default` model was fitted on and learnt ([`SolverInfo::model`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    /// Table rows the model was fitted on (the table may have grown since:
+    /// the model is refitted once enough samples have joined).
+    pub samples: u64,
+    /// Rows whose kernels a prediction sums: `samples`, or fewer for a large
+    /// table projected on a basis of its rows.
+    pub basis: u64,
+    /// The valves' rise time the model learnt from the data, ms.
+    pub rise_ms: f64,
+    /// The scatter of measured positions about the model, as its noise term
+    /// learnt it: the rig's repeatability and the cameras' noise, plus what
+    /// the model cannot follow; a standard deviation per axis (the mean of
+    /// x, y and z), mm.
+    pub noise_mm: f64,
+    /// How long the fit took, s.
+    pub fit_s: f64,
 }
 
 /// `<ns>/valves/command`: one actuation request.
@@ -853,6 +876,25 @@ mod tests {
                 datasets: vec!["sim-1200".into()],
                 t_max_ms: 1000.0,
                 methods: vec![Method::Paper, Method::Default],
+                model: None,
+                service: None,
+            },
+        );
+        round_trip(
+            r#"{"samples":1300,"datasets":["sim-1200"],"t_max_ms":1000.0,"methods":["paper","default"],
+            "model":{"samples":1200,"basis":1200,"rise_ms":38.5,"noise_mm":0.9,"fit_s":2.1}}"#,
+            SolverInfo {
+                samples: 1300,
+                datasets: vec!["sim-1200".into()],
+                t_max_ms: 1000.0,
+                methods: vec![Method::Paper, Method::Default],
+                model: Some(ModelInfo {
+                    samples: 1200,
+                    basis: 1200,
+                    rise_ms: 38.5,
+                    noise_mm: 0.9,
+                    fit_s: 2.1,
+                }),
                 service: None,
             },
         );
@@ -864,6 +906,7 @@ mod tests {
                 datasets: vec![],
                 t_max_ms: 600.0,
                 methods: vec![Method::Paper],
+                model: None,
                 service: Some(ServiceInfo {
                     service: "solver".into(),
                     instance: "lab1".into(),

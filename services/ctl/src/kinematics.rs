@@ -1,6 +1,7 @@
-//! `paulctl fk`, `paulctl ik`, `paulctl eval`: kinematics queries to the
-//! solver service, or in-process on dataset files (`--dataset F`), and the
-//! paper's validation of both methods in one run.
+//! `paulctl fk`, `paulctl ik`, `paulctl eval`, `paulctl solver`: kinematics
+//! queries to the solver service, or in-process on dataset files
+//! (`--dataset F`), the paper's validation of both methods in one run, and
+//! what the solver's table and model hold.
 //!
 //! `eval` IK answers are run either on the simulated physics in-process
 //! (`--pose-source physics`, the default: the generator's path, deterministic,
@@ -13,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use paul_common::msg::{
-    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, ValveCommand, ValveReply, ValveState,
-    Vec3,
+    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, SolverInfo, ValveCommand, ValveReply,
+    ValveState, Vec3,
 };
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
@@ -111,6 +112,18 @@ pub struct EvalArgs {
     pub json: bool,
 }
 
+/// `paulctl solver`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SolverArgs {
+    #[command(flatten)]
+    pub service: ServiceArgs,
+    /// Load and fit these dataset files in-process instead of asking the service.
+    #[arg(long = "dataset")]
+    pub datasets: Vec<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
 fn in_process(cfg: &LoadedConfig, datasets: &[PathBuf]) -> anyhow::Result<Solver> {
     let table = paul_solver::load_table(datasets, None)?;
     let mut s = Solver::new(SolverConfig::new(cfg.rig.rig.t_max_ms), table);
@@ -194,6 +207,63 @@ pub async fn ik(a: IkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// `paulctl solver`.
+pub async fn solver(a: SolverArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
+    let info: SolverInfo = if a.datasets.is_empty() {
+        let s = session(&a.service, cfg).await?;
+        let keys = Keys::new(cfg.rig.rig.namespace.clone());
+        let r = paul_common::query::query(&s, &keys.solver_info(), &(), TIMEOUT).await;
+        let _ = s.close().await;
+        r?
+    } else {
+        in_process(cfg, &a.datasets)?.info()
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+    } else {
+        print!("{}", describe(&info));
+    }
+    Ok(())
+}
+
+/// `paulctl solver`'s text: the table, then the model.
+pub fn describe(info: &SolverInfo) -> String {
+    let mut s = format!(
+        "table: {} samples from {} (t_max {} ms)\n",
+        info.samples,
+        if info.datasets.is_empty() {
+            "no dataset".to_string()
+        } else {
+            info.datasets.join(", ")
+        },
+        info.t_max_ms
+    );
+    match &info.model {
+        None => s.push_str(
+            "default model: not fitted yet (it answers `unavailable` until its first fit is done)\n",
+        ),
+        Some(m) => {
+            let basis = if m.basis < m.samples {
+                format!("projected on {} of them", m.basis)
+            } else {
+                "exact GP".to_string()
+            };
+            s.push_str(&format!(
+                "default model: fitted on {} samples ({basis}) in {:.1} s; learnt valve rise {:.1} ms, \
+                 measurement scatter {:.2} mm per axis\n",
+                m.samples, m.fit_s, m.rise_ms, m.noise_mm
+            ));
+            if info.samples > m.samples {
+                s.push_str(&format!(
+                    "  {} samples have joined since; it is refitted once they are 10 % more\n",
+                    info.samples - m.samples
+                ));
+            }
+        }
+    }
+    s
 }
 
 /// `paulctl eval`.

@@ -45,6 +45,9 @@ enum Cmd {
     Ik(paul_ctl::kinematics::IkArgs),
     /// The paper's validation of both methods on held-out samples.
     Eval(paul_ctl::kinematics::EvalArgs),
+    /// The solver's table and its `default` model: how many samples, from
+    /// which datasets, and what the model was fitted on and learnt.
+    Solver(paul_ctl::kinematics::SolverArgs),
     /// Record zenoh keys to MCAP with the recorder: start, stop, status.
     Record(paul_ctl::record::RecordArgs),
     /// Sampling campaigns run by the recorder: start, status, stop, resume.
@@ -152,6 +155,7 @@ fn main() -> ExitCode {
         Cmd::Fk(a) => &a.service.config,
         Cmd::Ik(a) => &a.service.config,
         Cmd::Eval(a) => &a.service.config,
+        Cmd::Solver(a) => &a.service.config,
         Cmd::Record(a) => &a.service.config,
         Cmd::Campaign(a) => &a.service.config,
         Cmd::Calibrate(a) => &a.service.config,
@@ -199,6 +203,9 @@ fn main() -> ExitCode {
                 .await
                 .map(|()| ExitCode::SUCCESS),
             Cmd::Eval(a) => paul_ctl::kinematics::eval(a, &loaded)
+                .await
+                .map(|()| ExitCode::SUCCESS),
+            Cmd::Solver(a) => paul_ctl::kinematics::solver(a, &loaded)
                 .await
                 .map(|()| ExitCode::SUCCESS),
             Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,

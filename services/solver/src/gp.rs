@@ -15,7 +15,7 @@
 
 use nalgebra::{DMatrix, UnitQuaternion};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
-use paul_common::msg::Pose;
+use paul_common::msg::{ModelInfo, Pose};
 use rand::seq::index::sample;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -57,6 +57,8 @@ pub struct Gp {
     blocks: Vec<Block>,
     /// Neighbour search over the scaled inputs, for a projected table.
     index: Option<TimesIndex>,
+    /// How long [`Gp::fit`] took, s.
+    fit_s: f64,
 }
 
 /// Rows evaluated together (the loops over a block vectorise).
@@ -288,6 +290,7 @@ impl std::fmt::Debug for Gp {
 impl Gp {
     /// Fits hyper-parameters and the model on every row of `table`.
     pub fn fit(table: &Table, opts: &FitOptions) -> Result<Gp, SolverError> {
+        let started = std::time::Instant::now();
         let n = table.len();
         if n < 2 {
             return Err(SolverError::Empty);
@@ -336,6 +339,7 @@ impl Gp {
             basis: n,
             blocks: Vec::new(),
             index: None,
+            fit_s: 0.0,
         };
         let (basis, weights) = if n > opts.basis {
             let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
@@ -353,6 +357,7 @@ impl Gp {
         let ub: Vec<Times> = basis.iter().map(|&r| gp.u[r]).collect();
         gp.blocks = blocks(&ub, &weights);
         gp.basis = basis.len();
+        gp.fit_s = started.elapsed().as_secs_f64();
         Ok(gp)
     }
 
@@ -381,6 +386,17 @@ impl Gp {
     /// of the standardised variance).
     pub fn position_std(&self) -> f64 {
         (self.y_std[0] + self.y_std[1] + self.y_std[2]) / 3.0
+    }
+
+    /// What the model was fitted on and learnt, for `<ns>/solver/info`.
+    pub fn summary(&self) -> ModelInfo {
+        ModelInfo {
+            samples: self.u.len() as u64,
+            basis: self.basis as u64,
+            rise_ms: self.params.rise * self.t_scale,
+            noise_mm: self.params.noise_var.sqrt() * self.position_std(),
+            fit_s: self.fit_s,
+        }
     }
 
     /// The hyper-parameters in use.

@@ -281,6 +281,7 @@ impl Solver {
             datasets: self.table.datasets().to_vec(),
             t_max_ms: self.table.t_max_ms(),
             methods: vec![Method::Paper, Method::Default],
+            model: self.gp.as_ref().map(|g| g.summary()),
             service: None,
         }
     }

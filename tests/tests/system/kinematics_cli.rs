@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
-use paul_common::msg::{EvalReport, FkReply, IkReply, Method, ValveState};
+use paul_common::msg::{EvalReport, FkReply, IkReply, Method, SolverInfo, ValveState};
 use paul_integration::*;
 
 fn paulctl<S: AsRef<std::ffi::OsStr>>(cfg: &Path, args: &[S]) -> Output {
@@ -69,6 +69,19 @@ fn fk_and_ik_in_process_on_the_shipped_dataset() {
     assert!(ik.reachable, "{ik:?}");
     assert!(ik.predicted_error_mm < 10.0, "{ik:?}");
     assert!(within_policy(&ik.times_ms, 1000.0), "{ik:?}");
+
+    // What the table and the model hold, as JSON and as text.
+    let info: SolverInfo = parsed(&paulctl(&cfg, &with(&["solver"], &[])));
+    assert_eq!(info.samples, 1200);
+    let model = info.model.expect("a fitted model");
+    assert_eq!((model.samples, model.basis), (1200, 1200), "{model:?}");
+    let out = paulctl(&cfg, &["solver", "--dataset", ds.as_str()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    assert!(
+        text.contains("table: 1200 samples") && text.contains("fitted on 1200 samples (exact GP)"),
+        "{text}"
+    );
 
     // Bad input: the wrong count is a usage error; a time past t_max is
     // refused by the solver, naming the channel.

@@ -176,6 +176,12 @@ fn solver_answers_and_survives_a_mixed_flood() {
             .await
             .expect("solver info");
         assert_eq!(info.samples, 1200);
+        // The default model answered, so info says what it was fitted on.
+        let model = info.model.expect("the fitted model in the info");
+        assert_eq!((model.samples, model.basis), (1200, 1200), "{model:?}");
+        assert!(model.rise_ms > 0.0 && model.rise_ms < 1000.0, "{model:?}");
+        // The dataset's 0.3 mm sphere noise and the rig's repeatability.
+        assert!(model.noise_mm > 0.1 && model.noise_mm < 5.0, "{model:?}");
         // Bad input: named errors.
         let e = query::<FkReply>(
             &session,
