@@ -248,6 +248,11 @@ fn adaptive(run: &AdaptiveRun) {
         let sa = fit(&train, t_max);
         let ea = stats(&eval::fk_errors(&sa, &test, Method::Default));
         let ratio = ea.mean / eu.mean;
+        // The paper's look-up on the same two tables, for comparison.
+        let (pu, pa) = (
+            stats(&eval::fk_errors(&su, &test, Method::Paper)),
+            stats(&eval::fk_errors(&sa, &test, Method::Paper)),
+        );
         // For scale only: the same held-out times on noise-free physics (no
         // flow noise, no sphere noise), i.e. the models' own error.
         let truth = noise_free_truth(&test, t_max);
@@ -258,14 +263,18 @@ fn adaptive(run: &AdaptiveRun) {
         println!(
             "  seed {seed}: FK default on 300 uniform held-out: uniform {:.2} mm (median {:.2}), \
              adaptive {:.2} mm (median {:.2}), ratio {ratio:.3}; against noise-free truth: \
-             uniform {:.2} mm, adaptive {:.2} mm, ratio {:.3}",
+             uniform {:.2} mm, adaptive {:.2} mm, ratio {:.3}; FK paper: uniform {:.2} mm, \
+             adaptive {:.2} mm, ratio {:.3}",
             eu.mean,
             eu.median,
             ea.mean,
             ea.median,
             tu.mean,
             ta.mean,
-            ta.mean / tu.mean
+            ta.mean / tu.mean,
+            pu.mean,
+            pa.mean,
+            pa.mean / pu.mean
         );
         ratios.push(ratio);
     }

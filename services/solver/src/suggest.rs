@@ -17,7 +17,8 @@
 //! Measured (`examples/figures.rs adaptive`: 300 uniform samples, then rounds
 //! of 150 to 1 200, FK `default` error on 300 uniform held-out samples, seeds
 //! 0, 1, 2): 0.941× the error of 1 200 uniform samples (0.930, 0.968,
-//! 0.924); against the noise-free physics 0.894× (0.900, 0.892, 0.889). It
+//! 0.924); against the noise-free physics 0.894× (0.900, 0.892, 0.889); the
+//! paper's look-up on the same two tables 0.855× (0.808, 0.888, 0.870). It
 //! takes milliseconds. From 100 uniform samples in rounds of 100: 0.929×
 //! (0.916, 0.959, 0.913). In the same run, with the same model, greedy
 //! integrated-variance reduction (ALC: 2 000 candidates, 600 reference
