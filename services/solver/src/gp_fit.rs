@@ -23,6 +23,7 @@ use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::linalg;
 use crate::table::CHANNELS;
 
 /// ARD RBF kernel parameters (inputs in units of `t_max`, outputs standardised).
@@ -164,12 +165,12 @@ pub fn nlml(raw: &[[f64; CHANNELS]], y: &DMatrix<f64>, p: &GpParams) -> Option<(
     for i in 0..m {
         k[(i, i)] += p.noise_var;
     }
-    let chol = k.cholesky()?;
+    let chol = linalg::cholesky(k)?;
     let a = chol.solve(y);
-    let logdet: f64 = chol.l().diagonal().iter().map(|v| 2.0 * v.ln()).sum();
+    let logdet: f64 = chol.l_dirty().diagonal().iter().map(|v| 2.0 * v.ln()).sum();
     let fit: f64 = y.iter().zip(a.iter()).map(|(u, v)| u * v).sum();
     let value = 0.5 * fit + 0.5 * dout * logdet;
-    let kinv = chol.inverse();
+    let kinv = linalg::inverse(&chol);
     // W = D K^-1 - A A^T; dnlml/dθ = 0.5 Σ W ⊙ dK/dθ
     let mut w = kinv * dout;
     w -= &a * a.transpose();
@@ -331,11 +332,11 @@ pub fn loo_mse(raw: &[[f64; CHANNELS]], y: &DMatrix<f64>, p: &GpParams) -> Optio
     for i in 0..m {
         k[(i, i)] += p.noise_var;
     }
-    let chol = k.cholesky()?;
+    let chol = linalg::cholesky(k)?;
     let a = chol.solve(y);
     // [K⁻¹]ᵢᵢ is the squared norm of column i of L⁻¹ (one triangular solve,
     // not the whole inverse).
-    let l_inv = chol.l().solve_lower_triangular(&DMatrix::identity(m, m))?;
+    let l_inv = linalg::inverse_factor(&chol);
     let mut sum = 0.0;
     for i in 0..m {
         let kinv_ii = l_inv.column(i).norm_squared();

@@ -9,6 +9,7 @@
 //!   Gaussian process whose hyper-parameters come from the marginal
 //!   likelihood of the data it is given, projected on a basis of its rows
 //!   when the table is large;
+//! - [`linalg`]: blocked Cholesky factorisations and triangular solves;
 //! - [`ik`]: the `default` inverse, one solution branch at a time, bounded
 //!   least squares on the forward model, always inside the rig policy;
 //! - [`suggest`]: the next samples to measure, even over the bladder
@@ -25,6 +26,7 @@ pub mod eval;
 pub mod gp;
 pub mod gp_fit;
 pub mod ik;
+pub mod linalg;
 pub mod paper;
 pub mod projection;
 pub mod service;

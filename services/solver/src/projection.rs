@@ -13,18 +13,17 @@
 //! (1.4 mm against 0.24 on noise-free data). With the basis every row it is
 //! the exact GP.
 
-use nalgebra::{DMatrix, DMatrixViewMut};
+use nalgebra::DMatrix;
 
 use crate::gp::{kernel, Out, OUT};
 use crate::gp_fit::GpParams;
+use crate::linalg::{cholesky, forward_solve};
 use crate::table::Times;
 
 /// Jitter on the basis's kernel matrix, relative to the signal variance.
 const JITTER: f64 = 1e-8;
 /// Rows whose kernels are formed at once.
 const CHUNK: usize = 1024;
-/// Rows of the blocked triangular solve.
-const BLOCK: usize = 96;
 
 /// Weights on the kernels of the rows `basis` of `u` (scaled inputs) that fit
 /// the outputs `y` of every row; `None` if a factorisation fails.
@@ -33,7 +32,7 @@ pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<
     let kbb = DMatrix::from_fn(m, m, |r, c| {
         kernel(p, &u[basis[r]], &u[basis[c]]) + if r == c { JITTER * p.signal_var } else { 0.0 }
     });
-    let l = kbb.cholesky()?.l();
+    let l = cholesky(kbb)?.l();
     // σ²I + V Vᵀ and V Y, over the rows in two halves on two threads.
     let part = |lo: usize, hi: usize| {
         let mut a = DMatrix::<f64>::zeros(m, m);
@@ -58,24 +57,9 @@ pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<
     for i in 0..m {
         a[(i, i)] += p.noise_var;
     }
-    let beta = a.cholesky()?.solve(&b);
+    let beta = cholesky(a)?.solve(&b);
     let w = l.transpose().solve_upper_triangular(&beta)?;
     Some((0..m).map(|r| std::array::from_fn(|c| w[(r, c)])).collect())
-}
-
-/// Solves `L X = V` in place for lower-triangular `l`, a block of rows at a
-/// time, so that most of the work is matrix products.
-fn forward_solve(l: &DMatrix<f64>, mut v: DMatrixViewMut<'_, f64>) {
-    let m = l.nrows();
-    for i0 in (0..m).step_by(BLOCK) {
-        let bs = BLOCK.min(m - i0);
-        let (done, mut todo) = v.rows_range_pair_mut(0..i0, i0..i0 + bs);
-        if i0 > 0 {
-            todo.gemm(-1.0, &l.view((i0, 0), (bs, i0)), &done, 1.0);
-        }
-        l.view((i0, i0), (bs, bs))
-            .solve_lower_triangular_mut(&mut todo);
-    }
 }
 
 #[cfg(test)]
@@ -175,23 +159,5 @@ mod tests {
         let (ep, ee) = (error(&projected), error(&exact));
         eprintln!("1 200 rows on 200: {ep:.2} mm; the exact GP of 200: {ee:.2} mm");
         assert!(ep < 0.8 * ee, "{ep:.2} mm against {ee:.2}");
-    }
-
-    #[test]
-    fn the_blocked_solve_matches_the_plain_one() {
-        let m = 2 * BLOCK + 17;
-        let a = DMatrix::from_fn(m, m, |r, c| {
-            if r == c {
-                m as f64
-            } else {
-                ((r * 7 + c * 3) % 11) as f64 / 11.0
-            }
-        });
-        let l = (&a * a.transpose()).cholesky().unwrap().l();
-        let v = DMatrix::from_fn(m, 5, |r, c| ((r + 2 * c) % 13) as f64 - 6.0);
-        let mut blocked = v.clone();
-        forward_solve(&l, blocked.as_view_mut());
-        let plain = l.solve_lower_triangular(&v).unwrap();
-        assert!((blocked - plain).amax() < 1e-12);
     }
 }
