@@ -311,8 +311,19 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             let s = session(&a.service, cfg).await?;
             let keys = Keys::new(cfg.rig.rig.namespace.clone());
             let handle = tokio::runtime::Handle::current();
+            // Each answer is a move on the rig and a wait for it to settle.
+            let bar = indicatif::ProgressBar::new((test.len() * methods.len()) as u64).with_style(
+                indicatif::ProgressStyle::with_template(
+                    "running IK answers on the rig [{bar:30}] {pos}/{len}, {elapsed} (eta {eta})",
+                )
+                .expect("template")
+                .progress_chars("=> "),
+            );
             let report = tokio::task::block_in_place(|| {
-                let mut run = |t: &[f64]| handle.block_on(run_on_rig(&s, &keys, t));
+                let mut run = |t: &[f64]| {
+                    bar.inc(1);
+                    handle.block_on(run_on_rig(&s, &keys, t))
+                };
                 eval::evaluate(
                     &solver,
                     train.len(),
@@ -322,6 +333,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
                     "truth",
                 )
             });
+            bar.finish_and_clear();
             let _ = s.close().await;
             report
         }
