@@ -31,7 +31,7 @@ pub const OUT: usize = 7;
 /// projected on. On the simulated rig 1 500, 2 000 and 3 000 rows give a
 /// 9 600-row table's FK error as 0.615, 0.609 and 0.607 mm against the
 /// noise-free physics (`examples/figures.rs floor`); the fit's cost grows
-/// with the square (100 000 rows on 2 000: 16 s, `benches/solver.rs`).
+/// with the square (100 000 rows on 2 000: 13 s, `benches/solver.rs`).
 pub const BASIS: usize = 2000;
 /// Squared scaled distance beyond which a kernel term is dropped (e^-30).
 const CUT: f64 = 60.0;

@@ -48,6 +48,19 @@ pub fn forward_solve(l: &DMatrix<f64>, mut v: DMatrixViewMut<'_, f64>) {
     }
 }
 
+/// `a += V Vᵀ` on and below the diagonal (the upper triangle, which
+/// [`cholesky`] does not read, is left as it was): about half the products
+/// of the whole.
+pub fn add_lower_gram(a: &mut DMatrix<f64>, v: &DMatrix<f64>) {
+    let m = v.nrows();
+    let vt = v.transpose();
+    for i0 in (0..m).step_by(2 * BLOCK) {
+        let (bs, end) = ((2 * BLOCK).min(m - i0), (i0 + 2 * BLOCK).min(m));
+        a.view_mut((i0, 0), (bs, end))
+            .gemm(1.0, &v.rows(i0, bs), &vt.columns(0, end), 1.0);
+    }
+}
+
 /// `L⁻¹` of the factor of `chol`.
 pub fn inverse_factor(chol: &Cholesky<f64, Dyn>) -> DMatrix<f64> {
     let l = chol.l_dirty();
@@ -84,6 +97,15 @@ mod tests {
         let li = inverse_factor(&blocked);
         let id = DMatrix::<f64>::identity(a.nrows(), a.nrows());
         assert!((&li * plain.l() - id).amax() < 1e-10);
+    }
+
+    #[test]
+    fn the_lower_gram_matches_the_whole_product_below_the_diagonal() {
+        let v = DMatrix::from_fn(3 * BLOCK + 7, 40, |r, c| ((r * 5 + c) % 17) as f64 - 8.0);
+        let mut a = DMatrix::from_element(v.nrows(), v.nrows(), 1.0);
+        add_lower_gram(&mut a, &v);
+        let whole = DMatrix::from_element(v.nrows(), v.nrows(), 1.0) + &v * v.transpose();
+        assert!((a.lower_triangle() - whole.lower_triangle()).amax() < 1e-9);
     }
 
     #[test]

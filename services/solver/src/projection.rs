@@ -17,7 +17,7 @@ use nalgebra::DMatrix;
 
 use crate::gp::{kernel, Out, OUT};
 use crate::gp_fit::GpParams;
-use crate::linalg::{cholesky, forward_solve};
+use crate::linalg::{add_lower_gram, cholesky, forward_solve};
 use crate::table::Times;
 
 /// Jitter on the basis's kernel matrix, relative to the signal variance.
@@ -33,7 +33,8 @@ pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<
         kernel(p, &u[basis[r]], &u[basis[c]]) + if r == c { JITTER * p.signal_var } else { 0.0 }
     });
     let l = cholesky(kbb)?.l();
-    // σ²I + V Vᵀ and V Y, over the rows in two halves on two threads.
+    // σ²I + V Vᵀ (its lower triangle) and V Y, over the rows in two halves
+    // on two threads.
     let part = |lo: usize, hi: usize| {
         let mut a = DMatrix::<f64>::zeros(m, m);
         let mut b = DMatrix::<f64>::zeros(m, OUT);
@@ -42,7 +43,7 @@ pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<
             let mut v = DMatrix::from_fn(m, r1 - r0, |r, c| kernel(p, &u[basis[r]], &u[r0 + c]));
             forward_solve(&l, v.as_view_mut());
             let yc = DMatrix::from_fn(r1 - r0, OUT, |r, c| y[r0 + r][c]);
-            a.gemm(1.0, &v, &v.transpose(), 1.0);
+            add_lower_gram(&mut a, &v);
             b.gemm(1.0, &v, &yc, 1.0);
         }
         (a, b)
