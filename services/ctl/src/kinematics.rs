@@ -139,6 +139,20 @@ async fn session(a: &ServiceArgs, cfg: &LoadedConfig) -> anyhow::Result<zenoh::S
 
 const TIMEOUT: Duration = Duration::from_secs(10);
 
+/// One query to the solver service on `key`, in a session of its own.
+async fn ask<R: serde::de::DeserializeOwned>(
+    service: &ServiceArgs,
+    cfg: &LoadedConfig,
+    key: fn(&Keys) -> String,
+    body: &impl serde::Serialize,
+) -> anyhow::Result<R> {
+    let s = session(service, cfg).await?;
+    let keys = Keys::new(cfg.rig.rig.namespace.clone());
+    let r = paul_common::query::query(&s, &key(&keys), body, TIMEOUT).await;
+    let _ = s.close().await;
+    Ok(r?)
+}
+
 /// `paulctl fk`.
 pub async fn fk(a: FkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
     let req = FkRequest {
@@ -146,11 +160,7 @@ pub async fn fk(a: FkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         method: Some(a.method.one()),
     };
     let r: FkReply = if a.datasets.is_empty() {
-        let s = session(&a.service, cfg).await?;
-        let keys = Keys::new(cfg.rig.rig.namespace.clone());
-        let r = paul_common::query::query(&s, &keys.solver_fk(), &req, TIMEOUT).await;
-        let _ = s.close().await;
-        r?
+        ask(&a.service, cfg, Keys::solver_fk, &req).await?
     } else {
         in_process(cfg, &a.datasets)?.fk(&req)?
     };
@@ -178,11 +188,7 @@ pub async fn ik(a: IkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         mm_per_deg: a.mm_per_deg,
     };
     let r: IkReply = if a.datasets.is_empty() {
-        let s = session(&a.service, cfg).await?;
-        let keys = Keys::new(cfg.rig.rig.namespace.clone());
-        let r = paul_common::query::query(&s, &keys.solver_ik(), &req, TIMEOUT).await;
-        let _ = s.close().await;
-        r?
+        ask(&a.service, cfg, Keys::solver_ik, &req).await?
     } else {
         in_process(cfg, &a.datasets)?.ik(&req)?
     };
@@ -212,11 +218,7 @@ pub async fn ik(a: IkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
 /// `paulctl solver`.
 pub async fn solver(a: SolverArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
     let info: SolverInfo = if a.datasets.is_empty() {
-        let s = session(&a.service, cfg).await?;
-        let keys = Keys::new(cfg.rig.rig.namespace.clone());
-        let r = paul_common::query::query(&s, &keys.solver_info(), &(), TIMEOUT).await;
-        let _ = s.close().await;
-        r?
+        ask(&a.service, cfg, Keys::solver_info, &()).await?
     } else {
         in_process(cfg, &a.datasets)?.info()
     };

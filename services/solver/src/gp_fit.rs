@@ -380,6 +380,13 @@ fn signal_kernel(x: &[[f64; CHANNELS]], p: &GpParams) -> DMatrix<f64> {
 mod tests {
     use super::*;
 
+    /// `n` time vectors (units of `t_max`), about 30 % of the times zero.
+    fn random_times(rng: &mut ChaCha8Rng, n: usize) -> Vec<[f64; CHANNELS]> {
+        (0..n)
+            .map(|_| std::array::from_fn(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen() }))
+            .collect()
+    }
+
     #[test]
     fn the_valve_rise_map_and_its_derivatives() {
         let rise = 0.05;
@@ -405,9 +412,7 @@ mod tests {
     fn the_fit_finds_the_rise_of_the_data() {
         // Outputs that follow the times through a rise of 0.06 t_max.
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let x: Vec<[f64; CHANNELS]> = (0..300)
-            .map(|_| std::array::from_fn(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen() }))
-            .collect();
+        let x = random_times(&mut rng, 300);
         let y = DMatrix::from_fn(300, 3, |r, c| {
             let w: Vec<f64> = x[r].iter().map(|&t| warp(t, 0.06)).collect();
             (1.5 * w[c] - w[c + 3]).sin() + 0.5 * w[c + 6] * w[c] + 0.002 * rng.gen::<f64>()
@@ -423,9 +428,7 @@ mod tests {
     #[test]
     fn the_likelihood_gradient_matches_finite_differences() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let x: Vec<[f64; CHANNELS]> = (0..40)
-            .map(|_| std::array::from_fn(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen() }))
-            .collect();
+        let x = random_times(&mut rng, 40);
         let y = DMatrix::from_fn(40, 2, |r, c| {
             (3.0 * warp(x[r][c], 0.05)).sin() + x[r][c + 2] + 0.01 * rng.gen::<f64>()
         });

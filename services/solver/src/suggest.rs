@@ -106,11 +106,10 @@ pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
     if k == 0 {
         return p.signal_var;
     }
-    let kern = |a: &Times, b: &Times| kernel(p, a, b);
     let km = DMatrix::from_fn(k, k, |a, b| {
-        kern(&xs[rows[a]], &xs[rows[b]]) + if a == b { p.noise_var } else { 0.0 }
+        kernel(p, &xs[rows[a]], &xs[rows[b]]) + if a == b { p.noise_var } else { 0.0 }
     });
-    let ks = DVector::from_fn(k, |a, _| kern(&xs[rows[a]], u));
+    let ks = DVector::from_fn(k, |a, _| kernel(p, &xs[rows[a]], u));
     match km.cholesky() {
         Some(c) => (p.signal_var - ks.dot(&c.solve(&ks))).max(0.0),
         None => p.signal_var,
