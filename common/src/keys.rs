@@ -90,6 +90,27 @@ impl Keys {
     pub fn recorder_progress(&self) -> String {
         self.key("recorder/progress")
     }
+    /// `<ns>/motion/move`: one move to a target pose, open or closed loop.
+    pub fn motion_move(&self) -> String {
+        self.key("motion/move")
+    }
+    /// `<ns>/motion/path`: a list of targets, checked whole before anything moves.
+    pub fn motion_path(&self) -> String {
+        self.key("motion/path")
+    }
+    /// `<ns>/motion/drive`: set given times (or raw valve commands) and
+    /// measure the settled pose: the experiments' step.
+    pub fn motion_drive(&self) -> String {
+        self.key("motion/drive")
+    }
+    /// `<ns>/motion/progress`: every step of the running move as it is measured.
+    pub fn motion_progress(&self) -> String {
+        self.key("motion/progress")
+    }
+    /// `<ns>/motion/stop`: any put ends the running move or path.
+    pub fn motion_stop(&self) -> String {
+        self.key("motion/stop")
+    }
     /// `<ns>/<service>/info`: every service answers what it is here.
     pub fn service_info(&self, service: &str) -> String {
         self.key(&format!("{service}/info"))
@@ -137,6 +158,12 @@ mod tests {
         assert_eq!(k.solver_info(), "paul/solver/info");
         assert_eq!(k.sim_truth(), "paul/sim/truth");
         assert_eq!(k.sim_control(), "paul/sim/control");
+        assert_eq!(k.motion_move(), "paul/motion/move");
+        assert_eq!(k.motion_path(), "paul/motion/path");
+        assert_eq!(k.motion_drive(), "paul/motion/drive");
+        assert_eq!(k.motion_progress(), "paul/motion/progress");
+        assert_eq!(k.motion_stop(), "paul/motion/stop");
+        assert_eq!(k.service_info("motion"), "paul/motion/info");
         assert_eq!(k.alive("valves", "lab"), "paul/@alive/valves/lab");
     }
 
