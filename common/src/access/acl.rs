@@ -87,6 +87,10 @@ pub struct Policy {
 
 /// The subject id of every connected session, for the e-stop.
 pub const ANYONE: &str = "anyone";
+/// The rule that lets anyone put `<ns>/valves/estop` and `<ns>/motion/stop`.
+const ANYONE_PUTS_STOPS: &str = "anyone puts the e-stop or the motion stop";
+/// The rule that lets anyone hear of the stops' subscribers.
+const ANYONE_HEARS_OF_STOPPERS: &str = "anyone hears of the stops' subscribers";
 
 /// One user's rules, from what it may do.
 pub fn user_rules(g: &Grants) -> Vec<Rule> {
@@ -141,7 +145,7 @@ fn alive_of(user: &str) -> String {
 }
 
 /// The whole section for the rigs of `namespaces`: every user of each, and
-/// the e-stop of each open to anyone connected.
+/// the e-stop and the motion stop of each open to anyone connected.
 pub fn access_control(namespaces: &[Keys]) -> AccessControl {
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
@@ -162,31 +166,34 @@ pub fn access_control(namespaces: &[Keys]) -> AccessControl {
             rules.extend(mine);
         }
     }
-    let estop: Vec<String> = namespaces.iter().map(Keys::valves_estop).collect();
+    // The e-stop and the motion stop of every rig: anyone may put them, and
+    // hears of their subscribers (the gateway, the motion service) so that
+    // the put goes out.
+    let stops: Vec<String> = namespaces
+        .iter()
+        .flat_map(|k| [k.valves_estop(), k.motion_stop()])
+        .collect();
     rules.push(Rule {
-        id: "anyone puts the e-stop".into(),
+        id: ANYONE_PUTS_STOPS.into(),
         messages: vec![Message::Put],
         flows: Some(vec![Flow::Ingress]),
         permission: Permission::Allow,
-        key_exprs: estop.clone(),
+        key_exprs: stops.clone(),
     });
     rules.push(Rule {
-        id: "anyone hears of the e-stop's subscriber".into(),
+        id: ANYONE_HEARS_OF_STOPPERS.into(),
         messages: vec![Message::DeclareSubscriber],
         flows: Some(vec![Flow::Egress]),
         permission: Permission::Allow,
-        key_exprs: estop,
+        key_exprs: stops,
     });
     subjects.push(Subject {
         id: ANYONE.into(),
         ..Subject::default()
     });
     policies.push(Policy {
-        id: Some("e-stop".into()),
-        rules: vec![
-            "anyone puts the e-stop".into(),
-            "anyone hears of the e-stop's subscriber".into(),
-        ],
+        id: Some("stops".into()),
+        rules: vec![ANYONE_PUTS_STOPS.into(), ANYONE_HEARS_OF_STOPPERS.into()],
         subjects: vec![ANYONE.into()],
     });
     AccessControl {
@@ -214,6 +221,166 @@ pub fn keys_outside<'a>(acl: &'a AccessControl, namespaces: &[&str]) -> Vec<(&'a
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::access::covers;
+
+    /// Whether the router lets `user` (or anyone, for [`ANYONE`]) send or
+    /// be sent `message` on `key` that way, by the policies of `acl`.
+    fn allowed(acl: &AccessControl, user: &str, message: Message, flow: Flow, key: &str) -> bool {
+        acl.policies
+            .iter()
+            .filter(|p| p.subjects.iter().any(|s| s == user || s == ANYONE))
+            .flat_map(|p| &p.rules)
+            .filter_map(|id| acl.rules.iter().find(|r| &r.id == id))
+            .any(|r| {
+                r.permission == Permission::Allow
+                    && r.messages.contains(&message)
+                    && r.flows.as_ref().is_none_or(|f| f.contains(&flow))
+                    && r.key_exprs.iter().any(|k| covers(k, key))
+            })
+    }
+
+    /// A query from `user` on `key` gets in, and its replies get back.
+    fn may_query(acl: &AccessControl, user: &str, key: &str) -> bool {
+        allowed(acl, user, Message::Query, Flow::Ingress, key)
+            && allowed(acl, user, Message::Reply, Flow::Egress, key)
+    }
+
+    #[test]
+    fn the_viewer_cannot_move_the_arm_the_operator_can() {
+        let keys = Keys::default();
+        let acl = access_control(std::slice::from_ref(&keys));
+        for k in [keys.motion_move(), keys.motion_path(), keys.motion_drive()] {
+            assert!(!may_query(&acl, "viewer@paul", &k), "viewer queries {k}");
+            assert!(may_query(&acl, "operator@paul", &k), "operator queries {k}");
+            assert!(
+                allowed(&acl, "motion@paul", Message::Query, Flow::Egress, &k),
+                "motion is asked {k}"
+            );
+            assert!(allowed(
+                &acl,
+                "motion@paul",
+                Message::Reply,
+                Flow::Ingress,
+                &k
+            ));
+        }
+        let info = keys.service_info("motion");
+        assert!(may_query(&acl, "viewer@paul", &info));
+        assert!(may_query(&acl, "operator@paul", &info));
+        let progress = keys.motion_progress();
+        assert!(allowed(
+            &acl,
+            "motion@paul",
+            Message::Put,
+            Flow::Ingress,
+            &progress
+        ));
+        for u in ["viewer@paul", "operator@paul"] {
+            assert!(allowed(
+                &acl,
+                u,
+                Message::DeclareSubscriber,
+                Flow::Ingress,
+                &progress
+            ));
+            assert!(
+                allowed(&acl, u, Message::Put, Flow::Egress, &progress),
+                "{u}"
+            );
+            assert!(
+                !allowed(&acl, u, Message::Put, Flow::Ingress, &progress),
+                "{u}"
+            );
+        }
+    }
+
+    #[test]
+    fn motion_may_drive_the_valves_and_ask_the_solver_and_nothing_else() {
+        let keys = Keys::default();
+        let acl = access_control(std::slice::from_ref(&keys));
+        for k in [
+            keys.valves_command(),
+            keys.solver_fk(),
+            keys.solver_ik(),
+            keys.solver_info(),
+        ] {
+            assert!(may_query(&acl, "motion@paul", &k), "motion queries {k}");
+        }
+        for k in [
+            keys.sim_control(),
+            keys.recorder_campaign(),
+            keys.solver_suggest(),
+        ] {
+            assert!(!may_query(&acl, "motion@paul", &k), "motion queries {k}");
+        }
+        for k in [keys.beacon_pose(), keys.sim_truth(), keys.valves_state()] {
+            assert!(
+                allowed(&acl, "motion@paul", Message::Put, Flow::Egress, &k),
+                "{k}"
+            );
+            assert!(
+                !allowed(&acl, "motion@paul", Message::Put, Flow::Ingress, &k),
+                "{k}"
+            );
+        }
+        let alive = keys.alive("motion", "lab-1");
+        assert!(allowed(
+            &acl,
+            "motion@paul",
+            Message::LivelinessToken,
+            Flow::Ingress,
+            &alive
+        ));
+        assert!(!allowed(
+            &acl,
+            "motion@paul",
+            Message::LivelinessToken,
+            Flow::Ingress,
+            &keys.alive("valves", "lab-1")
+        ));
+    }
+
+    #[test]
+    fn anyone_may_put_the_motion_stop_and_the_e_stop_and_motion_hears_it() {
+        let rigs = [Keys::new("a"), Keys::new("b")];
+        let acl = access_control(&rigs);
+        for keys in &rigs {
+            for k in [keys.motion_stop(), keys.valves_estop()] {
+                for s in &acl.subjects {
+                    assert!(
+                        allowed(&acl, &s.id, Message::Put, Flow::Ingress, &k),
+                        "{} puts {k}",
+                        s.id
+                    );
+                    assert!(
+                        allowed(&acl, &s.id, Message::DeclareSubscriber, Flow::Egress, &k),
+                        "{} hears of {k}'s subscriber",
+                        s.id
+                    );
+                }
+            }
+            let motion = format!("motion@{}", keys.namespace());
+            let stop = keys.motion_stop();
+            assert!(allowed(
+                &acl,
+                &motion,
+                Message::DeclareSubscriber,
+                Flow::Ingress,
+                &stop
+            ));
+            assert!(allowed(&acl, &motion, Message::Put, Flow::Egress, &stop));
+        }
+        // The stop is a put: nobody else may be sent it or query it.
+        let stop = Keys::new("a").motion_stop();
+        assert!(!allowed(
+            &acl,
+            "viewer@a",
+            Message::Put,
+            Flow::Egress,
+            &stop
+        ));
+        assert!(!allowed(&acl, ANYONE, Message::Query, Flow::Ingress, &stop));
+    }
 
     #[test]
     fn a_service_gets_ingress_and_egress_rules_for_what_it_answers() {

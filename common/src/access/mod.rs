@@ -18,14 +18,18 @@ pub const OPERATOR: &str = "operator";
 /// Reads poses, images, states and samples, and asks the solver; nothing else.
 pub const VIEWER: &str = "viewer";
 
-/// The services of a rig, each with its own user.
-pub const SERVICES: [&str; 7] = [
+/// The services of a rig, each with its own user, by the name used in keys,
+/// configs and binaries (`paul-<name>`), in the order `paulctl up` starts
+/// them (and stops them in reverse): `motion` after the valves and the
+/// solver it drives and asks.
+pub const SERVICES: &[&str] = &[
     "sim",
+    "valves",
     "camera",
     "triangulator",
-    "valves",
     "recorder",
     "solver",
+    "motion",
     "viz",
 ];
 
@@ -56,7 +60,8 @@ pub fn user_name(role: &str, keys: &Keys) -> String {
 }
 
 /// Every user of one rig, with what each may do. Anyone connected may also
-/// put the e-stop ([`acl::rules`] adds that for every subject).
+/// put the e-stop and the motion stop ([`acl::access_control`] adds that for
+/// every subject).
 pub fn rig_users(keys: &Keys) -> Vec<Grants> {
     let all = format!("{}/**", keys.namespace());
     let service = |name: &str, what: &str| Grants {
@@ -129,6 +134,29 @@ pub fn rig_users(keys: &Keys) -> Vec<Grants> {
         .extend([keys.solver_fk(), keys.solver_ik(), keys.solver_suggest()]);
     users.push(solver);
 
+    let mut motion = service(
+        "motion",
+        "closed-loop moves: answers moves, paths and drives, publishes their progress, obeys the motion stop; reads poses, truth and valve states, drives the valves and asks the solver",
+    );
+    motion
+        .answer
+        .extend([keys.motion_move(), keys.motion_path(), keys.motion_drive()]);
+    motion.publish = vec![keys.motion_progress()];
+    motion.subscribe = vec![
+        keys.motion_stop(),
+        keys.beacon_pose(),
+        keys.sim_truth(),
+        keys.valves_state(),
+    ];
+    motion.query = vec![
+        keys.valves_command(),
+        keys.solver_fk(),
+        keys.solver_ik(),
+        keys.solver_info(),
+    ];
+    motion.watch_alive = true;
+    users.push(motion);
+
     let mut viz = service(
         "viz",
         "the live view: reads truth, poses, blobs, images, states and progress, follows who is alive",
@@ -146,7 +174,7 @@ pub fn rig_users(keys: &Keys) -> Vec<Grants> {
 
     users.push(Grants {
         user: user_name(OPERATOR, keys),
-        what: "a person at the rig (paulctl): actuates the valves, asks and reads everything, publishes nothing but the e-stop".into(),
+        what: "a person at the rig (paulctl): actuates the valves, asks and reads everything, publishes nothing but the e-stop and the motion stop".into(),
         subscribe: vec![all.clone()],
         query: vec![all],
         watch_alive: true,
@@ -154,14 +182,20 @@ pub fn rig_users(keys: &Keys) -> Vec<Grants> {
     });
     users.push(Grants {
         user: user_name(VIEWER, keys),
-        what: "reads poses, images, states and samples, asks the solver; actuates nothing".into(),
+        what: "reads poses, images, states, samples and move progress, asks the solver and motion's info; actuates nothing".into(),
         subscribe: vec![
             keys.beacon_pose(),
             keys.camera_image("*"),
             keys.valves_state(),
             keys.dataset_sample(),
+            keys.motion_progress(),
         ],
-        query: vec![keys.solver_fk(), keys.solver_ik(), keys.solver_info()],
+        query: vec![
+            keys.solver_fk(),
+            keys.solver_ik(),
+            keys.solver_info(),
+            keys.service_info("motion"),
+        ],
         ..Grants::default()
     });
     users
@@ -179,9 +213,111 @@ pub fn keys_named(grants: &Grants) -> impl Iterator<Item = &String> {
         .chain(&grants.alive_token)
 }
 
+/// Whether the key expression `granted` (chunks, `*` one chunk, `**` any
+/// number of them) covers the whole key `key`: what a grant lets through.
+pub fn covers(granted: &str, key: &str) -> bool {
+    fn m(g: &[&str], k: &[&str]) -> bool {
+        match (g.split_first(), k.split_first()) {
+            (None, None) => true,
+            (Some((&"**", rest)), _) => m(rest, k) || (!k.is_empty() && m(g, &k[1..])),
+            (Some((&"*", rest)), Some((_, krest))) => m(rest, krest),
+            (Some((gc, rest)), Some((kc, krest))) => gc == kc && m(rest, krest),
+            _ => false,
+        }
+    }
+    let g: Vec<&str> = granted.split('/').collect();
+    let k: Vec<&str> = key.split('/').collect();
+    m(&g, &k)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn user(keys: &Keys, role: &str) -> Grants {
+        let name = user_name(role, keys);
+        rig_users(keys)
+            .into_iter()
+            .find(|g| g.user == name)
+            .unwrap_or_else(|| panic!("no user {name}"))
+    }
+
+    fn may(list: &[String], key: &str) -> bool {
+        list.iter().any(|g| covers(g, key))
+    }
+
+    #[test]
+    fn key_expressions_cover_what_they_should() {
+        assert!(covers("paul/**", "paul/motion/move"));
+        assert!(covers("paul/**", "paul"));
+        assert!(covers("paul/camera/*/blobs", "paul/camera/cam0/blobs"));
+        assert!(covers("paul/@alive/motion/**", "paul/@alive/motion/lab-1"));
+        assert!(!covers("paul/camera/*/blobs", "paul/camera/blobs"));
+        assert!(!covers("paul/motion/move", "paul/motion/path"));
+        assert!(!covers("paul/**", "lab2/motion/move"));
+    }
+
+    #[test]
+    fn motion_answers_its_moves_and_drives_the_valves_through_the_solver() {
+        let keys = Keys::default();
+        let motion = user(&keys, "motion");
+        for k in [
+            keys.motion_move(),
+            keys.motion_path(),
+            keys.motion_drive(),
+            keys.service_info("motion"),
+        ] {
+            assert!(may(&motion.answer, &k), "motion answers {k}");
+        }
+        assert_eq!(motion.answer.len(), 4, "{:?}", motion.answer);
+        assert_eq!(motion.publish, [keys.motion_progress()]);
+        for k in [
+            keys.motion_stop(),
+            keys.beacon_pose(),
+            keys.sim_truth(),
+            keys.valves_state(),
+        ] {
+            assert!(may(&motion.subscribe, &k), "motion subscribes to {k}");
+        }
+        assert_eq!(motion.subscribe.len(), 4, "{:?}", motion.subscribe);
+        for k in [
+            keys.valves_command(),
+            keys.solver_fk(),
+            keys.solver_ik(),
+            keys.solver_info(),
+        ] {
+            assert!(may(&motion.query, &k), "motion queries {k}");
+        }
+        assert_eq!(motion.query.len(), 4, "{:?}", motion.query);
+        assert!(!may(&motion.query, &keys.sim_control()));
+        assert!(!may(&motion.query, &keys.recorder_campaign()));
+        assert_eq!(motion.alive_token, Some(keys.alive("motion", "**")));
+        assert!(motion.watch_alive);
+    }
+
+    #[test]
+    fn the_operator_may_move_the_arm_and_the_viewer_may_only_watch_it() {
+        let keys = Keys::default();
+        let operator = user(&keys, OPERATOR);
+        let viewer = user(&keys, VIEWER);
+        for k in [
+            keys.motion_move(),
+            keys.motion_path(),
+            keys.motion_drive(),
+            keys.service_info("motion"),
+        ] {
+            assert!(may(&operator.query, &k), "the operator queries {k}");
+        }
+        assert!(may(&operator.subscribe, &keys.motion_progress()));
+        for k in [keys.motion_move(), keys.motion_path(), keys.motion_drive()] {
+            assert!(!may(&viewer.query, &k), "the viewer may not query {k}");
+        }
+        assert!(may(&viewer.query, &keys.service_info("motion")));
+        assert!(may(&viewer.subscribe, &keys.motion_progress()));
+        // Neither publishes the stops themselves: anyone may (acl).
+        assert!(!may(&operator.publish, &keys.motion_stop()));
+        assert!(!may(&viewer.publish, &keys.motion_stop()));
+    }
 
     #[test]
     fn every_rig_user_is_named_for_its_namespace_and_stays_inside_it() {
@@ -201,7 +337,7 @@ mod tests {
     }
 
     #[test]
-    fn only_the_operator_and_the_recorder_may_ask_the_valves_to_move() {
+    fn only_the_operator_the_recorder_and_motion_may_ask_the_valves_to_move() {
         let keys = Keys::default();
         let command = keys.valves_command();
         let actuators: Vec<_> = rig_users(&keys)
@@ -209,7 +345,7 @@ mod tests {
             .filter(|g| g.query.iter().any(|q| q == &command || q == "paul/**"))
             .map(|g| g.user)
             .collect();
-        assert_eq!(actuators, ["recorder@paul", "operator@paul"]);
+        assert_eq!(actuators, ["recorder@paul", "motion@paul", "operator@paul"]);
     }
 
     #[test]

@@ -18,16 +18,10 @@ use crate::alive::wait_alive;
 use crate::launcher::{self, LaunchError, LaunchPlan};
 
 /// Every service of the rig, by the name used in keys, configs and binaries
-/// (`paul-<name>`): what `up` starts when `[launch] services` is not given.
-pub const SERVICES: &[&str] = &[
-    "sim",
-    "valves",
-    "camera",
-    "triangulator",
-    "recorder",
-    "solver",
-    "viz",
-];
+/// (`paul-<name>`), in start order: what `up` starts when `[launch] services`
+/// is not given. The one list, with the access table's users
+/// ([`paul_common::access::SERVICES`]).
+pub use paul_common::access::SERVICES;
 
 /// The services `paulctl up` starts, in order: `[launch] services`, or every
 /// service; an unknown name is refused, naming the field.
@@ -241,6 +235,28 @@ mod tests {
             launch_list(&config("[rig]\nid = \"x\"\n")).unwrap(),
             SERVICES
         );
+    }
+
+    #[test]
+    fn the_shipped_rigs_launch_every_service_in_order_each_on_its_own_port() {
+        let deploy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy");
+        for (name, skipped) in [("sim.toml", None), ("paul.toml", Some("sim"))] {
+            let cfg = paul_common::RigConfig::load(&deploy.join(name)).unwrap();
+            let want: Vec<&str> = SERVICES
+                .iter()
+                .copied()
+                .filter(|s| Some(*s) != skipped)
+                .collect();
+            assert_eq!(launch_list(&cfg).unwrap(), want, "{name}");
+            let listen = &cfg.rig.zenoh.listen;
+            for s in &want {
+                assert!(listen.contains_key(*s), "{name}: zenoh.listen.{s}");
+            }
+            let mut ports: Vec<&String> = listen.values().collect();
+            ports.sort();
+            ports.dedup();
+            assert_eq!(ports.len(), listen.len(), "{name}: a port each");
+        }
     }
 
     #[test]

@@ -13,7 +13,11 @@ fn paulctl_up_brings_the_rig_up_and_down() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
     let expected = paul_ctl::up::launch_list(&paul_common::RigConfig::load(&cfg).unwrap()).unwrap();
-    assert_eq!(expected.len(), 7, "the sim rig launches every service");
+    assert_eq!(
+        expected,
+        paul_ctl::up::SERVICES,
+        "the sim rig launches every service"
+    );
 
     let log = std::fs::File::create(dir.path().join("up.log")).unwrap();
     let up = Command::new(bin("paulctl"))
