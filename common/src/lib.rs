@@ -7,6 +7,8 @@
 //! - [`keys`]: the zenoh key expressions under the rig's namespace (DESIGN §3);
 //! - [`config`]: the rig file (DESIGN §4) with validation;
 //! - [`geometry`]: beacon orientation, quaternion and Euler conventions;
+//! - [`shape`]: squares, triangles and circles for paths: their targets and
+//!   how far a point is from their outline;
 //! - [`session`]: zenoh session set-up from the config and the command line;
 //! - [`credentials`]: the user and password a process signs in to the router with;
 //! - [`query`]: typed zenoh queries and replies, with the shared error body;
@@ -37,6 +39,7 @@ pub mod runner;
 pub mod scene;
 #[cfg(feature = "runtime")]
 pub mod session;
+pub mod shape;
 
 pub use config::{LoadedConfig, RigConfig};
 pub use keys::Keys;
