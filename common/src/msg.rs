@@ -199,6 +199,10 @@ pub struct FkRequest {
     pub times_ms: Vec<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<Method>,
+    /// Also answer the model's Jacobian at `times_ms` ([`FkReply::jacobian`]);
+    /// only the `default` model has one (the paper's look-up has no derivative).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub jacobian: bool,
 }
 
 /// `<ns>/solver/fk` reply.
@@ -210,6 +214,24 @@ pub struct FkReply {
     pub method: Method,
     /// Dataset indices of the samples the answer was built from.
     pub neighbours: Vec<u64>,
+    /// The model's derivatives by each time, when the request asked for them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jacobian: Option<FkJacobian>,
+}
+
+/// The forward model's local Jacobian ([`FkReply::jacobian`]): one entry per
+/// channel, in channel order (one per time of the request), each the
+/// derivative by that channel's time in ms, the other times held.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FkJacobian {
+    /// `d position_mm / d times_ms[c]`: the tip's velocity `[x, y, z]` in
+    /// the rig frame, mm per ms.
+    pub position_mm_per_ms: Vec<Vec3>,
+    /// The tip's rate of rotation by `times_ms[c]`, as a rotation vector in
+    /// the rig frame (axis times angle, `[x, y, z]`), degrees per ms: the
+    /// limit of `(q(t + h) · q(t)⁻¹).scaled_axis() / h` in degrees, the
+    /// rotation applied on the left of the current orientation.
+    pub rotation_deg_per_ms: Vec<Vec3>,
 }
 
 /// `<ns>/solver/ik` request.
@@ -816,6 +838,15 @@ mod tests {
             FkRequest {
                 times_ms: vec![0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 method: Some(Method::Paper),
+                jacobian: false,
+            },
+        );
+        round_trip(
+            r#"{"times_ms":[0.0,100.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],"jacobian":true}"#,
+            FkRequest {
+                times_ms: vec![0.0, 100.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                method: None,
+                jacobian: true,
             },
         );
         round_trip(
@@ -826,8 +857,29 @@ mod tests {
                 euler_zyx_deg: [0.0, 0.0, 0.0],
                 method: Method::Default,
                 neighbours: vec![3, 9, 12],
+                jacobian: None,
             },
         );
+        round_trip(
+            r#"{"position_mm":[1.0,2.0,3.0],"quaternion_wxyz":[1.0,0.0,0.0,0.0],"euler_zyx_deg":[0.0,0.0,0.0],"method":"default","neighbours":[3],
+            "jacobian":{"position_mm_per_ms":[[0.5,-0.25,0.125],[0.0,0.0,0.0]],"rotation_deg_per_ms":[[0.01,0.02,-0.03],[0.0,0.0,0.0]]}}"#,
+            FkReply {
+                position_mm: [1.0, 2.0, 3.0],
+                quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                euler_zyx_deg: [0.0, 0.0, 0.0],
+                method: Method::Default,
+                neighbours: vec![3],
+                jacobian: Some(FkJacobian {
+                    position_mm_per_ms: vec![[0.5, -0.25, 0.125], [0.0; 3]],
+                    rotation_deg_per_ms: vec![[0.01, 0.02, -0.03], [0.0; 3]],
+                }),
+            },
+        );
+        // `jacobian` is a boolean: anything else is refused.
+        let err = serde_json::from_str::<FkRequest>(r#"{"times_ms":[],"jacobian":1}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("boolean"), "{err}");
     }
 
     #[test]

@@ -158,6 +158,7 @@ pub async fn fk(a: FkArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
     let req = FkRequest {
         times_ms: a.times_ms.clone(),
         method: Some(a.method.one()),
+        jacobian: false,
     };
     let r: FkReply = if a.datasets.is_empty() {
         ask(&a.service, cfg, Keys::solver_fk, &req).await?

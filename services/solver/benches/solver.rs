@@ -234,6 +234,7 @@ fn round_trip() -> (f64, f64) {
         let req = FkRequest {
             times_ms: vec![200.0, 0.0, 500.0, 0.0, 300.0, 100.0, 700.0, 0.0, 50.0],
             method: Some(Method::Default),
+            jacobian: false,
         };
         let ask = |timeout| paul_common::query::query::<FkReply>(&client, &key, &req, timeout);
         let measure = async {

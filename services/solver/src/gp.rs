@@ -570,6 +570,57 @@ impl Gp {
     pub fn pose(&self, times: &Times) -> Pose {
         to_pose(&self.eval(times, false).0)
     }
+
+    /// The predicted pose at `times` (ms) and its derivatives by each time
+    /// ([`pose_rates`] of the outputs' Jacobian, which includes the valves'
+    /// rise and the length scales).
+    pub fn pose_with_rates(&self, times: &Times) -> (Pose, PoseRates) {
+        let (o, j) = self.eval(times, true);
+        let rates = match j {
+            Some(j) => pose_rates(&o, &j),
+            None => PoseRates::default(),
+        };
+        (to_pose(&o), rates)
+    }
+}
+
+/// The pose's derivatives by each time, channel by channel
+/// ([`Gp::pose_with_rates`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PoseRates {
+    /// `d position / d t_c`, mm per ms.
+    pub position_mm_per_ms: [[f64; 3]; CHANNELS],
+    /// The rate of rotation by `t_c` as a rotation vector in the rig frame,
+    /// applied on the left (`q(t + h) ≈ exp(ω h) q(t)`), degrees per ms.
+    pub rotation_deg_per_ms: [[f64; 3]; CHANNELS],
+}
+
+/// The pose's rates from the model's outputs `o` and their Jacobian `j`.
+///
+/// The outputs hold the position and an unnormalised quaternion
+/// `q = (w, v)`, which [`to_pose`] normalises to `q̂ = q / |q|`. A rotation
+/// rate `ω` on the left means `dq̂ = ½ (0, ω) ⊗ q̂`, so
+/// `(0, ω) = 2 dq̂ ⊗ q̂*`. Differentiating the normalisation,
+/// `dq̂ = (dq − q̂ (q̂ · dq)) / |q|`, and the radial part `q̂ ⊗ q̂* = 1` has no
+/// vector part, so `ω = 2 vec(dq ⊗ q*) / |q|² = 2 (w dv − dw v + v × dv) / |q|²`
+/// (radians per ms, reported in degrees).
+pub fn pose_rates(o: &Out, j: &Jacobian) -> PoseRates {
+    let (w, v) = (o[3], [o[4], o[5], o[6]]);
+    let n2 = (w * w + v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).max(1e-300);
+    let mut r = PoseRates::default();
+    for d in 0..CHANNELS {
+        r.position_mm_per_ms[d] = [j[0][d], j[1][d], j[2][d]];
+        let dw = j[3][d];
+        let dv = [j[4][d], j[5][d], j[6][d]];
+        let cross = [
+            v[1] * dv[2] - v[2] * dv[1],
+            v[2] * dv[0] - v[0] * dv[2],
+            v[0] * dv[1] - v[1] * dv[0],
+        ];
+        r.rotation_deg_per_ms[d] =
+            std::array::from_fn(|i| (2.0 * (w * dv[i] - dw * v[i] + cross[i]) / n2).to_degrees());
+    }
+    r
 }
 
 /// A pose from the model's outputs (the quaternion normalised).

@@ -7,7 +7,8 @@ use std::sync::Arc;
 
 use paul_common::geometry::{quat_from_euler_zyx_deg, quat_from_wxyz};
 use paul_common::msg::{
-    ErrorKind, ErrorReply, FkReply, FkRequest, IkReply, IkRequest, Method, Pose, SolverInfo,
+    ErrorKind, ErrorReply, FkJacobian, FkReply, FkRequest, IkReply, IkRequest, Method, Pose,
+    SolverInfo,
 };
 
 use crate::gp::Gp;
@@ -161,14 +162,35 @@ impl Solver {
     /// Forward kinematics.
     pub fn fk(&self, req: &FkRequest) -> Result<FkReply, ErrorReply> {
         let t = check_times("times_ms", &req.times_ms, self.cfg.t_max_ms)?;
-        self.need_samples()?;
         let method = req.method.unwrap_or(Method::Default);
-        let (pose, rows) = match method {
-            Method::Paper => paper::fk(&self.table, &t).ok_or_else(|| bad("empty".into()))?,
+        if req.jacobian && method == Method::Paper {
+            return Err(bad(
+                "field `jacobian`: the paper's look-up (a weighted mean of the 3 nearest \
+                 samples) has no derivative; ask \"method\":\"default\" (or leave `method` \
+                 out) for the Jacobian"
+                    .into(),
+            ));
+        }
+        self.need_samples()?;
+        let (pose, rows, jacobian) = match method {
+            Method::Paper => {
+                let (pose, rows) = paper::fk(&self.table, &t).ok_or_else(|| bad("empty".into()))?;
+                (pose, rows, None)
+            }
             Method::Default => {
                 let gp = self.need_model()?;
                 let rows = self.table.nearest_times(&t, paper::K);
-                (gp.pose(&t), rows.iter().map(|r| r.0).collect())
+                let rows = rows.iter().map(|r| r.0).collect();
+                if req.jacobian {
+                    let (pose, rates) = gp.pose_with_rates(&t);
+                    let jacobian = FkJacobian {
+                        position_mm_per_ms: rates.position_mm_per_ms.to_vec(),
+                        rotation_deg_per_ms: rates.rotation_deg_per_ms.to_vec(),
+                    };
+                    (pose, rows, Some(jacobian))
+                } else {
+                    (gp.pose(&t), rows, None)
+                }
             }
         };
         Ok(FkReply {
@@ -177,6 +199,7 @@ impl Solver {
             euler_zyx_deg: pose.euler_zyx_deg,
             method,
             neighbours: self.indices(&rows),
+            jacobian,
         })
     }
 
@@ -291,4 +314,162 @@ impl Solver {
 pub fn within_policy(t: &Times) -> bool {
     t.chunks(PER_SEGMENT)
         .all(|s| s.iter().filter(|&&v| v > 0.0).count() < PER_SEGMENT)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+    use paul_common::geometry::quat_from_wxyz;
+    use paul_sim::generator::{Generator, GeneratorConfig};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// A solver on `n` generated samples, its model fitted with at most
+    /// `basis` rows (fewer than `n`: the projected model).
+    fn small(n: u64, basis: usize) -> Solver {
+        let arm = paul_sim::physics::Arm::new(&paul_common::config::SimParams::default(), 3)
+            .expect("arm");
+        let samples: Vec<_> = Generator::new(
+            arm,
+            GeneratorConfig {
+                samples: Some(n),
+                seed: 5,
+                ..GeneratorConfig::default()
+            },
+        )
+        .collect();
+        let table = Table::from_samples(None, &samples).expect("table");
+        let mut cfg = SolverConfig::new(1000.0);
+        cfg.fit.iterations = 10;
+        cfg.fit.basis = basis;
+        let mut s = Solver::new(cfg, table);
+        s.fit().expect("fit");
+        assert_eq!(s.model().expect("model").is_projected(), basis < n as usize);
+        s
+    }
+
+    fn req(times_ms: Vec<f64>, method: Option<Method>, jacobian: bool) -> FkRequest {
+        FkRequest {
+            times_ms,
+            method,
+            jacobian,
+        }
+    }
+
+    fn rotation(r: &FkReply) -> UnitQuaternion<f64> {
+        quat_from_wxyz(r.quaternion_wxyz)
+    }
+
+    /// The largest difference between the analytic Jacobian and central
+    /// differences of `fk`, relative to the Jacobian's largest entry, over
+    /// position and rotation separately.
+    fn worst_errors(s: &Solver, t: &[f64]) -> (f64, f64) {
+        let r = s.fk(&req(t.to_vec(), None, true)).expect("fk");
+        let plain = s.fk(&req(t.to_vec(), None, false)).expect("fk");
+        assert_eq!(plain.jacobian, None);
+        assert_eq!(
+            (r.position_mm, r.quaternion_wxyz),
+            (plain.position_mm, plain.quaternion_wxyz),
+            "the pose does not depend on the Jacobian's being asked"
+        );
+        let jac = r.jacobian.expect("the Jacobian asked for");
+        assert_eq!(jac.position_mm_per_ms.len(), CHANNELS);
+        assert_eq!(jac.rotation_deg_per_ms.len(), CHANNELS);
+        let h = 1e-2;
+        let (mut dp, mut dr, mut sp, mut sr) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for c in 0..CHANNELS {
+            let (mut lo, mut hi) = (t.to_vec(), t.to_vec());
+            lo[c] -= h;
+            hi[c] += h;
+            let (l, u) = (
+                s.fk(&req(lo, None, false)).expect("fk"),
+                s.fk(&req(hi, None, false)).expect("fk"),
+            );
+            let turn = (rotation(&u) * rotation(&l).inverse()).scaled_axis();
+            for i in 0..3 {
+                let fp = (u.position_mm[i] - l.position_mm[i]) / (2.0 * h);
+                let fr = turn[i].to_degrees() / (2.0 * h);
+                dp = dp.max((jac.position_mm_per_ms[c][i] - fp).abs());
+                dr = dr.max((jac.rotation_deg_per_ms[c][i] - fr).abs());
+                sp = sp.max(fp.abs());
+                sr = sr.max(fr.abs());
+            }
+        }
+        assert!(
+            sp > 1e-3 && sr > 1e-4,
+            "a flat model: {sp} mm/ms, {sr} deg/ms"
+        );
+        (dp / sp, dr / sr)
+    }
+
+    #[test]
+    fn fk_jacobian_matches_central_differences() {
+        for (n, basis) in [(160, 2000), (240, 120)] {
+            let s = small(n, basis);
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let (mut wp, mut wr) = (0.0f64, 0.0f64);
+            for _ in 0..8 {
+                let t: Vec<f64> = (0..CHANNELS).map(|_| rng.gen_range(20.0..980.0)).collect();
+                let (ep, er) = worst_errors(&s, &t);
+                wp = wp.max(ep);
+                wr = wr.max(er);
+            }
+            println!(
+                "{n} samples, basis {}: Jacobian against central differences, \
+                 max relative error position {wp:.2e}, rotation {wr:.2e}",
+                s.model().expect("model").summary().basis
+            );
+            assert!(wp < 1e-6 && wr < 1e-6, "position {wp:e}, rotation {wr:e}");
+        }
+    }
+
+    #[test]
+    fn fk_jacobian_timing() {
+        // Printed, never asserted (tests do not assert on speed).
+        let s = small(200, 2000);
+        let t = vec![200.0, 0.0, 500.0, 0.0, 300.0, 100.0, 700.0, 0.0, 50.0];
+        for jacobian in [false, true] {
+            let r = req(t.clone(), None, jacobian);
+            let _ = s.fk(&r);
+            let n = 2000;
+            let start = std::time::Instant::now();
+            for _ in 0..n {
+                std::hint::black_box(s.fk(std::hint::black_box(&r)).expect("fk"));
+            }
+            println!(
+                "fk on {} samples, jacobian {jacobian}: {:.1} µs a query",
+                s.table().len(),
+                start.elapsed().as_secs_f64() * 1e6 / n as f64
+            );
+        }
+    }
+
+    #[test]
+    fn fk_jacobian_is_refused_by_the_paper_and_before_the_fit() {
+        let s = small(40, 2000);
+        let t = vec![100.0; CHANNELS];
+        let e = s
+            .fk(&req(t.clone(), Some(Method::Paper), true))
+            .unwrap_err();
+        assert_eq!(e.error, ErrorKind::BadRequest);
+        assert!(
+            e.detail.contains("`jacobian`")
+                && e.detail.contains("no derivative")
+                && e.detail.contains("\"method\":\"default\""),
+            "{}",
+            e.detail
+        );
+        // The paper without it, and the default with it, answer.
+        let p = s.fk(&req(t.clone(), Some(Method::Paper), false)).unwrap();
+        assert_eq!(p.jacobian, None);
+        let d = s.fk(&req(t.clone(), Some(Method::Default), true)).unwrap();
+        assert!(d.jacobian.is_some());
+        // Not fitted yet: the FK's own `unavailable`.
+        let unfitted = Solver::new(s.cfg.clone(), s.table().clone());
+        let e = unfitted.fk(&req(t.clone(), None, true)).unwrap_err();
+        let plain = unfitted.fk(&req(t, None, false)).unwrap_err();
+        assert_eq!(e, plain);
+        assert_eq!(e.error, ErrorKind::Unavailable);
+    }
 }

@@ -69,6 +69,7 @@ fn fk(times_ms: Vec<f64>, method: Method) -> FkRequest {
     FkRequest {
         times_ms,
         method: Some(method),
+        jacobian: false,
     }
 }
 
@@ -152,6 +153,67 @@ fn solver_answers_and_survives_a_mixed_flood() {
         };
         assert_eq!(reply.method, Method::Default);
         assert!(reply.position_mm[2] < -200.0, "{reply:?}");
+        assert_eq!(reply.jacobian, None, "not asked for");
+        // The model's Jacobian, against central differences of two more queries.
+        let with_jacobian = FkRequest {
+            jacobian: true,
+            ..fk(good_times.clone(), Method::Default)
+        };
+        let jac = query::<FkReply>(
+            &session,
+            &keys.solver_fk(),
+            &with_jacobian,
+            Duration::from_secs(5),
+        )
+        .await
+        .unwrap()
+        .jacobian
+        .expect("the Jacobian asked for");
+        for rows in [&jac.position_mm_per_ms, &jac.rotation_deg_per_ms] {
+            assert_eq!(rows.len(), 9, "{jac:?}");
+            assert!(rows.iter().flatten().all(|v| v.is_finite()), "{jac:?}");
+        }
+        let (c, h) = (2, 0.5);
+        let mut around = Vec::new();
+        for step in [-h, h] {
+            let mut t = good_times.clone();
+            t[c] += step;
+            let r: FkReply = query(
+                &session,
+                &keys.solver_fk(),
+                &fk(t, Method::Default),
+                Duration::from_secs(5),
+            )
+            .await
+            .unwrap();
+            around.push(r);
+        }
+        let q = |r: &FkReply| paul_common::geometry::quat_from_wxyz(r.quaternion_wxyz);
+        let turn = (q(&around[1]) * q(&around[0]).inverse()).scaled_axis();
+        let close = |analytic: [f64; 3], numeric: [f64; 3], what: &str| {
+            let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let diff = norm(std::array::from_fn(|i| analytic[i] - numeric[i]));
+            println!(
+                "fk jacobian, {what} by channel {c}: {:.1e} relative to central differences",
+                diff / norm(numeric)
+            );
+            assert!(
+                diff <= 1e-4 + 0.05 * norm(numeric),
+                "{what} by channel {c}: {analytic:?} analytic, {numeric:?} numeric"
+            );
+        };
+        close(
+            jac.position_mm_per_ms[c],
+            std::array::from_fn(|i| {
+                (around[1].position_mm[i] - around[0].position_mm[i]) / (2.0 * h)
+            }),
+            "position",
+        );
+        close(
+            jac.rotation_deg_per_ms[c],
+            std::array::from_fn(|i| turn[i].to_degrees() / (2.0 * h)),
+            "rotation",
+        );
         let paper: FkReply = query(
             &session,
             &keys.solver_fk(),

@@ -304,6 +304,7 @@ impl Mover {
         let req = FkRequest {
             times_ms: times.to_vec(),
             method: Some(method),
+            jacobian: false,
         };
         self.ask(&self.rig.keys.solver_fk(), &req).await
     }

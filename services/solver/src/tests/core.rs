@@ -193,6 +193,7 @@ fn bad_requests_name_the_problem() {
             .fk(&FkRequest {
                 times_ms: t,
                 method: None,
+                jacobian: false,
             })
             .unwrap_err()
     };
@@ -222,6 +223,7 @@ fn bad_requests_name_the_problem() {
     let e = empty.fk(&FkRequest {
         times_ms: vec![0.0; 9],
         method: Some(Method::Paper),
+        jacobian: false,
     });
     assert_eq!(e.unwrap_err().error, ErrorKind::Unavailable);
 }
