@@ -314,6 +314,71 @@ pub enum ValveCommand {
     Rearm,
     /// Beacon LED brightness, 0–255 each.
     Led { rgb: [u8; 3] },
+    /// Take the hold on the valves, or renew it (the request's
+    /// [`ValveRequest::holder`] names the holder): while it lasts, the
+    /// gateway refuses actuation from anyone else with `busy`.
+    Hold {
+        /// What the holder does, for the refusal others get.
+        #[serde(default, skip_serializing_if = "String::is_empty")]
+        what: String,
+        /// How long the hold lasts unless renewed, ms (default
+        /// [`HOLD_LEASE_MS`], from 500 to 30 000).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        lease_ms: Option<f64>,
+    },
+    /// Give the hold back (only its holder may; a free hold is no error).
+    Release,
+}
+
+/// A hold's lease unless the request says otherwise, ms.
+pub const HOLD_LEASE_MS: f64 = 3000.0;
+/// The range a hold's `lease_ms` may take, ms.
+pub const HOLD_LEASE_RANGE_MS: std::ops::RangeInclusive<f64> = 500.0..=30_000.0;
+
+/// `<ns>/valves/command` as sent: a [`ValveCommand`] and, from the tool that
+/// holds the valves (or takes or releases the hold), its name. Without
+/// `holder` the JSON is the command's own, e.g.
+/// `{"op":"set","times_ms":[..],"holder":"campaign c-3"}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValveRequest {
+    #[serde(flatten)]
+    pub command: ValveCommand,
+    /// Who sends it: the name the hold was taken under.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub holder: Option<String>,
+}
+
+impl ValveRequest {
+    /// `command` from `holder`, if any.
+    pub fn new(command: ValveCommand, holder: Option<&str>) -> Self {
+        Self {
+            command,
+            holder: holder.map(str::to_string),
+        }
+    }
+}
+
+impl From<ValveCommand> for ValveRequest {
+    fn from(command: ValveCommand) -> Self {
+        Self {
+            command,
+            holder: None,
+        }
+    }
+}
+
+/// Who holds the valves, in [`ValveState::hold`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValveHold {
+    /// The holder's name, e.g. `campaign c-3`.
+    pub holder: String,
+    /// What it does, e.g. `uniform campaign, 1200 samples`.
+    #[serde(default)]
+    pub what: String,
+    /// When the hold was taken (wall clock, ns since the Unix epoch).
+    pub since_ns: u64,
+    /// How long until it lapses unless renewed, ms.
+    pub expires_in_ms: f64,
 }
 
 /// `<ns>/valves/command` success reply.
@@ -392,6 +457,9 @@ pub struct ValveState {
     /// The gateway's link counters.
     #[serde(default)]
     pub link: LinkCounters,
+    /// Who holds the valves, when someone does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold: Option<ValveHold>,
 }
 
 impl ValveState {
@@ -1002,6 +1070,95 @@ mod tests {
     }
 
     #[test]
+    fn valve_requests_hold_release_and_holder() {
+        round_trip(
+            r#"{"op":"hold","holder":"campaign c-3","what":"uniform campaign, 1200 samples","lease_ms":3000.0}"#,
+            ValveRequest {
+                command: ValveCommand::Hold {
+                    what: "uniform campaign, 1200 samples".into(),
+                    lease_ms: Some(3000.0),
+                },
+                holder: Some("campaign c-3".into()),
+            },
+        );
+        round_trip(
+            r#"{"op":"hold","holder":"motion"}"#,
+            ValveRequest {
+                command: ValveCommand::Hold {
+                    what: String::new(),
+                    lease_ms: None,
+                },
+                holder: Some("motion".into()),
+            },
+        );
+        round_trip(
+            r#"{"op":"release","holder":"motion"}"#,
+            ValveRequest::new(ValveCommand::Release, Some("motion")),
+        );
+        // Every op takes `holder`; without it the JSON is the command's own.
+        round_trip(
+            r#"{"op":"set","times_ms":[100.0,0.0],"holder":"campaign c-3"}"#,
+            ValveRequest::new(
+                ValveCommand::Set {
+                    times_ms: vec![100.0, 0.0],
+                },
+                Some("campaign c-3"),
+            ),
+        );
+        round_trip(
+            r#"{"op":"vent_all","holder":"x"}"#,
+            ValveRequest::new(ValveCommand::VentAll, Some("x")),
+        );
+        round_trip(
+            r#"{"op":"inflate","channel":4,"ms":250.0}"#,
+            ValveRequest::from(ValveCommand::Inflate {
+                channel: 4,
+                ms: 250.0,
+            }),
+        );
+        round_trip(r#"{"op":"rearm"}"#, ValveRequest::from(ValveCommand::Rearm));
+        assert_eq!(
+            serde_json::to_string(&ValveRequest::new(
+                ValveCommand::Set {
+                    times_ms: vec![1.0]
+                },
+                Some("x")
+            ))
+            .unwrap(),
+            r#"{"op":"set","times_ms":[1.0],"holder":"x"}"#
+        );
+        // An unknown field of a command is still refused, `holder` aside.
+        let err =
+            serde_json::from_str::<ValveRequest>(r#"{"op":"set","times_ms":[],"holderr":"x"}"#)
+                .unwrap_err()
+                .to_string();
+        assert!(err.contains("holderr"), "{err}");
+    }
+
+    #[test]
+    fn valve_state_with_its_hold() {
+        round_trip(
+            r#"{"stamp_ns":12,"connected":true,"channels":[],"times_ms":[],"port":"","faults":[],
+            "link":{"resends":0,"rx_corrupt":0,"inferred_completions":0,"handshakes":0,"reconnects":0},
+            "hold":{"holder":"campaign c-3","what":"uniform campaign, 1200 samples","since_ns":5,"expires_in_ms":2500.0}}"#,
+            ValveState {
+                stamp_ns: 12,
+                connected: true,
+                hold: Some(ValveHold {
+                    holder: "campaign c-3".into(),
+                    what: "uniform campaign, 1200 samples".into(),
+                    since_ns: 5,
+                    expires_in_ms: 2500.0,
+                }),
+                ..ValveState::default()
+            },
+        );
+        // No hold: no field (a state from before holds reads as free).
+        let free = serde_json::to_string(&ValveState::default()).unwrap();
+        assert!(!free.contains("hold"), "{free}");
+    }
+
+    #[test]
     fn valve_command_unknown_op_is_an_error() {
         let err = serde_json::from_str::<ValveCommand>(r#"{"op":"explode"}"#).unwrap_err();
         assert!(err.to_string().contains("explode"), "{err}");
@@ -1062,6 +1219,7 @@ mod tests {
                         handshakes: 1,
                         reconnects: 0,
                     },
+                    hold: None,
                 },
                 steps: vec![
                     ValveStep {

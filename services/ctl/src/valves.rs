@@ -4,10 +4,14 @@
 //! Every actuation goes through the gateway, so the rig policy applies (two
 //! bladders per segment, one inflation at a time, deflation and transition
 //! factors, the budget). A command returns when the bench has finished it.
+//! While another tool holds the valves (a campaign, the motion service) the
+//! gateway refuses actuation with `busy`, naming the holder: the command
+//! prints that and exits non-zero; `estop` always works, and `state` shows
+//! the holder.
 
 use std::time::Duration;
 
-use paul_common::msg::{ValveCommand, ValveReply, ValveState, ValveStep};
+use paul_common::msg::{ValveCommand, ValveHold, ValveReply, ValveState, ValveStep};
 use paul_common::Keys;
 
 use crate::alive::require_alive;
@@ -209,6 +213,9 @@ pub fn format_state(state: &ValveState) -> String {
     if let Some(p) = &state.problem {
         out.push_str(&format!("  problem: {p}\n"));
     }
+    if let Some(h) = &state.hold {
+        out.push_str(&format_hold(h, paul_common::now_ns()));
+    }
     out.push_str("  ch seg  mode     fill ms  budget left  at ms\n");
     let per_segment = paul_common::config::ArmSection::default().bladders_per_segment;
     for (c, ch) in state.channels.iter().enumerate() {
@@ -229,6 +236,21 @@ pub fn format_state(state: &ValveState) -> String {
         out.push_str(&format!("  recent faults: {}\n", state.faults.join("; ")));
     }
     out
+}
+
+/// Who holds the valves, one line (`now_ns` on the wall clock).
+pub fn format_hold(h: &ValveHold, now_ns: u64) -> String {
+    let what = if h.what.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", h.what)
+    };
+    let since_s = now_ns.saturating_sub(h.since_ns) as f64 / 1e9;
+    format!(
+        "  HELD by {}{what} for {since_s:.0} s (lease: {:.1} s left); others' commands are refused\n",
+        h.holder,
+        h.expires_in_ms / 1e3
+    )
 }
 
 #[cfg(test)]
@@ -301,5 +323,24 @@ mod tests {
                 .unwrap();
         let steps = format_steps(&steps);
         assert!(steps.contains("channel 2 exhaust 145 ms"), "{steps}");
+    }
+
+    #[test]
+    fn state_table_shows_the_holder() {
+        let s: ValveState = serde_json::from_str(
+            r#"{"stamp_ns": 1, "connected": true, "port": "/dev/paul-bench", "channels": [],
+            "hold": {"holder": "campaign c-3", "what": "uniform campaign, 1200 samples",
+                     "since_ns": 1000000000, "expires_in_ms": 2400.0}}"#,
+        )
+        .unwrap();
+        let line = format_hold(s.hold.as_ref().unwrap(), 13_000_000_000);
+        assert_eq!(
+            line,
+            "  HELD by campaign c-3 (uniform campaign, 1200 samples) for 12 s (lease: 2.4 s \
+             left); others' commands are refused\n"
+        );
+        assert!(format_state(&s).contains("HELD by campaign c-3"));
+        let free = format_state(&ValveState::default());
+        assert!(!free.contains("HELD"), "{free}");
     }
 }

@@ -97,6 +97,14 @@ impl Executor {
                 link,
                 now,
             ),
+            // The service answers the hold itself; nothing for the bench.
+            ValveCommand::Hold { .. } | ValveCommand::Release => self.finished.push((
+                id,
+                Err(ErrorReply::new(
+                    ErrorKind::Internal,
+                    "hold and release are the gateway's, not the bench's",
+                )),
+            )),
             cmd => {
                 self.queue.push_back((id, cmd));
                 self.start_next(link, now);

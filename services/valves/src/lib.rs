@@ -4,6 +4,8 @@
 //!
 //! - [`policy`]: the rig policy, plain and deterministic;
 //! - [`request`]: request parsing with errors that name the field;
+//! - [`hold`]: the hold on the valves (one driver at a time, a lease its
+//!   holder renews), plain and deterministic;
 //! - [`link`]: the wire protocol's host end as a state machine (handshake,
 //!   stop-and-wait resends, heartbeats, completions);
 //! - [`exec`]: runs requests over the link, one actuation at a time;
@@ -14,6 +16,7 @@
 
 pub mod driver;
 pub mod exec;
+pub mod hold;
 pub mod link;
 pub mod policy;
 pub mod request;

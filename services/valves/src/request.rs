@@ -1,12 +1,13 @@
-//! Parsing of `<ns>/valves/command` payloads into [`ValveCommand`], with
-//! errors that name the field and say what was expected.
+//! Parsing of `<ns>/valves/command` payloads into a [`ValveRequest`] (a
+//! [`ValveCommand`] and the optional `holder` every op takes), with errors
+//! that name the field and say what was expected.
 //!
 //! serde's own messages for the tagged enum do not always name the field (a
 //! negative channel reads "invalid value: integer `-1`, expected usize"), so
 //! the JSON is walked by hand. Ranges that depend on the rig (channel count,
 //! budget) are checked by [`crate::policy`].
 
-use paul_common::msg::ValveCommand;
+use paul_common::msg::{ValveCommand, ValveRequest, HOLD_LEASE_RANGE_MS};
 use serde_json::{Map, Value};
 
 /// A request that could not be parsed; nothing reached the wire.
@@ -32,10 +33,15 @@ const OPS: &[(&str, &[&str])] = &[
     ("vent_all", &[]),
     ("rearm", &[]),
     ("led", &["rgb"]),
+    ("hold", &["what", "lease_ms"]),
+    ("release", &[]),
 ];
 
+/// The field every op takes besides its own: who sends it.
+const HOLDER: &str = "holder";
+
 /// Parses one request payload.
-pub fn parse(payload: &[u8]) -> Result<ValveCommand, RequestError> {
+pub fn parse(payload: &[u8]) -> Result<ValveRequest, RequestError> {
     let value: Value = serde_json::from_slice(payload).map_err(|e| {
         err(
             "(body)",
@@ -69,19 +75,20 @@ pub fn parse(payload: &[u8]) -> Result<ValveCommand, RequestError> {
     };
     if let Some(extra) = obj
         .keys()
-        .find(|k| k.as_str() != "op" && !fields.contains(&k.as_str()))
+        .find(|k| k.as_str() != "op" && k.as_str() != HOLDER && !fields.contains(&k.as_str()))
     {
         let takes = if fields.is_empty() {
-            "no other fields".to_string()
+            format!("no other field than {HOLDER}")
         } else {
-            format!("only {}", fields.join(", "))
+            format!("only {} (and {HOLDER})", fields.join(", "))
         };
         return Err(err(
             extra.as_str(),
             format!("unknown field for op {op:?}, which takes {takes}"),
         ));
     }
-    Ok(match op {
+    let holder = holder(&obj)?;
+    let command = match op {
         "inflate" => ValveCommand::Inflate {
             channel: channel(&obj)?,
             ms: number(&obj, "ms")?,
@@ -96,8 +103,61 @@ pub fn parse(payload: &[u8]) -> Result<ValveCommand, RequestError> {
         "vent_all" => ValveCommand::VentAll,
         "rearm" => ValveCommand::Rearm,
         "led" => ValveCommand::Led { rgb: rgb(&obj)? },
+        "hold" | "release" if holder.is_none() => {
+            return Err(err(
+                HOLDER,
+                format!("missing; op {op:?} needs the holder's name, e.g. \"campaign c-3\""),
+            ))
+        }
+        "hold" => ValveCommand::Hold {
+            what: what(&obj)?,
+            lease_ms: lease(&obj)?,
+        },
+        "release" => ValveCommand::Release,
         _ => unreachable!("every op of OPS is handled"),
-    })
+    };
+    Ok(ValveRequest { command, holder })
+}
+
+fn holder(obj: &Map<String, Value>) -> Result<Option<String>, RequestError> {
+    match obj.get(HOLDER) {
+        None => Ok(None),
+        Some(Value::String(s)) if !s.trim().is_empty() => Ok(Some(s.clone())),
+        Some(v) => Err(err(
+            HOLDER,
+            format!(
+                "expected the holder's name, a non-empty string such as \"campaign c-3\", got {v}"
+            ),
+        )),
+    }
+}
+
+fn what(obj: &Map<String, Value>) -> Result<String, RequestError> {
+    match obj.get("what") {
+        None => Ok(String::new()),
+        Some(Value::String(s)) => Ok(s.clone()),
+        Some(v) => Err(err(
+            "what",
+            format!("expected a string saying what the holder does, got {v}"),
+        )),
+    }
+}
+
+fn lease(obj: &Map<String, Value>) -> Result<Option<f64>, RequestError> {
+    let Some(v) = obj.get("lease_ms") else {
+        return Ok(None);
+    };
+    match v.as_f64() {
+        Some(ms) if HOLD_LEASE_RANGE_MS.contains(&ms) => Ok(Some(ms)),
+        _ => Err(err(
+            "lease_ms",
+            format!(
+                "expected a number of milliseconds from {} to {}, got {v}",
+                HOLD_LEASE_RANGE_MS.start(),
+                HOLD_LEASE_RANGE_MS.end()
+            ),
+        )),
+    }
 }
 
 fn get<'a>(obj: &'a Map<String, Value>, field: &str) -> Result<&'a Value, RequestError> {
@@ -177,35 +237,105 @@ mod tests {
         parse(text.as_bytes()).unwrap_err().field
     }
 
+    /// The command of a request without a holder.
+    fn cmd(text: &[u8]) -> ValveCommand {
+        let r = parse(text).unwrap();
+        assert_eq!(r.holder, None);
+        r.command
+    }
+
+    #[test]
+    fn hold_release_and_the_holder_of_every_op() {
+        assert_eq!(
+            parse(br#"{"op":"hold","holder":"campaign c-3","what":"uniform campaign, 12 samples","lease_ms":2000}"#)
+                .unwrap(),
+            ValveRequest::new(
+                ValveCommand::Hold {
+                    what: "uniform campaign, 12 samples".into(),
+                    lease_ms: Some(2000.0)
+                },
+                Some("campaign c-3")
+            )
+        );
+        assert_eq!(
+            parse(br#"{"op":"hold","holder":"motion"}"#).unwrap(),
+            ValveRequest::new(
+                ValveCommand::Hold {
+                    what: String::new(),
+                    lease_ms: None
+                },
+                Some("motion")
+            )
+        );
+        assert_eq!(
+            parse(br#"{"op":"release","holder":"motion"}"#).unwrap(),
+            ValveRequest::new(ValveCommand::Release, Some("motion"))
+        );
+        assert_eq!(
+            parse(br#"{"op":"set","times_ms":[1,2],"holder":"motion"}"#).unwrap(),
+            ValveRequest::new(
+                ValveCommand::Set {
+                    times_ms: vec![1.0, 2.0]
+                },
+                Some("motion")
+            )
+        );
+        assert_eq!(
+            parse(br#"{"op":"vent_all","holder":"x"}"#).unwrap(),
+            ValveRequest::new(ValveCommand::VentAll, Some("x"))
+        );
+        // What a client's serialised request looks like parses back the same.
+        let sent = ValveRequest::new(ValveCommand::Led { rgb: [1, 2, 3] }, Some("campaign c-1"));
+        assert_eq!(parse(&serde_json::to_vec(&sent).unwrap()).unwrap(), sent);
+        // Errors name the field.
+        assert_eq!(field(r#"{"op":"hold"}"#), "holder");
+        assert_eq!(field(r#"{"op":"release"}"#), "holder");
+        assert_eq!(field(r#"{"op":"hold","holder":""}"#), "holder");
+        assert_eq!(field(r#"{"op":"set","times_ms":[],"holder":7}"#), "holder");
+        assert_eq!(field(r#"{"op":"hold","holder":"x","what":1}"#), "what");
+        assert_eq!(
+            field(r#"{"op":"hold","holder":"x","lease_ms":499}"#),
+            "lease_ms"
+        );
+        assert_eq!(
+            field(r#"{"op":"hold","holder":"x","lease_ms":30001}"#),
+            "lease_ms"
+        );
+        assert_eq!(
+            field(r#"{"op":"hold","holder":"x","lease_ms":"3s"}"#),
+            "lease_ms"
+        );
+        assert_eq!(field(r#"{"op":"release","holder":"x","what":"y"}"#), "what");
+        assert!(parse(br#"{"op":"hold","holder":"x","lease_ms":500}"#).is_ok());
+        assert!(parse(br#"{"op":"hold","holder":"x","lease_ms":30000}"#).is_ok());
+    }
+
     #[test]
     fn every_op_parses() {
         assert_eq!(
-            parse(br#"{"op":"inflate","channel":4,"ms":250}"#).unwrap(),
+            cmd(br#"{"op":"inflate","channel":4,"ms":250}"#),
             ValveCommand::Inflate {
                 channel: 4,
                 ms: 250.0
             }
         );
         assert_eq!(
-            parse(br#"{"op":"exhaust","channel":0,"ms":10.5}"#).unwrap(),
+            cmd(br#"{"op":"exhaust","channel":0,"ms":10.5}"#),
             ValveCommand::Exhaust {
                 channel: 0,
                 ms: 10.5
             }
         );
         assert_eq!(
-            parse(br#"{"op":"set","times_ms":[1,2,3]}"#).unwrap(),
+            cmd(br#"{"op":"set","times_ms":[1,2,3]}"#),
             ValveCommand::Set {
                 times_ms: vec![1.0, 2.0, 3.0]
             }
         );
+        assert_eq!(cmd(br#"{"op":"vent_all"}"#), ValveCommand::VentAll);
+        assert_eq!(cmd(br#"{"op":"rearm"}"#), ValveCommand::Rearm);
         assert_eq!(
-            parse(br#"{"op":"vent_all"}"#).unwrap(),
-            ValveCommand::VentAll
-        );
-        assert_eq!(parse(br#"{"op":"rearm"}"#).unwrap(), ValveCommand::Rearm);
-        assert_eq!(
-            parse(br#"{"op":"led","rgb":[255,0,9]}"#).unwrap(),
+            cmd(br#"{"op":"led","rgb":[255,0,9]}"#),
             ValveCommand::Led { rgb: [255, 0, 9] }
         );
     }

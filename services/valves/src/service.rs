@@ -6,22 +6,31 @@
 //! A request is parsed here ([`crate::request`]), run by the driver thread,
 //! and answered when the bench has finished it; every failure is a
 //! `reply_err` with `{"error","detail"}`. A request never stops the service.
+//!
+//! The hold on the valves ([`crate::hold`]) lives here: `hold` and `release`
+//! are answered without the bench, a request from anyone but the holder that
+//! would actuate is refused with `busy`, and the state carries the hold (and
+//! is published at once when a hold is taken, released or lapses). The
+//! e-stop never asks the hold.
 
 use std::future::Future;
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::time::Duration;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::{Duration, Instant};
 
 use paul_common::config::SafetySection;
-use paul_common::msg::{ErrorKind, ErrorReply, ValveState};
+use paul_common::msg::{
+    ErrorKind, ErrorReply, ValveCommand, ValveReply, ValveRequest, ValveState, HOLD_LEASE_MS,
+};
 use paul_common::query::reply;
 use paul_common::{Keys, LoadedConfig};
 use paul_protocol::MAX_HEARTBEAT_TIMEOUT_MS;
-use tokio::sync::Semaphore;
+use tokio::sync::{Notify, Semaphore};
 use tokio::task::JoinSet;
 use zenoh::bytes::Encoding;
 
-use crate::driver::{Baud, Driver, DriverConfig, PortError, Request};
+use crate::driver::{Baud, Driver, DriverConfig, PortError, Request, Snapshot};
+use crate::hold::{Hold, Taken};
 use crate::link::LinkConfig;
 use crate::policy::Policy;
 use crate::state::{valve_reply, valve_state};
@@ -134,18 +143,38 @@ pub async fn run(
     let mut published = ValveState::default();
     let slots = Arc::new(Semaphore::new(MAX_PENDING_REQUESTS));
     let mut pending = JoinSet::new();
+    let gate = Arc::new(Gate::default());
     tokio::pin!(shutdown);
     loop {
+        let lapses = gate.hold().expires_at();
         tokio::select! {
             _ = &mut shutdown => break,
             q = queryable.recv_async() => {
                 let Ok(query) = q else { break };
                 let Ok(slot) = slots.clone().acquire_owned().await else { break };
                 let driver = driver.clone();
+                let gate = gate.clone();
                 pending.spawn(async move {
-                    answer(query, &driver).await;
+                    answer(query, &driver, &gate).await;
                     drop(slot);
                 });
+            }
+            // A hold taken or released: publish at once.
+            _ = gate.changed.notified() => {
+                published = gate.state(&state.borrow().clone());
+                publish_state(&publisher, &published).await;
+            }
+            // A hold not renewed lapses: the valves are free.
+            _ = tokio::time::sleep_until(tokio::time::Instant::from_std(
+                lapses.unwrap_or_else(Instant::now),
+            )), if lapses.is_some() => {
+                // (The lock ends with this statement: `gate.state` takes it again.)
+                let lapsed = gate.hold().expire(Instant::now());
+                if let Some(who) = lapsed {
+                    tracing::warn!(holder = %who, "the hold on the valves lapsed (not renewed)");
+                    published = gate.state(&state.borrow().clone());
+                    publish_state(&publisher, &published).await;
+                }
             }
             Some(_) = pending.join_next(), if !pending.is_empty() => {}
             s = estop.recv_async() => {
@@ -161,15 +190,15 @@ pub async fn run(
                 // A copy, built outside the watch's lock: the serial thread
                 // (real-time) waits for that lock to publish.
                 let snap = state.borrow_and_update().clone();
-                let now = valve_state(&snap);
-                if now.phase_differs(&published) {
+                let now = gate.state(&snap);
+                if now.phase_differs(&published) || holder_differs(&now, &published) {
                     publish_state(&publisher, &now).await;
                     published = now;
                 }
             }
             _ = tick.tick() => {
                 let snap = state.borrow().clone();
-                published = valve_state(&snap);
+                published = gate.state(&snap);
                 publish_state(&publisher, &published).await;
             }
         }
@@ -191,32 +220,127 @@ async fn publish_state(publisher: &zenoh::pubsub::Publisher<'_>, state: &ValveSt
     }
 }
 
+/// The hold, shared by the requests being answered and the main loop.
+#[derive(Default)]
+struct Gate {
+    hold: Mutex<Hold>,
+    /// A hold was taken or released: publish the state now.
+    changed: Notify,
+}
+
+impl Gate {
+    fn hold(&self) -> MutexGuard<'_, Hold> {
+        self.hold.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// The valve state with its hold.
+    fn state(&self, snap: &Snapshot) -> ValveState {
+        let mut s = valve_state(snap);
+        s.hold = self.hold().state(Instant::now());
+        s
+    }
+
+    /// A success reply with the state and its hold.
+    fn reply(&self, snap: &Snapshot, steps: Vec<paul_common::msg::ValveStep>) -> ValveReply {
+        let mut r = valve_reply(snap, steps);
+        r.state.hold = self.hold().state(Instant::now());
+        r
+    }
+
+    /// Takes, renews or releases the hold for `holder`.
+    fn hold_op(&self, holder: &str, cmd: &ValveCommand) -> Result<(), ErrorReply> {
+        let now = Instant::now();
+        let done = match cmd {
+            ValveCommand::Hold { what, lease_ms } => {
+                let lease = Duration::from_secs_f64(lease_ms.unwrap_or(HOLD_LEASE_MS) / 1e3);
+                self.hold()
+                    .take(holder, what, lease, now, paul_common::now_ns())
+                    .map(|t| {
+                        let new = t == Taken::New;
+                        if new {
+                            tracing::info!(holder, what = %what, "the valves are held");
+                        }
+                        new
+                    })
+            }
+            _ => self.hold().release(holder, now).inspect(|&ended| {
+                if ended {
+                    tracing::info!(holder, "the valves are free (released)");
+                }
+            }),
+        };
+        match done {
+            Ok(changed) => {
+                if changed {
+                    self.changed.notify_one();
+                }
+                Ok(())
+            }
+            Err(why) => Err(ErrorReply::new(ErrorKind::Busy, why)),
+        }
+    }
+}
+
+/// Whether the published hold changed holder (not how long it has left).
+fn holder_differs(a: &ValveState, b: &ValveState) -> bool {
+    let who = |s: &ValveState| s.hold.as_ref().map(|h| (h.holder.clone(), h.since_ns));
+    who(a) != who(b)
+}
+
 /// Answers one `<ns>/valves/command` query.
-async fn answer(query: zenoh::query::Query, driver: &Driver) {
+async fn answer(query: zenoh::query::Query, driver: &Driver, gate: &Gate) {
     let payload = query
         .payload()
         .map(|p| p.to_bytes().into_owned())
         .unwrap_or_default();
     let result = match crate::request::parse(&payload) {
         Err(e) => Err(ErrorReply::bad_request(e.to_string())),
-        Ok(cmd) => match tokio::time::timeout(REQUEST_TIMEOUT, driver.command(cmd)).await {
-            Ok(Some(Ok(steps))) => {
+        Ok(ValveRequest {
+            command: cmd @ (ValveCommand::Hold { .. } | ValveCommand::Release),
+            holder,
+        }) => match holder {
+            // The parser demands a holder for these.
+            None => Err(ErrorReply::bad_request("field `holder`: missing")),
+            Some(holder) => gate.hold_op(&holder, &cmd).map(|()| {
                 let snap = driver.state().borrow().clone();
-                Ok(valve_reply(&snap, steps))
-            }
-            Ok(Some(Err(e))) => Err(e),
-            Ok(None) => Err(ErrorReply::new(
-                ErrorKind::Stopping,
-                "the gateway is stopping; retry when it is back",
-            )),
-            Err(_) => Err(ErrorReply::new(
-                ErrorKind::Timeout,
-                format!(
-                    "the bench did not finish within {} s; check <ns>/valves/state",
-                    REQUEST_TIMEOUT.as_secs()
-                ),
-            )),
+                gate.reply(&snap, Vec::new())
+            }),
         },
+        Ok(ValveRequest { command, holder }) => {
+            let refused = gate
+                .hold()
+                .check(holder.as_deref(), &command, Instant::now());
+            match refused {
+                Err(why) => Err(ErrorReply::new(ErrorKind::Busy, why)),
+                Ok(()) => run_command(command, driver, gate).await,
+            }
+        }
     };
     reply(&query, result).await;
+}
+
+/// Runs one actuation request on the bench.
+async fn run_command(
+    cmd: ValveCommand,
+    driver: &Driver,
+    gate: &Gate,
+) -> Result<ValveReply, ErrorReply> {
+    match tokio::time::timeout(REQUEST_TIMEOUT, driver.command(cmd)).await {
+        Ok(Some(Ok(steps))) => {
+            let snap = driver.state().borrow().clone();
+            Ok(gate.reply(&snap, steps))
+        }
+        Ok(Some(Err(e))) => Err(e),
+        Ok(None) => Err(ErrorReply::new(
+            ErrorKind::Stopping,
+            "the gateway is stopping; retry when it is back",
+        )),
+        Err(_) => Err(ErrorReply::new(
+            ErrorKind::Timeout,
+            format!(
+                "the bench did not finish within {} s; check <ns>/valves/state",
+                REQUEST_TIMEOUT.as_secs()
+            ),
+        )),
+    }
 }

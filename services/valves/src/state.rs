@@ -60,6 +60,8 @@ pub fn valve_state(s: &Snapshot) -> ValveState {
             handshakes: s.view.handshakes,
             reconnects: s.reconnects,
         },
+        // The service adds the hold ([`crate::hold`]).
+        hold: None,
     }
 }
 

@@ -42,6 +42,7 @@ mod tests {
             faults: Vec::new(),
             bench: None,
             link: Default::default(),
+            hold: None,
         }
     }
 
