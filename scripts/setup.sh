@@ -2,8 +2,9 @@
 # Installs what building and testing the PAUL rig software needs, when it is
 # missing, on a Debian machine (as root, or with sudo): the C libraries behind
 # the Rust crates, the thumbv7m target for the bench firmware, the zenohd
-# router (cargo install, pinned), and the Python MCAP reader the tests use as
-# an independent check. Safe to run again.
+# router (cargo install, pinned), the Python MCAP reader the tests use as
+# an independent check, and the Python zenoh client of the examples. Safe
+# to run again.
 set -euo pipefail
 
 APT_PACKAGES=(
@@ -62,5 +63,12 @@ fi
 if ! python3 -c 'import websockets' 2>/dev/null; then
   echo "setup: installing the Python websockets client (the Foxglove viewer's test client)"
   python3 -m pip install -q websockets 2>/dev/null || python3 -m pip install -q --break-system-packages websockets
+fi
+# The rig's zenoh client for Python, the version of the zenoh crate: the
+# examples in examples/python (a lab's own scripts) and their test.
+if ! python3 -c 'import importlib.metadata as m, sys; sys.exit(m.version("eclipse-zenoh") != "1.10.2")' 2>/dev/null; then
+  echo "setup: installing the Python zenoh client (eclipse-zenoh 1.10.2)"
+  python3 -m pip install -q eclipse-zenoh==1.10.2 2>/dev/null \
+    || python3 -m pip install -q --break-system-packages eclipse-zenoh==1.10.2
 fi
 echo "setup: ok"

@@ -96,14 +96,26 @@ pub fn parse_request<T: DeserializeOwned>(query: &Query) -> Result<T, ErrorReply
     parse_json(if bytes.is_empty() { b"{}" } else { &bytes })
 }
 
-/// Parses `bytes` as `T`, with an error reply a person can act on.
+/// Parses `bytes` as `T`, with an error reply a person can act on: it
+/// names the field serde stopped at (`target.position_mm`), when not the top.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ErrorReply> {
-    serde_json::from_slice(bytes).map_err(|e| {
+    let name = short_type_name::<T>();
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let path = e.path().to_string();
+        let field = if path == "." {
+            String::new()
+        } else {
+            format!("field `{path}`: ")
+        };
         ErrorReply::bad_request(format!(
-            "the request is not a valid {}: {e}",
-            short_type_name::<T>()
+            "the request is not a valid {name}: {field}{}",
+            e.inner()
         ))
-    })
+    })?;
+    de.end()
+        .map_err(|e| ErrorReply::bad_request(format!("the request is not a valid {name}: {e}")))?;
+    Ok(value)
 }
 
 fn short_type_name<T>() -> &'static str {
@@ -143,4 +155,36 @@ async fn send_error(query: &Query, err: &ErrorReply) -> zenoh::Result<()> {
         .reply_err(body)
         .encoding(Encoding::APPLICATION_JSON)
         .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)] // the fields are only parsed
+    struct Req {
+        target: Target,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)]
+    struct Target {
+        position_mm: [f64; 3],
+    }
+
+    #[test]
+    fn a_malformed_request_names_the_field() {
+        let e = parse_json::<Req>(br#"{"target": {"position_mm": [0, 0]}}"#).unwrap_err();
+        assert_eq!(e.error, ErrorKind::BadRequest);
+        assert!(e.detail.contains("field `target.position_mm`"), "{e}");
+        let e = parse_json::<Req>(b"{").unwrap_err();
+        assert!(
+            e.detail.starts_with("the request is not a valid Req: "),
+            "{e}"
+        );
+        let e = parse_json::<Req>(br#"{"target": {"position_mm": [0, 0, 1]}} x"#).unwrap_err();
+        assert!(e.detail.contains("trailing"), "{e}");
+        assert!(parse_json::<Req>(br#"{"target": {"position_mm": [0, 0, 1]}}"#).is_ok());
+    }
 }

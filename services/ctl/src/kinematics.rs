@@ -6,17 +6,14 @@
 //! `eval` IK answers are run either on the simulated physics in-process
 //! (`--pose-source physics`, the default: the generator's path, deterministic,
 //! from zero as the dataset's samples were) or on the running rig
-//! (`--pose-source truth`: vent, `{"op":"set"}` through `<ns>/valves/command`,
-//! then the settled tip from `<ns>/sim/truth`).
+//! (`--pose-source truth`: each answer driven from zero through the motion
+//! service's `<ns>/motion/drive`, the settled tip from `<ns>/sim/truth`).
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context as _;
-use paul_common::msg::{
-    FkReply, FkRequest, IkReply, IkRequest, Method, SimTruth, SolverInfo, ValveCommand, ValveReply,
-    ValveState, Vec3,
-};
+use paul_common::msg::{FkReply, FkRequest, IkReply, IkRequest, Method, SolverInfo};
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
 use paul_common::{Keys, LoadedConfig};
@@ -311,8 +308,14 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             )
         }
         PoseSource::Truth => {
-            let s = session(&a.service, cfg).await?;
-            let keys = Keys::new(cfg.rig.rig.namespace.clone());
+            let mut motion = crate::motion::Motion::join(
+                &a.service,
+                cfg,
+                paul_common::msg::PoseSource::Truth,
+                10.0,
+                &["motion", "valves", "sim"],
+            )
+            .await?;
             let handle = tokio::runtime::Handle::current();
             // Each answer is a move on the rig and a wait for it to settle.
             let bar = indicatif::ProgressBar::new((test.len() * methods.len()) as u64).with_style(
@@ -323,9 +326,17 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
                 .progress_chars("=> "),
             );
             let report = tokio::task::block_in_place(|| {
+                // From zero, as the dataset's samples were measured; the
+                // settled tip by the simulated truth.
                 let mut run = |t: &[f64]| {
                     bar.inc(1);
-                    handle.block_on(run_on_rig(&s, &keys, t))
+                    match handle.block_on(motion.drive_from_zero(t)) {
+                        Ok((pose, _)) => Some(pose.position_mm),
+                        Err(why) => {
+                            bar.println(format!("an IK answer did not run on the rig: {why}"));
+                            None
+                        }
+                    }
                 };
                 eval::evaluate(
                     &solver,
@@ -337,7 +348,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
                 )
             });
             bar.finish_and_clear();
-            let _ = s.close().await;
+            let _ = motion.session().close().await;
             report
         }
     };
@@ -347,88 +358,4 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         print!("{}", eval::format_report(&report));
     }
     Ok(())
-}
-
-/// Vents the arm empty (as the paper does before each move: every exhaust
-/// open until the simulated truth's bladders and the gateway's estimates
-/// are all empty), sets `times` through the gateway, waits for the tip to
-/// settle, and returns the true tip position; `None` if the rig refused.
-async fn run_on_rig(s: &zenoh::Session, keys: &Keys, times: &[f64]) -> Option<Vec3> {
-    let key = keys.valves_command();
-    let vent: Result<ValveReply, _> =
-        paul_common::query::query(s, &key, &ValveCommand::VentAll, Duration::from_secs(30)).await;
-    if let Err(e) = vent {
-        eprintln!("vent refused: {e}");
-        return None;
-    }
-    if !vented(s, keys).await {
-        eprintln!("the arm did not vent empty within 30 s");
-        return None;
-    }
-    let set = ValveCommand::Set {
-        times_ms: times.to_vec(),
-    };
-    let r: Result<ValveReply, _> =
-        paul_common::query::query(s, &key, &set, Duration::from_secs(60)).await;
-    if let Err(e) = r {
-        eprintln!("set refused: {e}");
-        return None;
-    }
-    settled_tip(s, keys).await
-}
-
-/// Waits until the truth's bladders and the gateway's fill estimates are all
-/// empty; `false` after 30 s.
-async fn vented(s: &zenoh::Session, keys: &Keys) -> bool {
-    let (Ok(truth), Ok(state)) = (
-        s.declare_subscriber(keys.sim_truth()).await,
-        s.declare_subscriber(keys.valves_state()).await,
-    ) else {
-        return false;
-    };
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
-    let (mut arm_empty, mut gateway_empty) = (false, false);
-    while !(arm_empty && gateway_empty) {
-        tokio::select! {
-            _ = tokio::time::sleep_until(deadline) => return false,
-            Ok(t) = truth.recv_async() => {
-                if let Ok(t) = serde_json::from_slice::<SimTruth>(&t.payload().to_bytes()) {
-                    arm_empty = t.fills_ms.iter().all(|&f| f < paul_common::msg::EMPTY_MS);
-                }
-            }
-            Ok(v) = state.recv_async() => {
-                if let Ok(v) = serde_json::from_slice::<ValveState>(&v.payload().to_bytes()) {
-                    gateway_empty = v.all_empty();
-                }
-            }
-        }
-    }
-    true
-}
-
-/// The tip once it has moved less than 0.2 mm over 300 ms of truth stamps.
-async fn settled_tip(s: &zenoh::Session, keys: &Keys) -> Option<Vec3> {
-    let sub = s.declare_subscriber(keys.sim_truth()).await.ok()?;
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let mut window: Vec<(u64, Vec3)> = Vec::new();
-    while Instant::now() < deadline {
-        let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(2), sub.recv_async()).await
-        else {
-            continue;
-        };
-        let Ok(t) = serde_json::from_slice::<SimTruth>(&sample.payload().to_bytes()) else {
-            continue;
-        };
-        window.push((t.stamp_ns, t.position_mm));
-        window.retain(|(st, _)| t.stamp_ns.saturating_sub(*st) <= 300_000_000);
-        let span = window.first().map_or(0, |w| t.stamp_ns - w.0);
-        let moved = window
-            .iter()
-            .map(|(_, p)| paul_common::geometry::distance_mm(*p, t.position_mm))
-            .fold(0.0, f64::max);
-        if span >= 250_000_000 && moved < 0.2 {
-            return Some(t.position_mm);
-        }
-    }
-    None
 }

@@ -17,7 +17,9 @@
 //! - [`record`], [`campaign`], [`replay`]: recordings, campaigns and replay
 //!   through the recorder; [`export`]: `paulctl dataset merge|export`;
 //! - [`experiment`]: `paulctl experiment NAME`, the paper's experiments with reports;
-//! - [`moves`]: `paulctl move|path`, open- and closed-loop moves;
+//! - [`motion`]: `paulctl move|path|motion`, clients of the motion service,
+//!   and the experiments' handle on it;
+//! - [`path_file`]: path files (CSV or JSON), read whole before anything moves;
 //! - [`report`]: experiment reports (PNG plots, CSV, `report.md`);
 //! - [`router`]: `paulctl router`, the zenohd router's config, passwords and check.
 
@@ -29,7 +31,8 @@ pub mod experiment;
 pub mod export;
 pub mod kinematics;
 pub mod launcher;
-pub mod moves;
+pub mod motion;
+pub mod path_file;
 pub mod query;
 pub mod record;
 pub mod replay;

@@ -57,11 +57,15 @@ enum Cmd {
     /// Calibrate the cameras from their images: lenses (intrinsics), then
     /// their poses in the rig frame (extrinsics); writes `[calibration] file`.
     Calibrate(paul_ctl::calibrate::CalibrateArgs),
-    /// Move the tip to a position (and orientation): IK, the valves, the
-    /// settled pose measured; `--closed-loop` corrects from the cameras.
-    Move(paul_ctl::moves::MoveArgs),
-    /// Move through a file of targets (CSV or JSON) without returning to zero.
-    Path(paul_ctl::moves::PathArgs),
+    /// Move the tip to a position (and orientation) through the motion
+    /// service: IK, the valves, the settled pose measured; `--closed-loop`
+    /// corrects from the cameras.
+    Move(paul_ctl::motion::MoveArgs),
+    /// Move through a file of targets (CSV or JSON), or draw a shape
+    /// (`--shape square|triangle|circle`), without returning to zero.
+    Path(paul_ctl::motion::PathArgs),
+    /// The motion service: stop the running move or path, or what it is doing.
+    Motion(paul_ctl::motion::MotionArgs),
     /// Rerun one of the paper's experiments; writes a report folder (plots, CSV, report.md).
     Experiment(paul_ctl::experiment::ExperimentArgs),
     /// The zenohd router's files: its config with access control, the users'
@@ -162,6 +166,7 @@ fn main() -> ExitCode {
         Cmd::Replay(a) => &a.service.config,
         Cmd::Move(a) => &a.service.config,
         Cmd::Path(a) => &a.service.config,
+        Cmd::Motion(a) => &a.service.config,
         Cmd::Experiment(a) => &a.service.config,
     };
     let loaded = match runner::load_config(config) {
@@ -211,8 +216,9 @@ fn main() -> ExitCode {
             Cmd::Record(a) => paul_ctl::record::run(a, &loaded).await,
             Cmd::Campaign(a) => paul_ctl::campaign::run(a, &loaded).await,
             Cmd::Replay(a) => paul_ctl::replay::run(a, &loaded).await,
-            Cmd::Move(a) => paul_ctl::moves::run_move(a, &loaded).await,
-            Cmd::Path(a) => paul_ctl::moves::run_path(a, &loaded).await,
+            Cmd::Move(a) => paul_ctl::motion::run_move(a, &loaded).await,
+            Cmd::Path(a) => paul_ctl::motion::run_path(a, &loaded).await,
+            Cmd::Motion(a) => paul_ctl::motion::run_motion(a, &loaded).await,
             Cmd::Experiment(a) => paul_ctl::experiment::run(a, &loaded).await,
             Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
                 .await

@@ -5,12 +5,10 @@
 //! - [`session`]: a recording's files, split by size or duration, flushed every second;
 //! - [`record`]: recording key expressions (`<ns>/recorder/control`);
 //! - [`seal`]: a file left readable by every MCAP reader when a write fails (a full disk);
-//! - [`settle`]: deciding from the pose stream that the arm has settled;
-//! - [`times`]: random time vectors under the paper's rules;
 //! - [`campaign`]: campaigns (`<ns>/recorder/campaign`, `<ns>/recorder/progress`);
 //! - [`service`]: the zenoh side, [`run`].
 //!
-//! The core (the writer, splitting, flushing, settling, sampling) is plain,
+//! The core (the writer, splitting, flushing) is plain,
 //! synchronous and unit-tested without zenoh.
 
 pub mod campaign;
@@ -20,8 +18,6 @@ pub mod record;
 pub mod seal;
 pub mod service;
 pub mod session;
-pub mod settle;
-pub mod times;
 
 pub use error::RecorderError;
 pub use service::run;

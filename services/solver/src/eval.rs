@@ -20,32 +20,7 @@ pub type Runner<'a> = &'a mut dyn FnMut(&[f64]) -> Option<Vec3>;
 
 /// Mean, median, standard deviation (population) and maximum.
 pub fn stats(errors: &[f64]) -> ErrorStats {
-    let n = errors.len();
-    if n == 0 {
-        return ErrorStats {
-            mean: f64::NAN,
-            median: f64::NAN,
-            std: f64::NAN,
-            max: f64::NAN,
-            count: 0,
-        };
-    }
-    let mean = errors.iter().sum::<f64>() / n as f64;
-    let var = errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n as f64;
-    let mut s = errors.to_vec();
-    s.sort_by(f64::total_cmp);
-    let median = if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    };
-    ErrorStats {
-        mean,
-        median,
-        std: var.sqrt(),
-        max: s[n - 1],
-        count: n,
-    }
+    ErrorStats::of(errors)
 }
 
 /// Shuffles `samples` with `seed` and holds the last `holdout` out:

@@ -117,6 +117,8 @@ fn eval_runs_its_ik_answers_on_the_rig_through_the_gateway() {
     };
     let _sim = start("sim");
     let _valves = start("valves");
+    // The IK answers run through the motion service's drive step.
+    let _motion = start("motion");
     let connected = wait_until(Duration::from_secs(30), || {
         let out = paulctl(&cfg, &["valves", "state", "--json"]);
         out.status.success()

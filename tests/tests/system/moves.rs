@@ -1,4 +1,5 @@
-//! `paulctl move` and `paulctl path` on the simulated rig without cameras
+//! `paulctl move` and `paulctl path`, clients of `paul-motion`, on the
+//! simulated rig without cameras
 //! (`--pose-source truth`): a closed-loop move lands near its target, by the
 //! truth; an unreachable target is refused with the nearest reachable pose
 //! and nothing is driven; a path file with a malformed line is refused,
@@ -50,8 +51,9 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
     let sim = spawn_service(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
     let _valves = spawn_service(&cfg, &["paul-valves"], &dir.path().join("valves.log"));
     let _solver = spawn_service(&cfg, &["paul-solver"], &dir.path().join("solver.log"));
+    let _motion = spawn_service(&cfg, &["paul-motion"], &dir.path().join("motion.log"));
     let started = Instant::now();
-    while !text(&paulctl(&cfg, &["status"])).contains("3 alive") {
+    while !text(&paulctl(&cfg, &["status"])).contains("4 alive") {
         assert!(
             started.elapsed() < Duration::from_secs(30),
             "the rig did not come up"
@@ -143,6 +145,18 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
     // simulated rig frozen): the move stops and says why, then the rig
     // carries on once it runs again.
     let pid = nix::unistd::Pid::from_raw(sim.0.id() as i32);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let loaded = paul_common::RigConfig::load(&cfg).unwrap();
+    let session = rt
+        .block_on(paul_common::session::open(
+            &loaded,
+            paul_common::session::Participant::Tool,
+            &Default::default(),
+        ))
+        .unwrap();
+    let progress = rt
+        .block_on(async { session.declare_subscriber("paul/motion/progress").await })
+        .unwrap();
     let mover = std::thread::spawn({
         let cfg = cfg.clone();
         move || {
@@ -161,7 +175,13 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
             )
         }
     });
-    std::thread::sleep(Duration::from_millis(1500));
+    // The first step measured: the move is in flight.
+    rt.block_on(tokio::time::timeout(
+        Duration::from_secs(60),
+        progress.recv_async(),
+    ))
+    .expect("no step on paul/motion/progress")
+    .unwrap();
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();
     let o = mover.join().unwrap();
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGCONT).unwrap();
@@ -207,7 +227,7 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
         &dir.path().join("cam0.log"),
     );
     let started = Instant::now();
-    while !text(&paulctl(&cfg, &["status"])).contains("5 alive") {
+    while !text(&paulctl(&cfg, &["status"])).contains("6 alive") {
         assert!(
             started.elapsed() < Duration::from_secs(30),
             "triangulator and cam0 not up"

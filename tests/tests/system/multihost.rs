@@ -1,8 +1,8 @@
 //! One rig on three "hosts": network namespaces on a bridge, made by this
 //! test as root (skipped, loudly, where they cannot be made). The rig PC
 //! runs zenohd, the simulated rig and the valve gateway; the vision PC the
-//! two cameras and the triangulator; the lab PC the solver, the recorder and
-//! paulctl. Every service is a client of the router over TLS, signed in as
+//! two cameras and the triangulator; the lab PC the solver, the recorder, the
+//! motion service and paulctl. Every service is a client of the router over TLS, signed in as
 //! its own user, under the shipped access-control table (`paulctl router
 //! config`). The test process joins the bridge as a fourth host to watch the
 //! truth. Checks: the rig comes up across hosts; who may do what (the
@@ -38,6 +38,7 @@ const PLACEMENT: &[(&str, &str, &[&str])] = &[
     ("vision", "triangulator", &[]),
     ("lab", "solver", &[]),
     ("lab", "recorder", &[]),
+    ("lab", "motion", &[]),
 ];
 
 /// The liveliness of the rig: every service seen (cameras once each).
@@ -48,6 +49,7 @@ const ALIVE: &[&str] = &[
     "triangulator",
     "solver",
     "recorder",
+    "motion",
 ];
 
 struct Rig {

@@ -13,6 +13,7 @@ mod calibrate;
 mod camera;
 mod main_job;
 mod pose;
+mod python_client;
 mod viz;
 
 /// The machine to this test alone among the vision tests, until dropped.

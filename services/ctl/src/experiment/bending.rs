@@ -24,7 +24,7 @@ use paul_common::LoadedConfig;
 
 use super::rig::{ends_the_run, open_rig, pose_source_text};
 use super::{paper, progress, Context};
-use crate::moves::Mover;
+use crate::motion::Motion;
 use crate::report::{Markdown, Series};
 
 /// Options of this experiment.
@@ -217,7 +217,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
 /// One curve of segment `k` through `channel`: vent (the rest pose), then
 /// the steps; the points measured and why the curve ended early, if it did.
 async fn measure_curve(
-    mover: &mut Mover,
+    mover: &mut Motion,
     a: &Args,
     ctx: &Context<'_>,
     (k, channel): (usize, usize),
@@ -250,7 +250,7 @@ async fn measure_curve(
         }
         // the air of the steps before must still be there (a latched bench vents)
         if done > 0.0 {
-            if let Some(why) = mover.held(None).await.err() {
+            if let Some(why) = mover.held().await.err() {
                 return (
                     points,
                     Some(format!("before the step to {total} ms: {why}")),
@@ -263,13 +263,8 @@ async fn measure_curve(
             return (points, Some(why));
         }
         done = total;
-        let measured = match mover.measure().await {
-            Ok(pose) => match mover.held(None).await.err() {
-                Some(why) => Err(why),
-                None => Ok(pose),
-            },
-            Err(why) => Err(why),
-        };
+        // The motion service checks that the bench held the air meanwhile.
+        let measured = mover.measure().await;
         match measured {
             Ok(pose) => points.push(Point {
                 total_ms: total,

@@ -10,13 +10,13 @@
 //!   sends the ratio).
 
 use paul_common::msg::{ValveCommand, Vec3};
-use paul_recorder::times::{times_for, TimeRules};
+use paul_rig::times::{times_for, TimeRules};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::rig::{drive_from_zero, ends_the_run};
 use super::{paper, progress, stats, Context};
-use crate::moves::Mover;
+use crate::motion::Motion;
 use crate::report::Markdown;
 
 /// Options of `factors`.
@@ -121,7 +121,7 @@ pub fn moves(
         .collect()
 }
 
-async fn arrive(mover: &mut Mover, pair: &Pair, cmds: &[ValveCommand]) -> anyhow::Result<Vec3> {
+async fn arrive(mover: &mut Motion, pair: &Pair, cmds: &[ValveCommand]) -> anyhow::Result<Vec3> {
     let fail = |e: String| anyhow::anyhow!("{e}");
     mover.empty().await.map_err(fail)?;
     mover.drive(&pair.a).await.map_err(fail)?;
@@ -129,13 +129,12 @@ async fn arrive(mover: &mut Mover, pair: &Pair, cmds: &[ValveCommand]) -> anyhow
         mover.command(c).await.map_err(fail)?;
     }
     let at = mover.measure().await.map_err(fail)?.position_mm;
-    mover.held(None).await.map_err(fail)?;
     Ok(at)
 }
 
 /// One sweep: `(factor, errors over the pairs)`.
 async fn sweep(
-    mover: &mut Mover,
+    mover: &mut Motion,
     ctx: &Context<'_>,
     which: Sweep,
     pairs: &[Pair],

@@ -9,7 +9,7 @@
 
 use paul_common::geometry::distance_mm;
 use paul_common::msg::{ErrorStats, Method, Vec3};
-use paul_recorder::times::times_for;
+use paul_rig::times::times_for;
 
 use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, stats, Context};

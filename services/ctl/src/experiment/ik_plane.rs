@@ -5,10 +5,10 @@
 //! (corrected from the measured error, a few steps). The paper: every error
 //! below 7 mm held parallel, about 20 mm free, 10.78 mm mean over its IK tests.
 
-use paul_common::msg::{MoveEnd, MoveReport, MoveTarget, Vec3};
+use paul_common::msg::{MoveEnd, MoveReport, MoveRequest, MoveTarget, Steering, Vec3};
 
 use super::{paper, progress, spread, stats, Context};
-use crate::moves::{MoveOptions, Mover};
+use crate::motion::Motion;
 use crate::report::Markdown;
 
 /// Which orientation constraint.
@@ -77,7 +77,7 @@ impl Run {
             .filter_map(|r| match &r.end {
                 MoveEnd::Stopped(why) => Some(format!(
                     "{} ({why})",
-                    crate::moves::show3(r.target.position_mm)
+                    crate::motion::show3(r.target.position_mm)
                 )),
                 _ => None,
             })
@@ -113,12 +113,12 @@ const CHOSEN_TIME_SHARE: f64 = 0.9;
 /// Points of the plane the solver reaches with `euler` (held parallel),
 /// inside the workspace rather than on its edge, spread over that area.
 async fn choose_points(
-    mover: &Mover,
+    mover: &Motion,
     grid: &[Vec3],
     euler: Option<Vec3>,
     n: usize,
     t_max_ms: f64,
-    opts: &MoveOptions,
+    opts: &Steering,
 ) -> anyhow::Result<Vec<Vec3>> {
     let bar = progress(grid.len() as u64, "choosing reachable points");
     let mut reachable = Vec::new();
@@ -144,7 +144,7 @@ async fn choose_points(
 /// Runs `ik-plane`.
 pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let mut mover = super::rig::open_rig(ctx, "ik-plane").await?;
-    let mut opts = ctx.steer.options(true);
+    let mut opts = ctx.steer.steering();
     opts.closed_loop = !a.open_loop_only;
     mover
         .empty()
@@ -182,10 +182,13 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
                 position_mm: *p,
                 euler_zyx_deg: euler,
             };
-            let r = mover.move_to(target, &opts).await?;
+            let r = mover.move_to(&MoveRequest::new(target, opts)).await?;
             let mut stop = false;
             if let MoveEnd::Stopped(why) = &r.end {
-                bar.println(format!("point {}: stopped: {why}", crate::moves::show3(*p)));
+                bar.println(format!(
+                    "point {}: stopped: {why}",
+                    crate::motion::show3(*p)
+                ));
                 stop = super::rig::ends_the_run(why);
             }
             reports.push(r);

@@ -29,7 +29,7 @@ use std::process::ExitCode;
 use paul_common::runner::ServiceArgs;
 use paul_common::LoadedConfig;
 
-use crate::moves::SteerArgs;
+use crate::motion::SteerArgs;
 use crate::report::Report;
 
 /// `paulctl experiment`.

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use paul_common::msg::{Method, SimControl, SimFaults, Vec3};
-use paul_recorder::times::{times_for, TimeRules};
+use paul_rig::times::{times_for, TimeRules};
 
 use super::rig::{drive_from_zero, ends_the_run};
 use super::{paper, progress, stats, Context};

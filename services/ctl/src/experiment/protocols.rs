@@ -803,7 +803,7 @@ fn write_report(
          both protocols alike"
     };
     let verdict = |ok: bool| if ok { "met" } else { "not met" };
-    let settle = paul_recorder::settle::default_params();
+    let settle = paul_rig::settle::default_params();
     let window_s = settle.window_ms / 1000.0;
     let quiet_row = match (ours.quiet_spread_mean_mm, paper.quiet_spread_mean_mm) {
         (Some(o), Some(p)) => vec![

@@ -6,21 +6,22 @@
 use anyhow::Context as _;
 use paul_common::msg::Pose;
 use paul_common::RigConfig;
-use paul_recorder::times::TimeRules;
+use paul_rig::times::TimeRules;
 
 use super::Context;
 use crate::campaign::PoseArg;
-use crate::moves::Mover;
+use crate::motion::Motion;
 
-/// Joins the rig for an experiment that moves the arm: `open_mover` checks
-/// the valve gateway, the solver and, for the beacon's poses, the cameras
-/// and the triangulator; the simulated truth needs the simulated rig.
-pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mover> {
+/// Joins the rig for an experiment that moves the arm: [`Motion::open`]
+/// checks the motion service, the valve gateway, the solver and, for the
+/// beacon's poses, the cameras and the triangulator; the simulated truth
+/// needs the simulated rig.
+pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Motion> {
     let how = format!(
         "experiment {experiment} drives the arm of the rig in {}",
         ctx.cfg.path.display()
     );
-    let mover = crate::moves::open_mover(ctx.service, ctx.cfg, ctx.steer)
+    let mover = Motion::open(ctx.service, ctx.cfg, ctx.steer)
         .await
         .context(how.clone())?;
     if matches!(ctx.steer.pose_source, PoseArg::Truth) {
@@ -55,15 +56,10 @@ pub fn paper_rules(rig: &RigConfig) -> TimeRules {
     }
 }
 
+pub use crate::motion::ends_the_run;
+
 /// One point from zero, as the dataset's samples were measured: vent, set
 /// `times`, the settled pose (an error when the bench did not hold them).
-pub async fn drive_from_zero(mover: &mut Mover, times: &[f64]) -> Result<(Pose, u64), String> {
-    mover.empty().await?;
-    mover.drive(times).await
-}
-
-/// Whether a mover's failure ends the whole run (interrupted, or a service
-/// or stream gone silent), not just the curve it happened in.
-pub fn ends_the_run(why: &str) -> bool {
-    why.contains("interrupted") || why.contains("no answer from")
+pub async fn drive_from_zero(mover: &mut Motion, times: &[f64]) -> Result<(Pose, u64), String> {
+    mover.drive_from_zero(times).await
 }

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use paul_common::msg::{DatasetSample, EulerZyxDeg, Vec3};
-use paul_recorder::times::{times_for, TimeRules};
+use paul_rig::times::{times_for, TimeRules};
 
 use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, Context};

@@ -2,9 +2,15 @@
 //! started it: start, resume, stop, status over `<ns>/recorder/campaign`,
 //! progress on `<ns>/recorder/progress`. One campaign at a time: a second is
 //! refused with the first's id.
+//!
+//! A campaign holds the valves (the gateway's hold, [`paul_rig::hold`]) as
+//! `campaign <id>` from before its start reply to its end, stop or give-up,
+//! so nothing else drives them meanwhile; one asked while another tool holds
+//! them is refused with `busy`, naming that tool. When the gateway does not
+//! answer at the start, the run takes the hold as its first step, once the
+//! gateway is there (and fails, saying why, if another tool holds it then).
 
 pub mod file;
-pub mod rig;
 pub mod run;
 
 use std::collections::BTreeSet;
@@ -14,17 +20,18 @@ use std::time::Duration;
 
 use paul_common::dataset::DatasetInfo;
 use paul_common::msg::{
-    CampaignProgress, CampaignRequest, CampaignState, ErrorKind, ErrorReply, PoseSource,
-    SampleMeta, SampleSource, SimControl,
+    CampaignProgress, CampaignRequest, CampaignState, CampaignStrategy, ErrorKind, ErrorReply,
+    PoseSource, Protocol, SampleMeta, SampleSource, SimControl,
 };
 use paul_common::scene::SceneBuilder;
 use paul_common::{Keys, LoadedConfig};
 use tokio::sync::watch;
 use zenoh::bytes::Encoding;
 
-use crate::settle::default_params;
-use crate::times::TimeRules;
 use file::CampaignFile;
+use paul_rig::settle::default_params;
+use paul_rig::times::TimeRules;
+use paul_rig::{Hold, HoldError, Rig};
 
 /// The progress of the current campaign, shared with its task.
 #[derive(Clone)]
@@ -114,6 +121,23 @@ impl Campaigns {
         })
     }
 
+    /// Takes the valves' hold for the campaign `id` about to start:
+    /// `busy` (naming the holder) while another tool holds them; `None`
+    /// when the gateway does not answer (the run takes it, waiting for the
+    /// gateway as for any other service).
+    async fn hold(&self, id: &str, what: &str) -> Result<Option<Hold>, ErrorReply> {
+        match Hold::take(&self.session, &self.keys, &holder(id), what).await {
+            Ok(hold) => Ok(Some(hold)),
+            Err(HoldError::NoGateway(why)) => {
+                tracing::warn!(
+                    "campaign {id}: the gateway did not answer ({why}); the run takes the hold"
+                );
+                Ok(None)
+            }
+            Err(e) => Err(refuse(e.kind(), e.to_string())),
+        }
+    }
+
     fn resolve(&self, out: &Path) -> PathBuf {
         if out.is_absolute() {
             out.to_path_buf()
@@ -189,6 +213,8 @@ impl Campaigns {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "campaign".into())
         });
+        // The valves first: nothing is written while another tool holds them.
+        let hold = self.hold(&dataset, &what(&request, None)).await?;
         let source = match request.pose_source {
             PoseSource::Beacon => SampleSource::Camera,
             PoseSource::Truth => SampleSource::Truth,
@@ -203,7 +229,7 @@ impl Campaigns {
         )
         .map_err(|e| refuse(ErrorKind::Internal, e.to_string()))?
         .with_scene(SceneBuilder::from_config(&self.config).0);
-        self.launch(request, info, file, BTreeSet::new(), (0, 0))
+        self.launch(request, info, file, BTreeSet::new(), (0, 0), hold)
             .await
     }
 
@@ -219,6 +245,16 @@ impl Campaigns {
                 format!("out: {} does not exist", out.display()),
             ));
         }
+        // The valves first: the file is not touched while another tool holds them.
+        let found = CampaignFile::recover(&out)
+            .map_err(|e| refuse(ErrorKind::BadRequest, e.to_string()))?;
+        let hold = self
+            .hold(
+                &found.info.dataset,
+                &what(&found.request, Some(found.samples.len())),
+            )
+            .await?;
+        drop(found);
         let (file, rec) = CampaignFile::resume(
             &out,
             &self.keys.dataset_sample(),
@@ -238,7 +274,7 @@ impl Campaigns {
         }
         let mut request = rec.request;
         request.out = out;
-        self.launch(request, rec.info, file, done, (recorded, failures))
+        self.launch(request, rec.info, file, done, (recorded, failures), hold)
             .await
     }
 
@@ -249,6 +285,7 @@ impl Campaigns {
         file: CampaignFile,
         done: BTreeSet<u64>,
         (recorded, failures): (u64, u64),
+        hold: Option<Hold>,
     ) -> Result<CampaignProgress, ErrorReply> {
         let rig_cfg = &self.config.rig;
         let payload_g = request
@@ -293,7 +330,7 @@ impl Campaigns {
         let (stop_tx, stop) = watch::channel(false);
         let (waiting_tx, mut waiting_rx) = watch::channel(None::<String>);
         let wait = Duration::from_secs_f64(request.wait_s.unwrap_or(30.0).clamp(0.5, 3600.0));
-        let rig = rig::Rig::open(
+        let mut rig = Rig::open(
             self.session.clone(),
             self.keys.clone(),
             request.pose_source,
@@ -309,6 +346,10 @@ impl Campaigns {
                 format!("cannot subscribe to poses: {e}"),
             )
         })?;
+        let what = what(&request, (recorded > 0).then_some(recorded as usize));
+        if let Some(h) = &hold {
+            rig.holder = Some(h.holder().to_string());
+        }
         let plan = run::Plan {
             rules: TimeRules {
                 segments: rig_cfg.arm.segments,
@@ -323,6 +364,8 @@ impl Campaigns {
                 temperature_c: 21.0,
                 payload_g,
             },
+            holder: holder(&info.dataset),
+            what,
             request,
             info,
             done,
@@ -345,7 +388,7 @@ impl Campaigns {
                 mirror.publish().await;
             }
         });
-        let task = tokio::spawn(run::run(rig, file, plan, shared.clone()));
+        let task = tokio::spawn(run::run(rig, hold, file, plan, shared.clone()));
         let snapshot = shared.snapshot();
         shared.publish().await;
         self.current = Some(Running {
@@ -371,4 +414,30 @@ impl Campaigns {
         }
         Ok(r.shared.snapshot())
     }
+}
+
+/// The name a campaign holds the valves under.
+pub fn holder(id: &str) -> String {
+    format!("campaign {id}")
+}
+
+/// What a campaign says it does, for the refusal others get: its kind and
+/// size, e.g. `uniform campaign, 1200 samples` (`resumed ..., 300 done`).
+pub fn what(r: &CampaignRequest, resumed_with: Option<usize>) -> String {
+    let strategy = match r.strategy {
+        CampaignStrategy::Uniform => "uniform",
+        CampaignStrategy::Adaptive => "adaptive",
+    };
+    let protocol = match r.protocol {
+        Protocol::Ours => "",
+        Protocol::Paper => ", the paper's protocol",
+    };
+    let resumed = match resumed_with {
+        Some(n) => format!(
+            "resumed {strategy} campaign, {} samples, {n} done",
+            r.samples
+        ),
+        None => format!("{strategy} campaign, {} samples", r.samples),
+    };
+    format!("{resumed}{protocol}")
 }

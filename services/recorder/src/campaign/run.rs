@@ -3,7 +3,9 @@
 //! for fixed times), record the sample, vent back to zero. A failed detection
 //! is retried once, then the index is discarded and counted. The times are
 //! uniform draws, or (`--strategy adaptive`) the solver's suggestions, asked
-//! [`ADAPTIVE_ROUND`] at a time.
+//! [`ADAPTIVE_ROUND`] at a time. The whole run holds the valves (taken here,
+//! before the first valve command, when the start could not reach the
+//! gateway), and gives them back at its end.
 
 use std::collections::{BTreeSet, VecDeque};
 use std::time::Instant;
@@ -16,11 +18,11 @@ use paul_common::msg::{
 use zenoh::bytes::Encoding;
 
 use super::file::CampaignFile;
-use super::rig::{Abort, Rig};
 use super::Shared;
 use crate::seal::{is_disk_full, seal, Reserve};
-use crate::settle::{Settled, Settler, Unsettled};
-use crate::times::{times_for, within_rules, TimeRules};
+use paul_rig::settle::{Settled, Settler, Unsettled};
+use paul_rig::times::{times_for, within_rules, TimeRules};
+use paul_rig::{Abort, Hold, Rig};
 
 /// The paper's exhaust-all: 2 × 1500 ms (PAUL.m `Deflate()`), then a 3 s pause.
 pub const PAPER_EXHAUST_MS: f64 = 3000.0;
@@ -43,18 +45,29 @@ pub struct Plan {
     pub settle: SettleParams,
     pub done: BTreeSet<u64>,
     pub meta: SampleMeta,
+    /// The name the campaign holds the valves under, and what it says it does.
+    pub holder: String,
+    pub what: String,
 }
 
-/// Runs the campaign to its end, a stop, or a give-up; the file is finished
-/// in every case (on a full disk: with the reserve beside it released, and
-/// sealed without its index when even that was not room enough).
-pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Shared) {
+/// Runs the campaign to its end, a stop, or a give-up, holding the valves
+/// (`hold`, or taken before the first valve command when the start could
+/// not reach the gateway); the file is finished in every case (on a full
+/// disk: with the reserve beside it released, and sealed without its index
+/// when even that was not room enough), and the hold given back.
+pub async fn run(
+    mut rig: Rig,
+    mut hold: Option<Hold>,
+    mut file: CampaignFile,
+    plan: Plan,
+    shared: Shared,
+) {
     let started = Instant::now();
     let path = file.path().to_path_buf();
     let mut reserve = Reserve::beside(&path);
-    let result = campaign(&mut rig, &mut file, &plan, &shared, started).await;
+    let result = campaign(&mut rig, &mut hold, &mut file, &plan, &shared, started).await;
     // Leave the arm at zero, whatever happened (best effort: the gateway may be gone).
-    if !matches!(result, Err(Abort::GaveUp(_))) {
+    if hold.is_some() && !matches!(result, Err(Abort::GaveUp(_))) {
         let zero = ValveCommand::Set {
             times_ms: vec![0.0; plan.rules.segments * plan.rules.bladders_per_segment],
         };
@@ -62,6 +75,9 @@ pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Share
         rig.stop = stop;
         rig.wait = std::time::Duration::from_secs(2);
         let _ = rig.command(&zero).await;
+    }
+    if let Some(h) = hold {
+        h.release().await;
     }
     reserve.release();
     let finished = file.finish().map_err(|e| match seal(&path) {
@@ -113,8 +129,18 @@ pub async fn run(mut rig: Rig, mut file: CampaignFile, plan: Plan, shared: Share
     );
 }
 
+/// Takes the valves' hold unless the campaign has it (another tool holding
+/// them ends the campaign, failed, naming it).
+async fn hold_valves(rig: &mut Rig, hold: &mut Option<Hold>, plan: &Plan) -> Result<(), Abort> {
+    if hold.is_none() {
+        *hold = Some(rig.take_hold(&plan.holder, &plan.what).await?);
+    }
+    Ok(())
+}
+
 async fn campaign(
     rig: &mut Rig,
+    hold: &mut Option<Hold>,
     file: &mut CampaignFile,
     plan: &Plan,
     shared: &Shared,
@@ -138,11 +164,13 @@ async fn campaign(
     file.write_event(&run).map_err(write_err)?;
     // The cameras see the beacon only when its LEDs are lit.
     if rig.pose_source == paul_common::msg::PoseSource::Beacon {
+        hold_valves(rig, hold, plan).await?;
         rig.command(&ValveCommand::Led { rgb: [255; 3] }).await?;
     }
     // The arm may hold air from a crashed run: back to zero and settled first.
     let first = rig.next_pose(0).await?;
     let first_rig_ms = first.rig_ms;
+    hold_valves(rig, hold, plan).await?;
     back_to_zero(rig).await?;
     let after = paul_common::now_ns();
     let _ = settle(rig, plan, after).await?;

@@ -6,11 +6,21 @@
 //! landing to the next) and moves the times along the model's local
 //! Jacobian until model plus bias reaches the target: small changes of the
 //! same bladders, never a jump to another solution of the redundant arm.
-//! It stops within the tolerance, at the step limit, or when two steps
-//! running did no better than the best one.
+//! It stops within the tolerance, at the step limit, or when three steps
+//! running did no better than the best one (a landing scatters by the rig's
+//! repeatability, about 1.4 mm, so one or two worse landings are often luck); a loop that ends worse than its
+//! best step goes back to that step's times ([`Corrector::back_to_best`]),
+//! so a closed-loop move never ends on its worst pose.
 
 use nalgebra::{DMatrix, DVector, UnitQuaternion};
 use paul_common::msg::{MoveEnd, Vec3};
+
+/// Steps running no better than the best one that end the loop.
+pub const WORSE_IN_A_ROW: usize = 3;
+
+/// How much worse than its best step a loop may end before it goes back to
+/// that step's times, mm: below this, the difference is the cameras' noise.
+pub const BACK_TO_BEST_MM: f64 = 0.1;
 
 /// The model's view of the times of one step.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +51,11 @@ pub struct Corrector {
     corrections: usize,
     biases: Vec<Vec3>,
     best_error: f64,
+    /// The step (from 0) that came nearest the target, and the last step's error.
+    best_step: usize,
+    steps: usize,
+    last_error: f64,
+    open_error: f64,
     worse_in_a_row: usize,
 }
 
@@ -66,6 +81,10 @@ impl Corrector {
             corrections: 0,
             biases: Vec::new(),
             best_error: f64::INFINITY,
+            best_step: 0,
+            steps: 0,
+            last_error: f64::INFINITY,
+            open_error: f64::INFINITY,
             worse_in_a_row: 0,
         }
     }
@@ -79,17 +98,11 @@ impl Corrector {
 
     /// Whether the loop goes on after a step that reached `reached`.
     pub fn decide(&mut self, reached: Vec3) -> Option<MoveEnd> {
-        let error = paul_common::geometry::distance_mm(reached, self.target);
-        if error < self.best_error {
-            self.best_error = error;
-            self.worse_in_a_row = 0;
-        } else {
-            self.worse_in_a_row += 1;
-        }
+        let error = self.record(reached);
         if error <= self.tol_mm {
             return Some(MoveEnd::Tolerance);
         }
-        if self.worse_in_a_row >= 2 {
+        if self.worse_in_a_row >= WORSE_IN_A_ROW {
             return Some(MoveEnd::NoImprovement);
         }
         if self.corrections >= self.max_corrections {
@@ -98,12 +111,53 @@ impl Corrector {
         None
     }
 
+    /// Counts a step that reached `reached` (a step back to the best one
+    /// too): its error, mm.
+    pub fn record(&mut self, reached: Vec3) -> f64 {
+        let error = paul_common::geometry::distance_mm(reached, self.target);
+        self.steps += 1;
+        self.last_error = error;
+        if self.steps == 1 {
+            self.open_error = error;
+        }
+        if error < self.best_error {
+            self.best_error = error;
+            self.best_step = self.steps - 1;
+            self.worse_in_a_row = 0;
+        } else {
+            self.worse_in_a_row += 1;
+        }
+        error
+    }
+
+    /// The step to go back to when the loop ended more than
+    /// [`BACK_TO_BEST_MM`] worse than its best one, or worse at all than
+    /// its open-loop step.
+    pub fn back_to_best(&self) -> Option<usize> {
+        let worse = self.last_error > self.best_error + BACK_TO_BEST_MM
+            || self.last_error > self.open_error;
+        (self.steps > 1 && worse && self.best_step != self.steps - 1).then_some(self.best_step)
+    }
+
+    /// Where the model plus the bias so far expects `local`'s times to land.
+    pub fn expected(&self, local: &Local) -> Vec3 {
+        let n = self.biases.len().max(1) as f64;
+        std::array::from_fn(|i| {
+            local.model_mm[i] + self.biases.iter().map(|b| b[i]).sum::<f64>() / n
+        })
+    }
+
     /// The next times, from the step that reached `reached` at `local`;
     /// each time kept within `0..=t_max_ms`.
-    pub fn next_times(&mut self, reached: Vec3, local: &Local, t_max_ms: f64) -> Vec<f64> {
-        self.biases
-            .push(std::array::from_fn(|i| reached[i] - local.model_mm[i]));
-        let n = self.biases.len() as f64;
+    /// `reached` is `None` for a step whose landing says nothing of the
+    /// model's bias from zero (a move from the current state, where the
+    /// transition and the silicone's play decide where it lands).
+    pub fn next_times(&mut self, reached: Option<Vec3>, local: &Local, t_max_ms: f64) -> Vec<f64> {
+        if let Some(reached) = reached {
+            self.biases
+                .push(std::array::from_fn(|i| reached[i] - local.model_mm[i]));
+        }
+        let n = self.biases.len().max(1) as f64;
         let bias: Vec3 = std::array::from_fn(|i| self.biases.iter().map(|b| b[i]).sum::<f64>() / n);
         // Where the model must go so that model + bias is the target (and,
         // held, the model's orientation the target's).
@@ -168,7 +222,7 @@ mod tests {
         let mut c = Corrector::new(target, 0.01, 4);
         let (l, reached) = local(&[200.0, 200.0, 200.0], [2.0, -1.0, 0.5]);
         assert_eq!(c.decide(reached), None);
-        let next = c.next_times(reached, &l, 1000.0);
+        let next = c.next_times(Some(reached), &l, 1000.0);
         let (_, reached) = local(&next, [2.0, -1.0, 0.5]);
         let err = paul_common::geometry::distance_mm(reached, target);
         assert!(err < 0.05, "{err} mm after one step: {next:?}");
@@ -182,7 +236,7 @@ mod tests {
         l.channels = vec![0, 2];
         l.jacobian = vec![l.jacobian[0], l.jacobian[2]];
         l.rotation_jacobian = vec![[0.0; 3]; 2];
-        let next = c.next_times(reached, &l, 1000.0);
+        let next = c.next_times(Some(reached), &l, 1000.0);
         assert_eq!(next[1], 0.0, "a channel at zero stays there");
         assert!(
             next.iter().all(|&t| (0.0..=1000.0).contains(&t)),
@@ -204,7 +258,7 @@ mod tests {
             rotation_jacobian: vec![[0.0; 3], [0.0; 3], [0.02, 0.0, 0.0]],
             channels: vec![0, 1, 2],
         };
-        let t = c.next_times(l.model_mm, &l, 1000.0);
+        let t = c.next_times(Some(l.model_mm), &l, 1000.0);
         assert!(
             (t[0] - 240.0).abs() < 1.0 && (t[1] - 200.0).abs() < 1.0,
             "{t:?}"
@@ -220,8 +274,8 @@ mod tests {
         // Two landings 1 mm either side of the model: the mean bias is zero,
         // so the step aims the model itself at the target.
         let model = l.model_mm;
-        let _ = c.next_times([model[0] + 1.0, model[1], model[2]], &l, 1000.0);
-        let t = c.next_times([model[0] - 1.0, model[1], model[2]], &l, 1000.0);
+        let _ = c.next_times(Some([model[0] + 1.0, model[1], model[2]]), &l, 1000.0);
+        let t = c.next_times(Some([model[0] - 1.0, model[1], model[2]]), &l, 1000.0);
         let (_, real) = local(&t, [0.0; 3]);
         assert!(
             paul_common::geometry::distance_mm(real, [0.0; 3]) < 0.05,
@@ -230,7 +284,7 @@ mod tests {
     }
 
     #[test]
-    fn stops_after_two_steps_no_better_or_at_the_step_limit() {
+    fn stops_after_three_steps_no_better_or_at_the_step_limit() {
         let mut c = Corrector::new([0.0; 3], 0.5, 4);
         assert_eq!(c.decide([2.0, 0.0, 0.0]), None);
         assert_eq!(
@@ -238,13 +292,42 @@ mod tests {
             None,
             "one worse step may be scatter"
         );
-        assert_eq!(c.decide([3.0, 0.0, 0.0]), Some(MoveEnd::NoImprovement));
+        assert_eq!(c.decide([3.0, 0.0, 0.0]), None, "two may be too");
+        assert_eq!(c.decide([2.2, 0.0, 0.0]), Some(MoveEnd::NoImprovement));
 
         let mut c = Corrector::new([0.0; 3], 0.5, 1);
         let (l, _) = local(&[100.0; 3], [0.0; 3]);
         assert_eq!(c.decide([8.0, 0.0, 0.0]), None);
-        let _ = c.next_times([8.0, 0.0, 0.0], &l, 1000.0);
+        let _ = c.next_times(Some([8.0, 0.0, 0.0]), &l, 1000.0);
         assert_eq!(c.decide([4.0, 0.0, 0.0]), Some(MoveEnd::StepLimit));
+    }
+
+    #[test]
+    fn a_loop_that_ends_worse_than_its_best_step_goes_back_to_it() {
+        // The reported case: 1.40 mm open loop, then 1.63 and 2.19 mm.
+        let mut c = Corrector::new([0.0; 3], 1.0, 4);
+        assert_eq!(c.decide([1.40, 0.0, 0.0]), None);
+        assert_eq!(c.back_to_best(), None, "one step: nothing to go back to");
+        assert_eq!(c.decide([1.63, 0.0, 0.0]), None);
+        assert_eq!(c.decide([2.19, 0.0, 0.0]), None);
+        assert_eq!(c.decide([1.71, 0.0, 0.0]), Some(MoveEnd::NoImprovement));
+        assert_eq!(c.back_to_best(), Some(0));
+
+        let mut c = Corrector::new([0.0; 3], 0.5, 4);
+        c.decide([3.0, 0.0, 0.0]);
+        c.decide([1.2, 0.0, 0.0]);
+        c.decide([1.25, 0.0, 0.0]);
+        assert_eq!(c.back_to_best(), None, "within the noise of the best");
+        c.decide([1.9, 0.0, 0.0]);
+        assert_eq!(c.back_to_best(), Some(1));
+
+        // Worse than the open loop at all, even within the noise of the best.
+        let mut c = Corrector::new([0.0; 3], 0.5, 4);
+        c.decide([1.62, 0.0, 0.0]);
+        c.decide([1.65, 0.0, 0.0]);
+        assert_eq!(c.back_to_best(), Some(0));
+        c.record([1.60, 0.0, 0.0]);
+        assert_eq!(c.back_to_best(), None, "the last step is the best");
     }
 
     #[test]

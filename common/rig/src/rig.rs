@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use paul_common::msg::{
     BeaconPose, ErrorKind, PoseSource, SimTruth, SuggestReply, SuggestRequest, ValveCommand,
-    ValveReply, ValveState,
+    ValveReply, ValveRequest, ValveState,
 };
 use paul_common::query::{query, QueryError};
 use paul_common::Keys;
@@ -15,6 +15,7 @@ use tokio::sync::{mpsc, watch};
 
 use paul_common::msg::SettleParams;
 
+use crate::hold::{Hold, HoldError};
 use crate::settle::{Obs, Settled, Settler, Unsettled};
 
 /// Why a campaign step did not complete.
@@ -44,6 +45,9 @@ pub struct Rig {
     pub poses: mpsc::UnboundedReceiver<Obs>,
     pub stop: watch::Receiver<bool>,
     pub waiting: Waiting,
+    /// The name every valve command is sent as: the holder of the valves'
+    /// hold ([`crate::hold`]), when this rig's user holds them.
+    pub holder: Option<String>,
     /// Rig time of the newest pose seen, ms.
     latest_rig_ms: Option<f64>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
@@ -89,6 +93,7 @@ impl Rig {
             poses,
             stop,
             waiting,
+            holder: None,
             latest_rig_ms: None,
             _subscriber: subscriber,
         })
@@ -108,17 +113,47 @@ impl Rig {
         *self.stop.borrow()
     }
 
-    /// Sends a valve command, waiting for an absent gateway up to `wait` and
-    /// re-arming a latched bench once.
+    /// Takes the valves' hold as `holder` (see [`Hold::take`]) and sends
+    /// every later command as that holder; waits for an absent gateway up
+    /// to `wait`, saying so. Another tool holding the valves is
+    /// [`Abort::Refused`] with the gateway's sentence.
+    pub async fn take_hold(&mut self, holder: &str, what: &str) -> Result<Hold, Abort> {
+        let started = Instant::now();
+        loop {
+            if self.stopped() {
+                return Err(Abort::Stopped);
+            }
+            match Hold::take(&self.session, &self.keys, holder, what).await {
+                Ok(hold) => {
+                    self.waiting.send_replace(None);
+                    self.holder = Some(holder.to_string());
+                    return Ok(hold);
+                }
+                Err(HoldError::NoGateway(_)) => {
+                    let what = format!(
+                        "the valve gateway (paul-valves) on {}",
+                        self.keys.valves_command()
+                    );
+                    self.wait_a_bit(started, what).await?;
+                }
+                Err(HoldError::Busy(why)) => return Err(Abort::Refused(format!("busy: {why}"))),
+                Err(e) => return Err(Abort::Refused(e.to_string())),
+            }
+        }
+    }
+
+    /// Sends a valve command (as [`Rig::holder`]), waiting for an absent
+    /// gateway up to `wait` and re-arming a latched bench once.
     pub async fn command(&mut self, cmd: &ValveCommand) -> Result<ValveReply, Abort> {
         let key = self.keys.valves_command();
+        let req = ValveRequest::new(cmd.clone(), self.holder.as_deref());
         let started = Instant::now();
         let mut rearmed = false;
         loop {
             if self.stopped() {
                 return Err(Abort::Stopped);
             }
-            match query::<ValveReply>(&self.session, &key, cmd, COMMAND_TIMEOUT).await {
+            match query::<ValveReply>(&self.session, &key, &req, COMMAND_TIMEOUT).await {
                 Ok(reply) => {
                     self.waiting.send_replace(None);
                     return Ok(reply);
@@ -131,7 +166,7 @@ impl Rig {
                     let _ = query::<ValveReply>(
                         &self.session,
                         &key,
-                        &ValveCommand::Rearm,
+                        &ValveRequest::new(ValveCommand::Rearm, self.holder.as_deref()),
                         COMMAND_TIMEOUT,
                     )
                     .await;
