@@ -167,6 +167,9 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
                     "--position",
                     "30,20,-375",
                     "--closed-loop",
+                    // A tolerance no landing meets: it corrects until stopped.
+                    "--tol-mm",
+                    "0.01",
                     "--pose-source",
                     "truth",
                     "--wait-s",
@@ -176,10 +179,9 @@ fn moves_land_where_they_say_and_bad_targets_move_nothing() {
         }
     });
     // The first step measured: the move is in flight.
-    rt.block_on(tokio::time::timeout(
-        Duration::from_secs(60),
-        progress.recv_async(),
-    ))
+    rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(60), progress.recv_async()).await
+    })
     .expect("no step on paul/motion/progress")
     .unwrap();
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGSTOP).unwrap();

@@ -172,10 +172,18 @@ fn paulctl_up_names_a_service_that_dies() {
     .unwrap();
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&solver, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let text = std::fs::read_to_string(&cfg).unwrap().replace(
-        "services = [\"sim\", \"valves\", \"camera\", \"triangulator\", \"recorder\", \"solver\", \"viz\"]",
-        "services = [\"camera\", \"triangulator\", \"recorder\", \"solver\"]",
-    );
+    let text: String = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("services = [") {
+                "services = [\"camera\", \"triangulator\", \"recorder\", \"solver\"]\n".to_string()
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    assert!(text.contains("services = [\"camera\", \"triangulator\", \"recorder\", \"solver\"]"));
     std::fs::write(&cfg, text).unwrap();
     let out = run_with_timeout(
         Command::new(bin("paulctl"))
