@@ -32,7 +32,10 @@ const MM_PER_DEG: f64 = 1.0;
 /// Finite-difference step of the model's Jacobian, ms.
 const JACOBIAN_STEP_MS: f64 = 20.0;
 /// Most steps back to the best step's times at the end of a closed loop.
-const BACK_TRIES: usize = 2;
+/// Each lands anew, scattered by the rig's repeatability; with two, 2 of 40
+/// moves through the cameras (one run, time scale 1) still ended worse
+/// than their open-loop step.
+const BACK_TRIES: usize = 4;
 /// How long a solver still fitting its model is waited for.
 const MODEL_WAIT: Duration = Duration::from_secs(60);
 
