@@ -12,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${PAUL_BIN:-}" ]; then
-  bash scripts/setup.sh
+  bash scripts/setup.sh --main-job
   cargo build --workspace --bins --release
   PAUL_BIN=target/release
 fi

@@ -5,7 +5,13 @@
 # router (cargo install, pinned), the Python MCAP reader the tests use as
 # an independent check, and the Python zenoh client of the examples. Safe
 # to run again.
+#
+# `setup.sh --main-job` installs only what building and running the rig on
+# one machine needs (scripts/run-sim.sh): no router, no firmware target, no
+# test tools.
 set -euo pipefail
+main_job=""
+if [ "${1:-}" = "--main-job" ]; then main_job=1; fi
 
 APT_PACKAGES=(
   build-essential pkg-config   # C toolchain for -sys crates
@@ -18,6 +24,9 @@ APT_PACKAGES=(
   iproute2                     # ip netns, veth, bridges: the multi-host test's hosts
   openssl                      # deploy/zenoh/make-certs.sh, the router's TLS certificates
 )
+# What the main job needs of them: building the services, the report's font.
+MAIN_JOB_PACKAGES=(build-essential pkg-config libudev-dev clang libclang-dev libopencv-dev fonts-dejavu-core)
+if [ -n "$main_job" ]; then APT_PACKAGES=("${MAIN_JOB_PACKAGES[@]}"); fi
 
 # The rig's zenoh router, the same version as the zenoh crate (Cargo.lock).
 ZENOHD_VERSION=1.10.2
@@ -39,6 +48,10 @@ fi
 
 if ! command -v cargo >/dev/null; then
   echo "setup: cargo not found: install Rust with rustup first" >&2; exit 1
+fi
+if [ -n "$main_job" ]; then
+  echo "setup: ok (the main job's part)"
+  exit 0
 fi
 if command -v rustup >/dev/null && ! rustup target list --installed | grep -qx thumbv7m-none-eabi; then
   echo "setup: adding the thumbv7m-none-eabi target (bench firmware)"

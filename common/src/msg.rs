@@ -151,6 +151,17 @@ pub enum SampleSource {
     Truth,
 }
 
+impl std::fmt::Display for SampleSource {
+    /// The name the JSON uses (`camera`, `generated`, `truth`).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SampleSource::Camera => "camera",
+            SampleSource::Generated => "generated",
+            SampleSource::Truth => "truth",
+        })
+    }
+}
+
 /// Conditions a dataset sample was taken under.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleMeta {

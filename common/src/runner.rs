@@ -8,6 +8,8 @@
 //! shutdown on SIGINT/SIGTERM handed to the service as a future. Start-up
 //! errors (bad config, port in use) print one line and exit with status 2.
 
+mod quiet;
+
 use std::future::Future;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -128,6 +130,7 @@ pub struct UsageError(pub String);
 /// and `paulctl up` add their own time and name). `PAUL_LOG` or `RUST_LOG` set
 /// the filter (default `info`).
 pub fn init_logging() {
+    use tracing_subscriber::filter::FilterExt as _;
     use tracing_subscriber::EnvFilter;
     let filter = std::env::var("PAUL_LOG")
         .ok()
@@ -151,7 +154,7 @@ pub fn init_logging() {
     // zenoh's reasons for a failed connection are caught whatever the filter
     // shows (session::reason), to be reported with the failure.
     let _ = tracing_subscriber::registry()
-        .with(fmt.with_filter(EnvFilter::new(filter)))
+        .with(fmt.with_filter(EnvFilter::new(filter).and(quiet::Quiet)))
         .with(crate::session::reason::Catch.with_filter(crate::session::reason::filter()))
         .try_init();
 }

@@ -23,8 +23,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::msg::Vec3;
-
 /// Points of a shape when `points` is not given.
 pub const DEFAULT_POINTS: usize = 20;
 /// Fewest points a shape may have.
@@ -35,6 +33,7 @@ pub const MAX_POINTS: usize = 1000;
 /// Which shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))] // a command-line value too
 pub enum ShapeKind {
     /// Sides parallel to x and y.
     Square,
@@ -106,7 +105,7 @@ impl Shape {
 
     /// The polygon's corners in order (counter-clockwise from the first);
     /// none for a circle.
-    pub fn corners(&self) -> Vec<Vec3> {
+    pub fn corners(&self) -> Vec<[f64; 3]> {
         let [cx, cy, cz] = self.center_mm;
         match self.kind {
             ShapeKind::Square => {
@@ -140,7 +139,7 @@ impl Shape {
 
     /// The point at arc length `s` (mm) along the outline from its start,
     /// counter-clockwise (taken modulo the perimeter).
-    pub fn point_at_mm(&self, s: f64) -> Vec3 {
+    pub fn point_at_mm(&self, s: f64) -> [f64; 3] {
         let [cx, cy, cz] = self.center_mm;
         let perimeter = self.perimeter_mm();
         let s = s.rem_euclid(perimeter);
@@ -171,7 +170,7 @@ impl Shape {
     /// (the circle: +x of the centre), counter-clockwise seen from above,
     /// the start not repeated at the end. Call [`validate`](Self::validate)
     /// first: an invalid shape's targets are meaningless.
-    pub fn targets(&self) -> Vec<Vec3> {
+    pub fn targets(&self) -> Vec<[f64; 3]> {
         let n = self.point_count();
         let step = self.perimeter_mm() / n as f64;
         (0..n).map(|k| self.point_at_mm(k as f64 * step)).collect()
@@ -179,7 +178,7 @@ impl Shape {
 
     /// Distance (3-D, mm) from `p` to the nearest point of the outline: the
     /// polygon's edges, or the circle.
-    pub fn outline_distance_mm(&self, p: Vec3) -> f64 {
+    pub fn outline_distance_mm(&self, p: [f64; 3]) -> f64 {
         let [cx, cy, cz] = self.center_mm;
         match self.kind {
             ShapeKind::Circle => {
@@ -197,7 +196,7 @@ impl Shape {
 }
 
 /// Distance from `p` to the segment from `a` to `b`.
-fn segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
+fn segment_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
     let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
     let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
@@ -226,12 +225,12 @@ mod tests {
         }
     }
 
-    fn dist(a: Vec3, b: Vec3) -> f64 {
+    fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
         crate::geometry::distance_mm(a, b)
     }
 
     /// Where `p` (on the outline) lies along it from the start, mm.
-    fn arc_position(s: &Shape, p: Vec3) -> f64 {
+    fn arc_position(s: &Shape, p: [f64; 3]) -> f64 {
         if s.kind == ShapeKind::Circle {
             let a = (p[1] - s.center_mm[1]).atan2(p[0] - s.center_mm[0]);
             return a.rem_euclid(TAU) * s.size_mm / 2.0;
@@ -325,7 +324,7 @@ mod tests {
             assert!(dist(t[0], start) < 1e-9, "{kind:?} starts at {:?}", t[0]);
             assert!(dist(*t.last().unwrap(), start) > 1.0, "start not repeated");
             // The angle about the centre only grows, once round.
-            let angle = |p: Vec3| (p[1] - cy).atan2(p[0] - cx);
+            let angle = |p: [f64; 3]| (p[1] - cy).atan2(p[0] - cx);
             let mut turned = 0.0;
             for k in 0..t.len() {
                 let step = (angle(t[(k + 1) % t.len()]) - angle(t[k])).rem_euclid(TAU);
@@ -392,7 +391,7 @@ mod tests {
 
     /// The shipped shape paths (deploy/paths/), as `x,y,z` rows after `#`
     /// comments and the header.
-    fn read_path_file(name: &str) -> Vec<Vec3> {
+    fn read_path_file(name: &str) -> Vec<[f64; 3]> {
         let path = format!("{}/../deploy/paths/{name}", env!("CARGO_MANIFEST_DIR"));
         let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
         let mut rows = text
@@ -411,7 +410,7 @@ mod tests {
     /// What deploy/paths/{square,triangle,circle}.csv draw: 60 mm shapes of
     /// 20 points about the arm's axis 5 mm above its rest position (every
     /// target reachable by the shipped dataset's model).
-    const SHIPPED_CENTER_MM: Vec3 = [0.0, 0.0, -385.0];
+    const SHIPPED_CENTER_MM: [f64; 3] = [0.0, 0.0, -385.0];
 
     #[test]
     fn the_shipped_shape_paths_are_the_shapes_targets() {

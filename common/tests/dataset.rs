@@ -256,7 +256,7 @@ fn a_sample_of_another_dataset_or_source_is_refused() {
         }
     ));
     assert!(
-        err.to_string().contains("sample 1 has source Camera"),
+        err.to_string().contains("sample 1 has source camera"),
         "{err}"
     );
 

@@ -146,11 +146,7 @@ impl DatasetWriter {
         } else if sample.dataset != info.dataset {
             Some(("dataset", sample.dataset.clone(), info.dataset.clone()))
         } else if sample.source != info.source {
-            Some((
-                "source",
-                format!("{:?}", sample.source),
-                format!("{:?}", info.source),
-            ))
+            Some(("source", sample.source.to_string(), info.source.to_string()))
         } else if sample.t_max_ms != info.t_max_ms {
             Some((
                 "t_max_ms",

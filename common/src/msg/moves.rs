@@ -23,6 +23,7 @@ pub struct MoveTarget {
 /// Where the closed loop's Jacobian of the forward model comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))] // a command-line value too
 pub enum JacobianSource {
     /// The solver's model, differentiated analytically (`"jacobian": true` on
     /// `<ns>/solver/fk`): one query per step.

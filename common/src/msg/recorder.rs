@@ -56,6 +56,7 @@ pub struct RecordStatus {
 /// Which timing a campaign follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))] // a command-line value too
 pub enum Protocol {
     /// Event-driven: settle decided from the pose stream.
     #[default]
@@ -67,6 +68,7 @@ pub enum Protocol {
 /// Where a campaign takes its poses from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))] // a command-line value too
 pub enum PoseSource {
     /// `<ns>/beacon/pose`, the triangulated beacon.
     #[default]
@@ -92,6 +94,7 @@ pub struct SettleParams {
 /// How a campaign chooses its time vectors (all under the paper's rules).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "runtime", derive(clap::ValueEnum))] // a command-line value too
 pub enum CampaignStrategy {
     /// Random times, uniform below `t_max_ms`; index `i`'s vector depends on
     /// the seed and `i` alone, so a resumed campaign measures what the first

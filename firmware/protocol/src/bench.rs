@@ -1,6 +1,6 @@
 //! Bench → host messages and their payload layouts.
 
-use crate::frame::DecodeError;
+use crate::error::DecodeError;
 use crate::host::{read_limits, read_version, write_limits, write_version};
 use crate::types::{
     ChannelMode, ChannelState, Counters, FaultCode, Fill, Limits, NakReason, Outcome, Version,

@@ -1,6 +1,6 @@
 //! Host → bench messages and their payload layouts.
 
-use crate::frame::DecodeError;
+use crate::error::DecodeError;
 use crate::types::{ChannelMode, Limits, Version};
 use crate::wire::{Reader, Writer};
 use crate::{Message, MAX_CHANNELS};

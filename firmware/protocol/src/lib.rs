@@ -56,6 +56,7 @@
 
 mod bench;
 mod cobs;
+mod error;
 mod frame;
 mod host;
 mod types;
@@ -65,9 +66,8 @@ mod wire;
 mod tests;
 
 pub use bench::{BenchMsg, Completion, State};
-pub use frame::{
-    decode_frame, encode, DecodeError, Decoder, DecoderStats, EncodeError, Feed, Frame,
-};
+pub use error::DecodeError;
+pub use frame::{decode_frame, encode, Decoder, DecoderStats, EncodeError, Feed, Frame};
 pub use host::HostMsg;
 pub use types::{
     Baud, BaudError, ChannelMode, ChannelState, Counters, FaultCode, Fill, Limits, LimitsError,

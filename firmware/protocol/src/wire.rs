@@ -1,7 +1,7 @@
 //! Byte cursors used to lay out message payloads: little-endian integers,
 //! strict bounds (a short payload is an error, never a panic).
 
-use crate::frame::DecodeError;
+use crate::error::DecodeError;
 
 /// Writes a payload into a fixed buffer. Payload sizes are fixed per message
 /// kind and all fit in [`crate::MAX_PAYLOAD_LEN`] (checked by a test), so the

@@ -3,15 +3,14 @@
 //! frame and JPEG frames on `<ns>/camera/<cam>/image` at a lower rate.
 //! One process per camera (`paul-camera --camera cam0`).
 //!
-//! - [`detect`]: the per-frame beacon detector (DESIGN §7), plain and
-//!   synchronous;
+//! The per-frame beacon detector (DESIGN §7) is `paul_vision::detect`.
+//!
 //! - [`source`]: V4L2, video file, image folder and simulated sources, and
 //!   the capture loop that reopens a failed one with back-off;
 //! - [`service`]: the process: capture and detector threads, publishers,
 //!   drops, `<ns>/camera/<cam>/info`;
 //! - [`rig`]: what a camera takes from the rig file.
 
-pub mod detect;
 pub mod rig;
 pub mod service;
 pub mod source;

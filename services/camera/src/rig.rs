@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use paul_common::config::{CameraSection, LoadedConfig};
 use paul_common::msg::CalibrationInUse;
-use paul_sim::render::{default_camera, Camera};
+use paul_twin::render::{default_camera, Camera};
 
 /// The `[[cameras]]` entry named `cam`, or an error listing the names there are.
 pub fn camera_section<'a>(cfg: &'a LoadedConfig, cam: &str) -> Result<&'a CameraSection, String> {
@@ -42,7 +42,7 @@ pub fn listen_endpoint(cfg: &LoadedConfig, cam: &str) -> Option<String> {
 }
 
 /// The simulated rig's virtual camera for `cam`: `cam<N>` is
-/// `paul_sim::render::default_camera(N)`; another name takes the camera of
+/// `paul_twin::render::default_camera(N)`; another name takes the camera of
 /// its position in `[[cameras]]`.
 pub fn virtual_camera(cfg: &LoadedConfig, cam: &str) -> Option<(usize, Camera)> {
     let index = cam

@@ -21,8 +21,8 @@ use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
 use paul_common::{Keys, LoadedConfig};
-use paul_triangulator::calib::Calibration;
-use paul_triangulator::calibrate::{self, Board};
+use paul_vision::calib::Calibration;
+use paul_vision::calibrate::{self, Board};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -57,16 +57,19 @@ pub enum CampaignCmd {
         /// solver (`paul-solver`, running) suggests, a round at a time, where
         /// its model expects to learn most from the samples so far.
         #[arg(long, value_enum, default_value = "uniform")]
-        strategy: StrategyArg,
+        strategy: CampaignStrategy,
         /// Output MCAP file (must not exist).
         #[arg(long)]
         out: PathBuf,
+        /// Tip payload hung during the campaign, g (written into every sample; default: the rig's).
         #[arg(long)]
         payload_g: Option<f64>,
+        /// `ours` (settled from the pose stream) or `paper` (the paper's host code: fixed pauses, everything exhausted 2 × 1500 ms between samples).
         #[arg(long, value_enum, default_value = "ours")]
-        protocol: ProtocolArg,
+        protocol: Protocol,
+        /// Where each sample's pose comes from: `beacon` (the cameras) or, on the simulated rig, `truth`.
         #[arg(long, value_enum, default_value = "beacon")]
-        pose_source: PoseArg,
+        pose_source: PoseSource,
         /// Dataset id (default: the file's stem).
         #[arg(long)]
         dataset: Option<String>,
@@ -88,39 +91,12 @@ pub enum CampaignCmd {
     },
     /// Continue the campaign of a file after a crash or a stop.
     Resume {
+        /// The campaign file to continue (MCAP).
         #[arg(long)]
         out: PathBuf,
         #[command(flatten)]
         follow: Follow,
     },
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum StrategyArg {
-    Uniform,
-    Adaptive,
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum ProtocolArg {
-    Ours,
-    Paper,
-}
-
-/// Where poses come from: the cameras (`beacon`) or the simulated truth.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum PoseArg {
-    Beacon,
-    Truth,
-}
-
-impl From<PoseArg> for PoseSource {
-    fn from(a: PoseArg) -> Self {
-        match a {
-            PoseArg::Beacon => PoseSource::Beacon,
-            PoseArg::Truth => PoseSource::Truth,
-        }
-    }
 }
 
 /// Runs one `paulctl campaign` command.
@@ -143,17 +119,11 @@ pub async fn run(a: CampaignArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode
                 samples,
                 t_max_ms,
                 seed,
-                strategy: match strategy {
-                    StrategyArg::Uniform => CampaignStrategy::Uniform,
-                    StrategyArg::Adaptive => CampaignStrategy::Adaptive,
-                },
+                strategy,
                 out: absolute(out),
                 payload_g,
-                protocol: match protocol {
-                    ProtocolArg::Ours => Protocol::Ours,
-                    ProtocolArg::Paper => Protocol::Paper,
-                },
-                pose_source: pose_source.into(),
+                protocol,
+                pose_source,
                 dataset,
                 settle: None,
                 wait_s,

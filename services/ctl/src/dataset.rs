@@ -8,8 +8,8 @@ use anyhow::Context as _;
 use paul_common::dataset::{read_datasets, DatasetInfo, DatasetWriter, WriterOptions};
 use paul_common::msg::SampleSource;
 use paul_common::{Keys, LoadedConfig};
-use paul_sim::generator::{Generator, GeneratorConfig};
-use paul_sim::physics::Arm;
+use paul_twin::generator::{Generator, GeneratorConfig};
+use paul_twin::physics::Arm;
 
 /// What to do with datasets.
 #[derive(Debug, Clone, clap::Subcommand)]
@@ -216,13 +216,7 @@ fn info(files: &[PathBuf], json: bool) -> anyhow::Result<()> {
         let (rig, ds, src) = s
             .info
             .as_ref()
-            .map(|i| {
-                (
-                    i.rig.as_str(),
-                    i.dataset.as_str(),
-                    format!("{:?}", i.source).to_lowercase(),
-                )
-            })
+            .map(|i| (i.rig.as_str(), i.dataset.as_str(), i.source.to_string()))
             .unwrap_or(("?", "?", "?".into()));
         println!(
             "{}: {} samples, rig {rig}, dataset {ds}, source {src}{}",

@@ -74,7 +74,7 @@ pub fn merge(a: &MergeArgs, default_topic: &str) -> anyhow::Result<()> {
         .with_context(|| format!("{}: no `paul.dataset` record", a.files[0].display()))?;
     if let Some(other) = infos.iter().find(|i| i.source != first.source) {
         anyhow::bail!(
-            "cannot merge a {:?} dataset with a {:?} one ({}): a generated or truth dataset must never pass for a measured one",
+            "cannot merge a {} dataset with a {} one ({}): a generated or truth dataset must never pass for a measured one",
             first.source,
             other.source,
             other.dataset
@@ -112,16 +112,8 @@ pub fn merge(a: &MergeArgs, default_topic: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_owned()
-    }
-}
-
 /// The CSV header for samples of `channels` channels.
-pub fn csv_header(channels: usize) -> String {
+pub fn csv_header(channels: usize) -> Vec<String> {
     let mut cols: Vec<String> = ["rig", "dataset", "index", "stamp_ns", "t_max_ms"]
         .iter()
         .map(|s| s.to_string())
@@ -156,14 +148,14 @@ pub fn csv_header(channels: usize) -> String {
     ] {
         cols.push(c.into());
     }
-    cols.join(",")
+    cols
 }
 
-/// One sample as a CSV row (times padded or cut to `channels`).
-pub fn csv_row(s: &DatasetSample, channels: usize) -> String {
+/// One sample as a CSV record (times padded or cut to `channels`).
+pub fn csv_row(s: &DatasetSample, channels: usize) -> Vec<String> {
     let mut f: Vec<String> = vec![
-        csv_field(&s.rig),
-        csv_field(&s.dataset),
+        s.rig.clone(),
+        s.dataset.clone(),
         s.index.to_string(),
         s.stamp_ns.to_string(),
         s.t_max_ms.to_string(),
@@ -186,22 +178,22 @@ pub fn csv_row(s: &DatasetSample, channels: usize) -> String {
         .chain(&s.spheres_mm.blue)
         .chain(&tail);
     f.extend(nums.map(|x| x.to_string()));
-    f.push(format!("{:?}", s.source).to_lowercase());
-    f.join(",")
+    f.push(s.source.to_string());
+    f
 }
 
 /// `paulctl dataset export --csv`.
 pub fn export(a: &ExportArgs) -> anyhow::Result<()> {
     let (samples, _, _) = gather(&a.files)?;
     let channels = samples.iter().map(|s| s.times_pct.len()).max().unwrap_or(9);
-    let mut text = csv_header(channels);
-    text.push('\n');
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    csv.write_record(csv_header(channels))?;
     for s in &samples {
-        text.push_str(&csv_row(s, channels));
-        text.push('\n');
+        csv.write_record(csv_row(s, channels))?;
     }
+    let text = csv.into_inner().context("writing the CSV")?;
     if a.csv == Path::new("-") {
-        std::io::stdout().write_all(text.as_bytes())?;
+        std::io::stdout().write_all(&text)?;
     } else {
         std::fs::write(&a.csv, text).with_context(|| format!("writing {}", a.csv.display()))?;
         eprintln!("wrote {} samples to {}", samples.len(), a.csv.display());

@@ -17,8 +17,8 @@ use paul_common::msg::{FkReply, FkRequest, IkReply, IkRequest, Method, SolverInf
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
 use paul_common::{Keys, LoadedConfig};
-use paul_solver::eval;
-use paul_solver::{Solver, SolverConfig};
+use paul_kinematics::eval;
+use paul_kinematics::{Solver, SolverConfig};
 
 /// Which method(s).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -37,9 +37,10 @@ impl MethodArg {
     }
 }
 
-/// Where `eval` takes reached poses from.
+/// Where `eval` runs each answer to measure the pose it reaches (not a
+/// source of live poses: the rig's is [`paul_common::msg::PoseSource`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PoseSource {
+pub enum RunOn {
     /// The simulated physics, in-process.
     Physics,
     /// The running (simulated) rig's `<ns>/sim/truth`.
@@ -54,11 +55,13 @@ pub struct FkArgs {
     /// Nine inflation times, ms.
     #[arg(num_args = 9, required = true, allow_negative_numbers = true)]
     pub times_ms: Vec<f64>,
+    /// Which model answers: `default` (the fitted GP) or `paper` (the paper's nearest neighbours).
     #[arg(long, value_enum, default_value = "default")]
     pub method: MethodArg,
     /// Solve in-process on these dataset files instead of asking the service.
     #[arg(long = "dataset")]
     pub datasets: Vec<PathBuf>,
+    /// Print the JSON reply instead of text.
     #[arg(long)]
     pub json: bool,
 }
@@ -80,10 +83,13 @@ pub struct IkArgs {
     /// mm one degree of orientation error counts as.
     #[arg(long)]
     pub mm_per_deg: Option<f64>,
+    /// Which model answers: `default` (the fitted GP) or `paper` (the paper's nearest neighbours).
     #[arg(long, value_enum, default_value = "default")]
     pub method: MethodArg,
+    /// Solve in-process on these dataset files instead of asking the service.
     #[arg(long = "dataset")]
     pub datasets: Vec<PathBuf>,
+    /// Print the JSON reply instead of text.
     #[arg(long)]
     pub json: bool,
 }
@@ -93,18 +99,22 @@ pub struct IkArgs {
 pub struct EvalArgs {
     #[command(flatten)]
     pub service: ServiceArgs,
+    /// Dataset files (MCAP) whose samples are fitted and held out.
     #[arg(long = "dataset", required = true)]
     pub datasets: Vec<PathBuf>,
     /// Samples held out for validation (the paper: 40).
     #[arg(long, default_value_t = 40)]
     pub holdout: usize,
+    /// Which methods are evaluated: `default` (the fitted GP), `paper` or `both`.
     #[arg(long, value_enum, default_value = "both")]
     pub method: MethodArg,
+    /// Where each method's answer is checked: the simulated physics in-process (`physics`), or the running simulated rig driven there through the motion service (`truth`).
     #[arg(long, value_enum, default_value = "physics")]
-    pub pose_source: PoseSource,
+    pub pose_source: RunOn,
     /// Seed of the hold-out draw.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Print the JSON report instead of text.
     #[arg(long)]
     pub json: bool,
 }
@@ -117,12 +127,13 @@ pub struct SolverArgs {
     /// Load and fit these dataset files in-process instead of asking the service.
     #[arg(long = "dataset")]
     pub datasets: Vec<PathBuf>,
+    /// Print the JSON summary instead of text.
     #[arg(long)]
     pub json: bool,
 }
 
 fn in_process(cfg: &LoadedConfig, datasets: &[PathBuf]) -> anyhow::Result<Solver> {
-    let table = paul_solver::load_table(datasets, None)?;
+    let table = paul_kinematics::load_table(datasets, None)?;
     let mut s = Solver::new(SolverConfig::new(cfg.rig.rig.t_max_ms), table);
     s.fit()?;
     Ok(s)
@@ -277,7 +288,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
     );
     let (train, test) = eval::split(&union.samples, a.holdout, a.seed);
     let t_max = train.iter().map(|s| s.t_max_ms).fold(0.0, f64::max);
-    let table = paul_solver::Table::from_samples(None, &train)?;
+    let table = paul_kinematics::Table::from_samples(None, &train)?;
     let mut solver = Solver::new(SolverConfig::new(cfg.rig.rig.t_max_ms.max(t_max)), table);
     solver.fit()?;
     let methods: Vec<Method> = match a.method {
@@ -285,13 +296,13 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         m => vec![m.one()],
     };
     let report = match a.pose_source {
-        PoseSource::Physics => {
+        RunOn::Physics => {
             let mut params = cfg.rig.sim.clone().unwrap_or_default();
             params.payload_g = test.first().map_or(params.payload_g, |s| s.meta.payload_g);
-            let arm = paul_sim::physics::Arm::new(&params, cfg.rig.arm.segments)?;
-            let mut gen = paul_sim::generator::Generator::new(
+            let arm = paul_twin::physics::Arm::new(&params, cfg.rig.arm.segments)?;
+            let mut gen = paul_twin::generator::Generator::new(
                 arm,
-                paul_sim::generator::GeneratorConfig {
+                paul_twin::generator::GeneratorConfig {
                     t_max_ms: t_max,
                     noise_mm: 0.0,
                     ..Default::default()
@@ -307,7 +318,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
                 "physics",
             )
         }
-        PoseSource::Truth => {
+        RunOn::Truth => {
             let mut motion = crate::motion::Motion::join(
                 &a.service,
                 cfg,

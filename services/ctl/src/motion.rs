@@ -18,7 +18,6 @@ use paul_common::session::Participant;
 use paul_common::shape::{Shape, ShapeKind};
 use paul_common::{Keys, LoadedConfig};
 
-use crate::campaign::PoseArg;
 use crate::query::{query, QueryError};
 
 /// Longest a move may take, wall.
@@ -44,23 +43,16 @@ pub struct SteerArgs {
     /// Where measured poses come from: the cameras' beacon, or (simulated
     /// rig) the simulated truth.
     #[arg(long, value_enum, default_value = "beacon")]
-    pub pose_source: PoseArg,
+    pub pose_source: PoseSource,
     /// Closed loop: the forward model's Jacobian from the solver's model
     /// itself (analytic, one query a step) or by finite differences (one
     /// query per inflated bladder more).
     #[arg(long, value_enum, default_value = "analytic")]
-    pub jacobian: JacobianArg,
+    pub jacobian: JacobianSource,
     /// Stop a move when the pose stream, the gateway or the solver is
     /// silent this long, s.
     #[arg(long, default_value_t = 5.0)]
     pub wait_s: f64,
-}
-
-/// `--jacobian`.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum JacobianArg {
-    Analytic,
-    FiniteDifference,
 }
 
 impl SteerArgs {
@@ -70,11 +62,8 @@ impl SteerArgs {
             closed_loop: self.closed_loop,
             tol_mm: self.tol_mm,
             max_steps: self.max_steps,
-            pose_source: self.pose_source.into(),
-            jacobian: match self.jacobian {
-                JacobianArg::Analytic => JacobianSource::Analytic,
-                JacobianArg::FiniteDifference => JacobianSource::FiniteDifference,
-            },
+            pose_source: self.pose_source,
+            jacobian: self.jacobian,
             wait_s: self.wait_s,
             ..Steering::default()
         }
@@ -118,7 +107,7 @@ pub struct PathArgs {
     pub file: Option<PathBuf>,
     /// Draw a shape instead, in the horizontal plane through `--center`.
     #[arg(long, value_enum, requires_all = ["size", "center"])]
-    pub shape: Option<ShapeArg>,
+    pub shape: Option<ShapeKind>,
     /// The shape's size, mm: a square's or triangle's side, a circle's diameter.
     #[arg(long)]
     pub size: Option<f64>,
@@ -136,14 +125,6 @@ pub struct PathArgs {
     /// Also write the moves' JSON reports (a list) to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
-}
-
-/// `--shape`.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum ShapeArg {
-    Square,
-    Triangle,
-    Circle,
 }
 
 /// `paulctl motion`.
@@ -204,7 +185,7 @@ impl Motion {
         Self::join(
             service,
             cfg,
-            steer.pose_source.into(),
+            steer.pose_source,
             steer.wait_s,
             &["motion", "valves", "solver"],
         )
@@ -438,11 +419,7 @@ pub fn path_request(a: &PathArgs) -> anyhow::Result<PathRequest> {
         (Some(file), _) => req.targets = crate::path_file::read(file)?,
         (None, Some(kind)) => {
             let shape = Shape {
-                kind: match kind {
-                    ShapeArg::Square => ShapeKind::Square,
-                    ShapeArg::Triangle => ShapeKind::Triangle,
-                    ShapeArg::Circle => ShapeKind::Circle,
-                },
+                kind,
                 size_mm: a.size.unwrap_or(f64::NAN),
                 center_mm: three("center", a.center.as_deref().unwrap_or_default())?,
                 points: a.points,

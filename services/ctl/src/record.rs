@@ -26,6 +26,7 @@ pub struct RecordArgs {
 pub enum RecordCmd {
     /// Record these key expressions (e.g. `paul/beacon/pose 'paul/camera/*/image'`).
     Start {
+        /// Key expressions to record.
         #[arg(required = true)]
         keys: Vec<String>,
         /// Output file or prefix (default: `rec-<time>` in the recorder's folder).
@@ -37,16 +38,19 @@ pub enum RecordCmd {
         /// Start a new file after this many seconds.
         #[arg(long)]
         split_s: Option<f64>,
+        /// Print the JSON reply instead of text.
         #[arg(long)]
         json: bool,
     },
     /// Stop the recording and finish its file.
     Stop {
+        /// Print the JSON reply instead of text.
         #[arg(long)]
         json: bool,
     },
     /// What is being recorded.
     Status {
+        /// Print the JSON reply instead of text.
         #[arg(long)]
         json: bool,
     },

@@ -2,9 +2,11 @@
 //! republishes a recording's messages on their keys with their recorded
 //! timing, as `rosbag2 play` does (the solver can be fed from it). Foxglove
 //! views the recorder derives (`foxglove.PoseInFrame`) are not republished;
-//! images go back out as JPEG. A file that is not MCAP, or whose topics are
+//! images go back out as JPEG. The first message waits (up to 3 s) until
+//! every key has a subscriber, and the keys that have none are named. A file that is not MCAP, or whose topics are
 //! not zenoh keys (a foreign recording), is an error naming it.
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -102,6 +104,32 @@ pub fn plan(
     Ok(out)
 }
 
+/// How long the player waits for each key's subscribers (a new peer's
+/// declarations take a moment to meet) before the first message.
+const SUBSCRIBER_WAIT: Duration = Duration::from_secs(3);
+
+/// Waits until every publisher has a matching subscriber, for at most
+/// `within`; the keys nobody subscribes to by then, sorted.
+async fn await_subscribers(
+    publishers: &HashMap<String, zenoh::pubsub::Publisher<'static>>,
+    within: Duration,
+) -> Vec<String> {
+    let deadline = Instant::now() + within;
+    loop {
+        let mut unheard = Vec::new();
+        for (key, p) in publishers {
+            if !p.matching_status().await.is_ok_and(|m| m.matching()) {
+                unheard.push(key.clone());
+            }
+        }
+        if unheard.is_empty() || Instant::now() >= deadline {
+            unheard.sort();
+            return unheard;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
 /// Runs `paulctl replay`.
 pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
@@ -118,8 +146,24 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
     let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
         .await
         .context("joining the rig's zenoh network")?;
-    // Give subscribers a moment to see this new peer before the first message.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut publishers = HashMap::new();
+    for (m, _, _) in &plan {
+        if !publishers.contains_key(&m.topic) {
+            let p = session
+                .declare_publisher(m.topic.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing on {}: {e}", m.topic))?;
+            publishers.insert(m.topic.clone(), p);
+        }
+    }
+    let unheard = await_subscribers(&publishers, SUBSCRIBER_WAIT).await;
+    if !unheard.is_empty() {
+        eprintln!(
+            "paulctl: nobody subscribes to {} yet; replaying anyway",
+            unheard.join(", ")
+        );
+    }
     let mut sent = 0u64;
     loop {
         let t0 = plan[0].0.log_time_ns;
@@ -129,10 +173,9 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
             if let Some(wait) = due.checked_sub(start.elapsed()) {
                 tokio::time::sleep(wait).await;
             }
-            session
-                .put(&m.topic, data.clone())
+            publishers[&m.topic]
+                .put(data.clone())
                 .encoding(enc.clone())
-                .congestion_control(zenoh::qos::CongestionControl::Block)
                 .await
                 .map_err(|e| anyhow::anyhow!("publishing on {}: {e}", m.topic))?;
             sent += 1;

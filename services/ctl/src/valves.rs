@@ -37,21 +37,27 @@ pub enum ValvesCmd {
     /// Exhaust one bladder by MS milliseconds of inflation (the valve stays
     /// open MS × the deflation factor).
     Exhaust {
+        /// Channel, 3 × segment + bladder (segment 0 at the base).
         channel: usize,
+        /// Milliseconds of inflation to take out.
         ms: f64,
+        /// Print the gateway's JSON reply instead of a table.
         #[arg(long)]
         json: bool,
     },
     /// Go to these inflation times (one per channel, ms) from where the arm
     /// is, under the rig policy: e.g. `set 200 0 150 0 0 0 0 0 0`.
     Set {
+        /// Inflation times, ms, one per channel (channel 3 × segment + bladder).
         #[arg(required = true, num_args = 1.., allow_negative_numbers = true)]
         times_ms: Vec<f64>,
+        /// Print the gateway's JSON reply instead of a table.
         #[arg(long)]
         json: bool,
     },
     /// Vent every channel at once (does not latch).
     Vent {
+        /// Print the gateway's JSON reply instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -59,14 +65,19 @@ pub enum ValvesCmd {
     Estop,
     /// Clear a latched fault (after a heartbeat loss, an e-stop, …).
     Rearm {
+        /// Print the gateway's JSON reply instead of a table.
         #[arg(long)]
         json: bool,
     },
     /// Beacon LED brightness, 0–255 each.
     Led {
+        /// Red sphere's LED, 0–255.
         r: u8,
+        /// Green sphere's LED, 0–255.
         g: u8,
+        /// Blue sphere's LED, 0–255.
         b: u8,
+        /// Print the gateway's JSON reply instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -75,6 +86,7 @@ pub enum ValvesCmd {
         /// Keep printing every state published.
         #[arg(long)]
         watch: bool,
+        /// Print the state as JSON.
         #[arg(long)]
         json: bool,
     },

@@ -19,9 +19,9 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use paul_common::msg::{DatasetSample, FkReply, FkRequest, IkRequest, Method};
-use paul_sim::generator::{Generator, GeneratorConfig};
-use paul_solver::table::{linear_nearest_times, Times};
-use paul_solver::{paper, Solver, SolverConfig, Table};
+use paul_kinematics::table::{linear_nearest_times, Times};
+use paul_kinematics::{paper, Solver, SolverConfig, Table};
+use paul_twin::generator::{Generator, GeneratorConfig};
 use rand::SeedableRng;
 
 /// Time per call of `f(0..n)`: the best of [`BATCHES`] passes (the machine
@@ -119,7 +119,7 @@ fn main() {
         return; // `cargo test --benches` probes with --list
     }
     let arm =
-        paul_sim::physics::Arm::new(&paul_common::config::SimParams::default(), 3).expect("arm");
+        paul_twin::physics::Arm::new(&paul_common::config::SimParams::default(), 3).expect("arm");
     let gen = Generator::new(
         arm,
         GeneratorConfig {
@@ -132,7 +132,7 @@ fn main() {
     let (train, test) = all.split_at(1146);
     let probes: Vec<Times> = test
         .iter()
-        .map(|s| paul_solver::eval::times_of(s).expect("times"))
+        .map(|s| paul_kinematics::eval::times_of(s).expect("times"))
         .collect();
     let targets: Vec<[f64; 3]> = test.iter().map(|s| s.position_mm).collect();
     let (small, fit_small) = solver(train);
@@ -144,7 +144,7 @@ fn main() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let big: Vec<DatasetSample> = (0..100_000u64)
         .map(|i| {
-            let t = paul_solver::suggest::draw(&mut rng, 1000.0);
+            let t = paul_kinematics::suggest::draw(&mut rng, 1000.0);
             let p = small.predict(&t, Method::Default).expect("model");
             let mut s = train[0].clone();
             s.index = i;

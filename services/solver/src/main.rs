@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::Parser;
 use paul_common::msg::SolverSummary;
-use paul_common::runner::{run_service, BoxError, ServiceArgs, UsageError};
+use paul_common::runner::{run_service, ServiceArgs};
 
 /// Kinematics solver: loads MCAP datasets and answers `<ns>/solver/fk`,
 /// `<ns>/solver/ik`, `<ns>/solver/suggest` and `<ns>/solver/info`.
@@ -27,7 +27,7 @@ fn main() -> std::process::ExitCode {
         "solver",
         args.service,
         move |cfg| {
-            let paths = paul_solver::service::dataset_paths(cfg, &summary_sets);
+            let paths = paul_solver::dataset_paths(cfg, &summary_sets);
             SolverSummary {
                 datasets: paths.iter().map(|p| p.display().to_string()).collect(),
                 t_max_ms: cfg.rig.rig.t_max_ms,
@@ -36,14 +36,7 @@ fn main() -> std::process::ExitCode {
         move |ctx| async move {
             let shutdown = ctx.shutdown.clone().wait();
             let info = ctx.info.take();
-            paul_solver::run(ctx.config, ctx.session, datasets, Some(info), shutdown)
-                .await
-                .map_err(|e| -> BoxError {
-                    match e {
-                        paul_solver::SolverError::Zenoh(_) => e.into(),
-                        other => UsageError(other.to_string()).into(),
-                    }
-                })
+            paul_solver::run(ctx.config, ctx.session, datasets, Some(info), shutdown).await
         },
     )
 }

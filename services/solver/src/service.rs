@@ -25,19 +25,14 @@ use paul_common::{Keys, LoadedConfig};
 use tokio::sync::Semaphore;
 use tokio::task::JoinSet;
 
-use crate::gp::Gp;
-use crate::{load_table, Solver, SolverConfig, SolverError, Table};
+use paul_kinematics::gp::Gp;
+use paul_kinematics::solver::refit_due;
+use paul_kinematics::{load_table, Solver, SolverConfig, SolverError, Table};
 
 /// Queries computed at once.
 pub const MAX_IN_FLIGHT: usize = 16;
 /// How often new live samples are indexed.
 pub const REINDEX: Duration = Duration::from_millis(250);
-
-/// Whether a table of `rows` whose model saw `fitted` rows should be refitted:
-/// at least 20 new samples and 10 % more than the model saw.
-pub fn refit_due(rows: usize, fitted: usize) -> bool {
-    rows >= 2 && rows >= fitted + 20.max(fitted / 10)
-}
 
 /// The dataset files to load: `--dataset` ones if any, else the rig file's.
 pub fn dataset_paths(config: &LoadedConfig, extra: &[PathBuf]) -> Vec<PathBuf> {
@@ -78,7 +73,7 @@ pub async fn run(
     datasets: Vec<PathBuf>,
     service: Option<ServiceInfo>,
     shutdown: impl Future<Output = ()>,
-) -> Result<(), SolverError> {
+) -> Result<(), zenoh::Error> {
     let keys = Keys::new(config.rig.rig.namespace.clone());
     let paths = dataset_paths(&config, &datasets);
     let rig = Some(config.rig.rig.id.clone());
@@ -109,27 +104,11 @@ pub async fn run(
         fitted_rows: AtomicU64::new(0),
         seed: AtomicU64::new(1),
     });
-    let zerr = |e: zenoh::Error| SolverError::Zenoh(e.to_string());
-    let fk = session
-        .declare_queryable(keys.solver_fk())
-        .await
-        .map_err(zerr)?;
-    let ik = session
-        .declare_queryable(keys.solver_ik())
-        .await
-        .map_err(zerr)?;
-    let suggest = session
-        .declare_queryable(keys.solver_suggest())
-        .await
-        .map_err(zerr)?;
-    let info = session
-        .declare_queryable(keys.solver_info())
-        .await
-        .map_err(zerr)?;
-    let samples = session
-        .declare_subscriber(keys.dataset_sample())
-        .await
-        .map_err(zerr)?;
+    let fk = session.declare_queryable(keys.solver_fk()).await?;
+    let ik = session.declare_queryable(keys.solver_ik()).await?;
+    let suggest = session.declare_queryable(keys.solver_suggest()).await?;
+    let info = session.declare_queryable(keys.solver_info()).await?;
+    let samples = session.declare_subscriber(keys.dataset_sample()).await?;
     let mut fits: JoinSet<()> = JoinSet::new();
     maybe_refit(&shared, &mut fits);
     let slots = Arc::new(Semaphore::new(MAX_IN_FLIGHT));
@@ -226,7 +205,7 @@ fn answer(shared: &Shared, query: &zenoh::query::Query, kind: Kind) -> Result<Ve
         Kind::Suggest => {
             let req: SuggestRequest = parse_request(query)?;
             let seed = shared.seed.fetch_add(1, Ordering::Relaxed);
-            enc(serde_json::to_vec(&crate::suggest::suggest(
+            enc(serde_json::to_vec(&paul_kinematics::suggest::suggest(
                 &solver, &req, seed,
             )?))
         }

@@ -14,9 +14,9 @@ use serde::Serialize;
 use tokio::sync::mpsc;
 use zenoh::bytes::Encoding;
 
-use crate::calib::{CalibError, Calibration};
-use crate::matcher::Matcher;
-use crate::pose::{BeaconGeometry, Gates, PoseSolver};
+use paul_vision::calib::{CalibError, Calibration};
+use paul_vision::matcher::Matcher;
+use paul_vision::pose::{BeaconGeometry, Gates, PoseSolver};
 
 /// Red/blue distance from green when the rig file has no `[sim]` section
 /// to take it from, mm.

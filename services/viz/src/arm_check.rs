@@ -7,7 +7,7 @@ use std::time::Duration;
 use paul_common::config::SimParams;
 use paul_common::msg::ChannelMode;
 use paul_common::scene::{backbone_mm, RigGeometry};
-use paul_sim::physics::Arm;
+use paul_twin::physics::Arm;
 
 fn geometry(p: &SimParams) -> RigGeometry {
     RigGeometry {

@@ -10,6 +10,7 @@ mod deploy;
 mod full_disk;
 mod hold;
 mod kinematics_cli;
+mod layering;
 mod motion;
 mod moves;
 mod multihost;

@@ -190,10 +190,10 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     // generator, no measurement noise): within the rig's repeatability.
     let loaded = paul_common::RigConfig::load(&cfg).unwrap();
     let params = loaded.rig.sim.clone().unwrap_or_default();
-    let arm = paul_sim::physics::Arm::new(&params, loaded.rig.arm.segments).unwrap();
-    let mut generator = paul_sim::generator::Generator::new(
+    let arm = paul_twin::physics::Arm::new(&params, loaded.rig.arm.segments).unwrap();
+    let mut generator = paul_twin::generator::Generator::new(
         arm,
-        paul_sim::generator::GeneratorConfig {
+        paul_twin::generator::GeneratorConfig {
             noise_mm: 0.0,
             ..Default::default()
         },
@@ -335,7 +335,7 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
             .declare_subscriber("paul/recorder/progress")
             .await
             .unwrap();
-        tokio::time::sleep(Duration::from_millis(500)).await;
+        // No pause here: the player waits until it sees these subscribers.
         let file = rec_file.clone();
         let cfg2 = cfg.clone();
         let connect = listen.clone();

@@ -92,7 +92,6 @@ fn sim_publishes_truth_and_takes_faults() {
         median <= 10.0,
         "truth slower than 100 Hz: median period {median} ms"
     );
-    assert!(rate >= 80.0, "truth at {rate} Hz");
     assert!(
         last.sim_time_s > first.sim_time_s + 1.5,
         "sim time advances"

@@ -10,7 +10,7 @@ use std::process::{Command, Output};
 use std::time::Duration;
 
 use paul_integration::*;
-use paul_sim::render::default_camera;
+use paul_twin::render::default_camera;
 
 fn paulctl(cfg: &Path, args: &[&str]) -> Output {
     run_with_timeout(
@@ -72,7 +72,7 @@ fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
     assert!(out.status.success(), "{out:?}");
     println!("{}", String::from_utf8_lossy(&out.stdout));
 
-    let cal = paul_triangulator::calib::Calibration::load(&file).unwrap();
+    let cal = paul_vision::calib::Calibration::load(&file).unwrap();
     for (i, name) in ["cam0", "cam1"].into_iter().enumerate() {
         let c = cal.camera(name).unwrap();
         let truth = default_camera(i).unwrap();

@@ -47,15 +47,14 @@ fn a_simulated_camera_publishes_blobs_on_the_projected_truth() {
     let _sim = spawn_service(&cfg, &["paul-sim"], &dir.path().join("sim.log"));
     // The bench starts with the beacon's LEDs off: the gateway lights them.
     let _valves = spawn_service(&cfg, &["paul-valves"], &dir.path().join("valves.log"));
-    let camera = spawn_service(
+    let _camera = spawn_service(
         &cfg,
         &["paul-camera", "--camera", "cam0"],
         &dir.path().join("camera.log"),
     );
-    let cam_pid = camera.0.id();
     let loaded = RigConfig::load(&cfg).unwrap();
     let keys = Keys::new(loaded.rig.rig.namespace.clone());
-    let virtual_cam = paul_sim::render::default_cameras()[0].clone();
+    let virtual_cam = paul_twin::render::default_cameras()[0].clone();
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
         let session = open(&loaded, Participant::Tool, &ZenohArgs::default()).await.unwrap();
@@ -122,18 +121,12 @@ fn a_simulated_camera_publishes_blobs_on_the_projected_truth() {
         }
         assert!(info.calibration.file.is_some(), "{:?}", info.calibration);
 
-        // CPU share of the camera process over 10 s, and drops meanwhile.
-        let (c0, t0, d0, f0) = (cpu_seconds(cam_pid), Instant::now(), info.dropped, info.frames);
-        tokio::time::sleep(Duration::from_secs(10)).await;
-        while let Ok(Some(_)) = blobs.try_recv() {}
-        let share = (cpu_seconds(cam_pid) - c0) / t0.elapsed().as_secs_f64();
-        let info: CameraInfo = query(&session, &info_key, &(), Duration::from_secs(5)).await.unwrap();
+        // The camera's CPU share and drops over time are a benchmark's
+        // figures (`cargo bench -p paul-integration --bench rates`).
         println!(
-            "FIGURES camera cam0 (sim, {} fps): {:.1} % of one core over 10 s; {} frames, {} dropped in that time ({} dropped since start); detect p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} tracking / {} full frames; worst blob error vs projected truth {worst:.2} px",
+            "FIGURES camera cam0 (sim, {} fps): {} frames, {} dropped; detect p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {} tracking / {} full frames; worst blob error vs projected truth {worst:.2} px",
             info.fps_target,
-            100.0 * share,
-            info.frames - f0,
-            info.dropped - d0,
+            info.frames,
             info.dropped,
             info.detect_ms.p50,
             info.detect_ms.p99,

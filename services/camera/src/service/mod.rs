@@ -4,6 +4,7 @@
 //! JPEG frames on `<ns>/camera/<cam>/image` at `image_fps`, and the
 //! `<ns>/camera/<cam>/info` queryable.
 
+mod capture;
 mod process;
 mod slot;
 mod stats;
@@ -23,13 +24,11 @@ use paul_common::config::{CameraSection, CameraSource, LoadedConfig};
 use paul_common::msg::{CameraInfo, SimTruth};
 use paul_common::query::reply;
 use paul_common::Keys;
-use paul_sim::render::{CameraRenderer, RenderParams};
+use paul_twin::render::{CameraRenderer, RenderParams};
 
-use crate::detect::{Detector, DetectorParams};
 use crate::rig::{calibration_in_use, camera_section, virtual_camera};
-use crate::source::{
-    capture_loop, FolderSource, Opener, SimSource, Source, TruthSlot, VideoSource,
-};
+use crate::source::{FolderSource, Opener, SimSource, Source, TruthSlot, VideoSource};
+use paul_vision::detect::{Detector, DetectorParams};
 
 /// Why the camera service could not run.
 #[derive(Debug, thiserror::Error)]
@@ -40,14 +39,6 @@ pub enum CameraError {
     Zenoh(String),
     #[error("cannot start a thread: {0}")]
     Thread(std::io::Error),
-}
-
-/// Nanoseconds since the Unix epoch, wall clock.
-pub fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
 }
 
 /// Runs camera `cam` of the rig until `shutdown` resolves.
@@ -167,7 +158,7 @@ pub async fn run(
         let (slot, stats, stop) = (slot.clone(), stats.clone(), stop.clone());
         std::thread::Builder::new()
             .name(format!("capture-{cam}"))
-            .spawn(move || capture_loop(open, slot, stats, stop))
+            .spawn(move || capture::capture_loop(open, slot, stats, stop))
             .map_err(CameraError::Thread)?
     };
     let detector = std::thread::Builder::new()

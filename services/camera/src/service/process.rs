@@ -14,9 +14,11 @@ use zenoh::Wait;
 
 use paul_common::msg::{CameraBlobs, CameraImageMeta};
 
-use super::{now_ns, Slot, Stats};
-use crate::detect::{DetectError, Detector, FrameResult};
+use paul_common::now_ns;
+
+use super::{Slot, Stats};
 use crate::source::{Captured, Image};
+use paul_vision::detect::{DetectError, Detector, FrameResult};
 
 /// Whether a frame stamped `stamp_ns` is too old at `now_ns` to be processed:
 /// older than two frame periods.
@@ -170,7 +172,7 @@ mod tests {
 
     #[test]
     fn a_rendered_frame_encodes_as_jpeg() {
-        let f = paul_sim::render::Frame::new(64, 48);
+        let f = paul_twin::render::Frame::new(64, 48);
         let jpeg = encode_jpeg(&Image::Bgr(f)).unwrap();
         assert_eq!(&jpeg.to_vec()[..2], &[0xff, 0xd8]);
     }

@@ -65,7 +65,7 @@ impl Slot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use paul_sim::render::Frame;
+    use paul_twin::render::Frame;
 
     fn frame(seq: u64) -> Captured {
         Captured {

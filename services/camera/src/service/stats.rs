@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use paul_common::msg::{CameraState, CandidateCounts, SphereCandidates, TimingMs};
 
-use crate::detect::{FrameResult, Mode};
+use paul_vision::detect::{FrameResult, Mode};
 
 /// Frames kept for the detection-time figures.
 const TIMING_WINDOW: usize = 300;

@@ -17,9 +17,9 @@ use std::time::{Duration, Instant};
 
 use paul_common::config::SimParams;
 use paul_common::msg::{SegmentTruth, SimTruth};
-use paul_sim::physics::dynamics::{chain, Body};
-use paul_sim::physics::kinematics::arc;
-use paul_sim::render::{occluded_for, BoardPose, CameraRenderer, Checkerboard, Frame, Scene};
+use paul_twin::physics::dynamics::{chain, Body};
+use paul_twin::physics::kinematics::arc;
+use paul_twin::render::{occluded_for, BoardPose, CameraRenderer, Checkerboard, Frame, Scene};
 
 use super::{sleep_unless, Captured, Image, Source, SourceError};
 
@@ -195,7 +195,7 @@ pub fn render(
     truth: &SimTruth,
     seq: u64,
     out: &mut Frame,
-) -> Result<(), paul_sim::render::RenderError> {
+) -> Result<(), paul_twin::render::RenderError> {
     if let Some(board) = truth.board {
         // The calibration board in front of the camera: it alone is seen.
         let board_pose: BoardPose = board.into();
@@ -243,7 +243,7 @@ pub fn backbone(body: &Body, segments: &[SegmentTruth], per_segment: usize) -> V
 #[cfg(test)]
 mod tests {
     use super::*;
-    use paul_sim::physics::Arm;
+    use paul_twin::physics::Arm;
 
     #[test]
     fn the_body_from_the_truth_is_the_simulators_body() {

@@ -10,7 +10,7 @@ use opencv::prelude::*;
 use opencv::{imgcodecs, videoio};
 
 use super::{sleep_unless, Captured, Image, Source, SourceError};
-use crate::service::now_ns;
+use paul_common::now_ns;
 
 /// A V4L2 device or a video file.
 pub struct VideoSource {

@@ -31,6 +31,7 @@ pub struct Args {
     /// Deflation factors tried.
     #[arg(long, value_delimiter = ',', default_values_t = [1.2, 1.3, 1.45, 1.6, 1.75])]
     pub deflation: Vec<f64>,
+    /// Seed of the random time vectors.
     #[arg(long, default_value_t = 11)]
     pub seed: u64,
 }

@@ -36,6 +36,7 @@ pub struct Args {
     /// Spacing of the grid the points are chosen from, mm.
     #[arg(long, default_value_t = 20.0)]
     pub grid_mm: f64,
+    /// `parallel` (the tip held parallel to the plane, the paper's experiment 1), `free` (position only, experiment 2) or `both`.
     #[arg(long, value_enum, default_value = "both")]
     pub condition: Condition,
     /// Open loop only (no corrections).

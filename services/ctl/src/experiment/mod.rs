@@ -135,7 +135,7 @@ pub fn progress(n: u64, what: &str) -> indicatif::ProgressBar {
 /// Mean, median, standard deviation and maximum of errors (NaN skipped).
 pub fn stats(v: &[f64]) -> paul_common::msg::ErrorStats {
     let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    paul_solver::eval::stats(&finite)
+    paul_kinematics::eval::stats(&finite)
 }
 
 /// `n` of `points`, spread out: the first, then each time the one farthest

@@ -24,6 +24,7 @@ pub struct Args {
     /// Payloads, g (the paper's by default).
     #[arg(long, value_delimiter = ',', default_values_t = paper::PAYLOAD_G)]
     pub grams: Vec<f64>,
+    /// Seed of the random time vectors.
     #[arg(long, default_value_t = 5)]
     pub seed: u64,
     /// Longest time drawn, ms (default: the rig's t_max_ms).

@@ -39,8 +39,8 @@ use paul_common::msg::{
 use paul_common::query::query;
 use paul_common::session::{self, Participant};
 use paul_common::Keys;
-use paul_solver::eval::times_of;
-use paul_solver::Table;
+use paul_kinematics::eval::times_of;
+use paul_kinematics::Table;
 use serde::Serialize;
 
 use super::rig::pose_source_text;
@@ -438,7 +438,7 @@ fn fk_errors(train: &[DatasetSample], test: &[DatasetSample]) -> anyhow::Result<
     Ok(test
         .iter()
         .filter_map(|s| {
-            let (pose, _) = paul_solver::paper::fk(&table, &times_of(s)?)?;
+            let (pose, _) = paul_kinematics::paper::fk(&table, &times_of(s)?)?;
             Some(distance_mm(pose.position_mm, s.position_mm))
         })
         .collect())
@@ -464,7 +464,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
             .await
             .context(how.clone())?;
     }
-    let pose_source: PoseSource = ctx.steer.pose_source.into();
+    let pose_source = ctx.steer.pose_source;
     if pose_source == PoseSource::Beacon {
         crate::alive::require_alive(&session, &keys, "triangulator")
             .await

@@ -9,8 +9,8 @@ use paul_common::RigConfig;
 use paul_rig::times::TimeRules;
 
 use super::Context;
-use crate::campaign::PoseArg;
 use crate::motion::Motion;
+use paul_common::msg::PoseSource;
 
 /// Joins the rig for an experiment that moves the arm: [`Motion::open`]
 /// checks the motion service, the valve gateway, the solver and, for the
@@ -24,7 +24,7 @@ pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mot
     let mover = Motion::open(ctx.service, ctx.cfg, ctx.steer)
         .await
         .context(how.clone())?;
-    if matches!(ctx.steer.pose_source, PoseArg::Truth) {
+    if matches!(ctx.steer.pose_source, PoseSource::Truth) {
         crate::alive::require_alive(mover.session(), mover.keys(), "sim")
             .await
             .with_context(|| {
@@ -40,8 +40,8 @@ pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mot
 /// Where the experiment's measured poses came from, for a report.
 pub fn pose_source_text(ctx: &Context<'_>) -> &'static str {
     match ctx.steer.pose_source {
-        PoseArg::Beacon => "the cameras' beacon (--pose-source beacon)",
-        PoseArg::Truth => "the simulated truth (--pose-source truth)",
+        PoseSource::Beacon => "the cameras' beacon (--pose-source beacon)",
+        PoseSource::Truth => "the simulated truth (--pose-source truth)",
     }
 }
 

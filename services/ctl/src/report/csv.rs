@@ -1,5 +1,5 @@
 //! CSV files of a report: a header line, then one line per row (RFC 4180
-//! quoting, `\n` line ends).
+//! quoting by the `csv` crate, `\n` line ends).
 
 use std::path::PathBuf;
 
@@ -31,14 +31,21 @@ impl Report {
         rows: &[Vec<String>],
     ) -> Result<PathBuf, ReportError> {
         let text = csv_string(name, header, rows)?;
-        self.write_file(name, text.as_bytes())
+        self.write_file(name, &text)
     }
 }
 
-/// The CSV text of `header` and `rows`; `name` is for the error message.
-fn csv_string(name: &str, header: &[&str], rows: &[Vec<String>]) -> Result<String, ReportError> {
-    let mut out = String::new();
-    push_line(&mut out, header.iter().copied());
+/// The CSV text of `header` and `rows` (the `csv` crate's RFC 4180
+/// quoting); `name` is for the error message.
+fn csv_string(name: &str, header: &[&str], rows: &[Vec<String>]) -> Result<Vec<u8>, ReportError> {
+    let io = |e: csv::Error| ReportError::Io {
+        path: name.into(),
+        source: std::io::Error::other(e),
+    };
+    let mut out = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    out.write_record(header).map_err(io)?;
     for (i, row) in rows.iter().enumerate() {
         if row.len() != header.len() {
             return Err(ReportError::RowWidth {
@@ -48,28 +55,12 @@ fn csv_string(name: &str, header: &[&str], rows: &[Vec<String>]) -> Result<Strin
                 want: header.len(),
             });
         }
-        push_line(&mut out, row.iter().map(String::as_str));
+        out.write_record(row).map_err(io)?;
     }
-    Ok(out)
-}
-
-fn push_line<'a>(out: &mut String, cells: impl Iterator<Item = &'a str>) {
-    for (i, cell) in cells.enumerate() {
-        if i > 0 {
-            out.push(',');
-        }
-        out.push_str(&quote(cell));
-    }
-    out.push('\n');
-}
-
-/// A CSV field: as is, or quoted with inner quotes doubled.
-pub(crate) fn quote(cell: &str) -> String {
-    if cell.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", cell.replace('"', "\"\""))
-    } else {
-        cell.to_string()
-    }
+    out.into_inner().map_err(|e| ReportError::Io {
+        path: name.into(),
+        source: std::io::Error::other(e.to_string()),
+    })
 }
 
 /// The shortest round-trip text of `v` (Rust's `Display` for `f64`).

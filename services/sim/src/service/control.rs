@@ -6,8 +6,8 @@ use paul_common::msg::{
 };
 
 use super::plant::{ArmPlant, Faults};
-use crate::physics::Fault;
-use crate::render::{default_camera, default_cameras, Checkerboard, AIM_POINT};
+use paul_twin::physics::Fault;
+use paul_twin::render::{default_camera, default_cameras, Checkerboard, AIM_POINT};
 
 /// A JSON error as a sentence for the reply.
 pub fn parse_error(e: &serde_json::Error) -> String {
@@ -163,7 +163,7 @@ mod tests {
     use paul_common::msg::Sphere;
 
     fn plant() -> ArmPlant {
-        ArmPlant::new(crate::physics::Arm::new(&SimParams::default(), 3).unwrap())
+        ArmPlant::new(paul_twin::physics::Arm::new(&SimParams::default(), 3).unwrap())
     }
 
     #[test]

@@ -27,7 +27,7 @@ use paul_emulator::{BenchOptions, ControllerConfig, EmulatedBench};
 use zenoh::bytes::Encoding;
 use zenoh::Wait;
 
-use crate::physics::Arm;
+use paul_twin::physics::Arm;
 use plant::{ArmPlant, Faults};
 
 /// Period of `<ns>/sim/truth` (wall clock): 125 Hz.
@@ -50,7 +50,7 @@ pub enum SimError {
         expected: String,
     },
     #[error("the simulated arm: {0}")]
-    Arm(#[from] crate::physics::ArmError),
+    Arm(#[from] paul_twin::physics::ArmError),
     #[error("the emulated bench: {0}")]
     Bench(#[from] paul_emulator::EmulatorError),
     #[error("cannot create the folder of the bench link {path}: {source}")]

@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use paul_common::msg::{BoardTruth, ChannelMode, Occlusion, SimTruth};
 use paul_emulator::{Outputs, Plant};
 
-use crate::physics::Arm;
+use paul_twin::physics::Arm;
 
 /// Faults the service keeps itself (the arm keeps punctures and leaks).
 #[derive(Debug, Clone, Default, PartialEq)]

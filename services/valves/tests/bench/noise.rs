@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use crate::support::Rig;
 use paul_emulator::BenchOptions;
-use paul_integration::wait_until_async;
 use paul_protocol::ChannelMode;
+use paul_testkit::wait_until_async;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_percent_corrupt_bytes_no_wrong_actuation_every_command_completes() {

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use crate::support::{print_distribution, Rig};
 use paul_emulator::BenchOptions;
-use paul_integration::wait_until_async;
 use paul_protocol::ChannelMode;
+use paul_testkit::wait_until_async;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn timed_commands_complete_within_5_ms_of_their_duration() {

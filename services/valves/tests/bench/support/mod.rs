@@ -13,7 +13,7 @@ use paul_common::{Keys, LoadedConfig, RigConfig};
 use paul_emulator::{BenchOptions, EmulatedBench, RecordingPlant};
 use serde_json::Value;
 
-pub use paul_integration::free_port;
+pub use paul_testkit::free_port;
 
 /// A bench, a rig config naming its link, and a client session.
 pub struct Rig {

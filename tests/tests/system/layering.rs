@@ -1,0 +1,150 @@
+//! The workspace's layering, as `cargo metadata` and the sources state it:
+//! what two processes share is a library under `common/` (or `firmware/`),
+//! so no crate's normal dependencies include a crate under `services/`; the
+//! libraries that run no process (`paul-twin`, `paul-vision`,
+//! `paul-kinematics`) do not depend on zenoh or tokio; and inside every
+//! crate no two top-level modules import each other.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use paul_integration::root;
+
+/// Every workspace package: its name, manifest folder, and its normal
+/// (not dev, not build) dependencies as `(name, path if local)`.
+struct Package {
+    name: String,
+    dir: PathBuf,
+    normal: Vec<(String, Option<PathBuf>)>,
+}
+
+fn packages() -> Vec<Package> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    meta["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| Package {
+            name: p["name"].as_str().unwrap().to_string(),
+            dir: Path::new(p["manifest_path"].as_str().unwrap())
+                .parent()
+                .unwrap()
+                .to_path_buf(),
+            normal: p["dependencies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["kind"].is_null())
+                .map(|d| {
+                    (
+                        d["name"].as_str().unwrap().to_string(),
+                        d["path"].as_str().map(PathBuf::from),
+                    )
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+#[test]
+fn no_crate_links_a_service_and_the_pure_libraries_join_no_network() {
+    let services = root().join("services");
+    let mut wrong = Vec::new();
+    for p in packages() {
+        for (dep, path) in &p.normal {
+            if path.as_ref().is_some_and(|d| d.starts_with(&services)) {
+                wrong.push(format!("{} depends on the service crate {dep}", p.name));
+            }
+        }
+        if ["paul-twin", "paul-vision", "paul-kinematics"].contains(&p.name.as_str()) {
+            for (dep, _) in &p.normal {
+                if ["zenoh", "tokio"].contains(&dep.as_str()) {
+                    wrong.push(format!("{} (no process) depends on {dep}", p.name));
+                }
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+/// The top-level modules of a crate each file under `src` belongs to, and
+/// the other top-level modules its non-test code names as `crate::<module>`.
+fn module_imports(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(src, &mut files);
+    let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for f in files {
+        let rel = f.strip_prefix(src).unwrap();
+        let top = rel.iter().next().unwrap().to_string_lossy();
+        let top = top.trim_end_matches(".rs").to_string();
+        if ["lib", "main", "tests"].contains(&top.as_str()) {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        // Unit tests (the module at the end of a file) may reach anywhere.
+        let code = text.split("#[cfg(test)]").next().unwrap_or_default();
+        for line in code.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            for (i, _) in line.match_indices("crate::") {
+                let name: String = line[i + 7..]
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                    .collect();
+                if !name.is_empty() && name != top {
+                    edges.entry(top.clone()).or_default().insert(name);
+                }
+            }
+        }
+    }
+    edges
+}
+
+#[test]
+fn no_two_modules_of_a_crate_import_each_other() {
+    let mut circles = Vec::new();
+    for p in packages() {
+        let src = p.dir.join("src");
+        if !src.is_dir() {
+            continue;
+        }
+        let edges = module_imports(&src);
+        for (a, to) in &edges {
+            for b in to {
+                if a < b && edges.get(b).is_some_and(|back| back.contains(a)) {
+                    circles.push(format!("{}: {a} <-> {b}", p.name));
+                }
+            }
+        }
+    }
+    assert!(
+        circles.is_empty(),
+        "modules importing each other: {circles:#?}"
+    );
+}
