@@ -72,16 +72,22 @@ pub async fn query<R: DeserializeOwned>(
         }
         Err(err) => {
             let bytes = err.payload().to_bytes();
-            let reply = serde_json::from_slice::<ErrorReply>(&bytes).unwrap_or_else(|_| {
-                ErrorReply::new(
-                    ErrorKind::Internal,
-                    String::from_utf8_lossy(&bytes).into_owned(),
-                )
-            });
-            Err(QueryError::Refused {
-                key: key.to_string(),
-                reply,
-            })
+            match serde_json::from_slice::<ErrorReply>(&bytes) {
+                Ok(reply) => Err(QueryError::Refused {
+                    key: key.to_string(),
+                    reply,
+                }),
+                // Not a service's answer but zenoh's own: "Timeout" when the
+                // queryable went away (or stayed silent) with the query open.
+                Err(_) if &bytes[..] == b"Timeout" => Err(QueryError::NoAnswer {
+                    key: key.to_string(),
+                    secs: timeout.as_secs_f64(),
+                }),
+                Err(_) => Err(QueryError::Zenoh {
+                    key: key.to_string(),
+                    message: String::from_utf8_lossy(&bytes).into_owned(),
+                }),
+            }
         }
     }
 }
