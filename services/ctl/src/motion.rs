@@ -9,9 +9,9 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use paul_common::msg::{
-    DriveReply, DriveRequest, FkReply, FkRequest, IkReply, IkRequest, JacobianSource, Method,
-    MotionInfo, MoveEnd, MoveReport, MoveRequest, MoveTarget, PathReport, PathRequest, Pose,
-    PoseSource, Steering, ValveCommand,
+    DriveReply, DriveRequest, ErrorKind, FkReply, FkRequest, IkReply, IkRequest, JacobianSource,
+    Method, MotionInfo, MoveEnd, MoveReport, MoveRequest, MoveTarget, PathReport, PathRequest,
+    Pose, PoseSource, Steering, ValveCommand,
 };
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
@@ -26,6 +26,8 @@ const MOVE_TIMEOUT: Duration = Duration::from_secs(30 * 60);
 const PATH_TIMEOUT: Duration = Duration::from_secs(12 * 3600);
 /// Longest a drive step or a solver query may take, wall.
 const STEP_TIMEOUT: Duration = Duration::from_secs(5 * 60);
+/// How long a solver still fitting its model is waited for.
+const MODEL_WAIT: Duration = Duration::from_secs(60);
 
 /// How a move is steered: shared by `move`, `path` and the experiments.
 #[derive(Debug, Clone, clap::Args)]
@@ -368,7 +370,7 @@ impl Motion {
             method: steer.method,
             mm_per_deg: steer.mm_per_deg,
         };
-        Ok(query(&self.session, &self.keys.solver_ik(), &req, STEP_TIMEOUT).await?)
+        self.ask_solver(&self.keys.solver_ik(), &req).await
     }
 
     /// The solver's forward prediction for `times`.
@@ -378,7 +380,33 @@ impl Motion {
             method: Some(method),
             jacobian: false,
         };
-        Ok(query(&self.session, &self.keys.solver_fk(), &req, STEP_TIMEOUT).await?)
+        self.ask_solver(&self.keys.solver_fk(), &req).await
+    }
+
+    /// One solver query, waiting up to [`MODEL_WAIT`] while the solver
+    /// still fits its model (`unavailable`: a rig just started).
+    async fn ask_solver<R: serde::de::DeserializeOwned>(
+        &self,
+        key: &str,
+        req: &impl serde::Serialize,
+    ) -> anyhow::Result<R> {
+        let deadline = tokio::time::Instant::now() + MODEL_WAIT;
+        let mut said = false;
+        loop {
+            match query(&self.session, key, req, STEP_TIMEOUT).await {
+                Err(e)
+                    if e.reply().is_some_and(|r| r.error == ErrorKind::Unavailable)
+                        && tokio::time::Instant::now() < deadline =>
+                {
+                    if !said {
+                        eprintln!("waiting for the solver's model ({key}: {e})");
+                        said = true;
+                    }
+                    tokio::time::sleep(Duration::from_millis(500)).await;
+                }
+                r => return Ok(r?),
+            }
+        }
     }
 }
 
