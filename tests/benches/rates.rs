@@ -1,4 +1,5 @@
-//! `cargo build --release --workspace --bins && cargo bench -p paul-integration --bench rates`:
+//! `cargo build --release --workspace --bins && cargo bench -p paul-integration --bench rates`
+//! (or `cargo test -p paul-integration --bench rates` against the debug build):
 //! the simulated rig's streams on this machine, each beside the rate it is
 //! configured for. `paul-sim`, the gateway (it lights the beacon),
 //! `paul-camera` for cam0 and cam1 and `paul-triangulator` run as their own
