@@ -665,6 +665,9 @@ pub enum ErrorKind {
     Disconnected,
     /// A fault is latched: re-arm first.
     Latched,
+    /// An e-stop is latched (a person, or the e-stop input, stopped the
+    /// rig): a tool must not re-arm it on its own; a person re-arms.
+    Estopped,
     /// The serial link failed while the request ran.
     Link,
     /// The service is shutting down.
@@ -692,6 +695,7 @@ impl ErrorKind {
             Self::BenchRefused => "bench_refused",
             Self::Disconnected => "disconnected",
             Self::Latched => "latched",
+            Self::Estopped => "estopped",
             Self::Link => "link",
             Self::Stopping => "stopping",
             Self::Timeout => "timeout",

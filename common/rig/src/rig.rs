@@ -177,6 +177,13 @@ impl Rig {
                     self.wait_a_bit(started, format!("the bench to connect ({})", reply.detail))
                         .await?;
                 }
+                Err(QueryError::Refused { reply, .. }) if reply.error == ErrorKind::Estopped => {
+                    return Err(Abort::Refused(format!(
+                        "the rig was e-stopped ({}): re-arm it yourself (`paulctl valves rearm`), \
+                         then resume",
+                        reply.detail
+                    )));
+                }
                 Err(QueryError::Refused { reply, .. }) if reply.error == ErrorKind::Link => {
                     return Err(Abort::Link(format!("{}: {}", reply.error, reply.detail)));
                 }

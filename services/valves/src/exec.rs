@@ -8,7 +8,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use paul_common::msg::{ErrorKind, ErrorReply, ValveCommand, ValveStep, EMPTY_MS};
-use paul_protocol::{HostMsg, NakReason, Outcome};
+use paul_protocol::{FaultCode, HostMsg, NakReason, Outcome};
 
 use crate::link::{fault_text, Link, LinkEvent, Token};
 use crate::policy::{ChannelView, Plan, Policy, Step};
@@ -197,10 +197,15 @@ impl Executor {
                 continue;
             }
             if let Some(code) = link.view().state.and_then(|s| s.latched) {
+                // An e-stop is a person's: no tool re-arms it for them.
+                let kind = match code {
+                    FaultCode::EStopInput | FaultCode::HostEStop => ErrorKind::Estopped,
+                    _ => ErrorKind::Latched,
+                };
                 self.finished.push((
                     id,
                     Err(ErrorReply::new(
-                        ErrorKind::Latched,
+                        kind,
                         format!(
                             "the bench has latched a fault ({}) and is venting; nothing was \
                              sent: send {{\"op\":\"rearm\"}} first",

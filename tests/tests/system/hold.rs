@@ -205,7 +205,7 @@ fn one_driver_of_the_valves_at_a_time() {
     );
     // ... and it vents: latched, every bladder exhausting or empty (the
     // first latched state may still carry the modes from before; the
-    // campaign may re-arm soon after, once).
+    // campaign does not re-arm an e-stop: it stays latched).
     let venting = |s: &ValveState| {
         s.latched_fault.is_some()
             && s.channels

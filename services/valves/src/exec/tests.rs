@@ -226,7 +226,7 @@ fn latched_and_disconnected_refuse_without_sending() {
         },
     );
     r.run(5);
-    assert_eq!(r.result(3).as_ref().unwrap_err().error, ErrorKind::Latched);
+    assert_eq!(r.result(3).as_ref().unwrap_err().error, ErrorKind::Estopped);
     r.link.closed("unplugged");
     r.submit(
         4,

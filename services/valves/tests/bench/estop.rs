@@ -51,8 +51,8 @@ async fn estop_vents_and_latches_until_rearm_and_vent_all_does_not_latch() {
     let err = rig
         .command(r#"{"op":"inflate","channel":0,"ms":10}"#)
         .await
-        .expect_err("latched");
-    assert_eq!(err["error"], "latched");
+        .expect_err("e-stopped");
+    assert_eq!(err["error"], "estopped", "{err}");
     rig.command(r#"{"op":"rearm"}"#).await.unwrap();
     assert_eq!(rig.bench.snapshot().state.latched, None);
 
