@@ -230,7 +230,12 @@ fn one_driver_of_the_valves_at_a_time() {
         .find(|(at, _)| *at == venting_at)
         .map(|(_, s)| s.clone())
         .unwrap();
-    assert_eq!(held_by(&vented), Some("campaign c-a"), "{vented:?}");
+    // Still held by the campaign, or already given back: the campaign ends
+    // on the e-stop (no tool re-arms one) and releases the valves.
+    assert!(
+        matches!(held_by(&vented), Some("campaign c-a") | None),
+        "{vented:?}"
+    );
     println!(
         "FIGURES e-stop while held by {:?}: latched ({:?}) {:.0} ms after `paulctl valves estop` began (its start-up included), every bladder exhausting or empty {:.0} ms after that",
         held_by(&vented),
