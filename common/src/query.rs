@@ -16,7 +16,9 @@ use crate::msg::{ErrorKind, ErrorReply};
 /// Why a query got no good answer.
 #[derive(Debug, thiserror::Error)]
 pub enum QueryError {
-    #[error("no answer on {key} within {secs:.1} s: is the service running? (`paulctl status`)")]
+    /// `secs`: how long the query waited (its timeout, or less when the
+    /// network gave up sooner, as when the link to the router went).
+    #[error("no answer on {key} (waited {secs:.1} s): is the service running? (`paulctl status`)")]
     NoAnswer { key: String, secs: f64 },
     #[error("{key} refused: {}: {}", reply.error, reply.detail)]
     Refused { key: String, reply: ErrorReply },
@@ -47,6 +49,7 @@ pub async fn query<R: DeserializeOwned>(
         key: key.to_string(),
         message: format!("cannot encode the request: {e}"),
     })?;
+    let sent = std::time::Instant::now();
     let replies = session
         .get(key)
         .payload(payload)
@@ -60,7 +63,7 @@ pub async fn query<R: DeserializeOwned>(
     let Ok(reply) = replies.recv_async().await else {
         return Err(QueryError::NoAnswer {
             key: key.to_string(),
-            secs: timeout.as_secs_f64(),
+            secs: sent.elapsed().as_secs_f64(),
         });
     };
     match reply.result() {
@@ -81,7 +84,7 @@ pub async fn query<R: DeserializeOwned>(
                 // queryable went away (or stayed silent) with the query open.
                 Err(_) if &bytes[..] == b"Timeout" => Err(QueryError::NoAnswer {
                     key: key.to_string(),
-                    secs: timeout.as_secs_f64(),
+                    secs: sent.elapsed().as_secs_f64(),
                 }),
                 Err(_) => Err(QueryError::Zenoh {
                     key: key.to_string(),

@@ -1,7 +1,9 @@
 //! The zenoh service: queryables `<ns>/solver/{fk,ik,suggest,info}`, live
 //! samples from `<ns>/dataset/sample`.
 //!
-//! The table loads before anything is served; a missing, empty or foreign
+//! The queryables are declared first and the table loads after (on a
+//! blocking thread): a query sent while it loads waits for it instead of
+//! finding no one (the runner's liveliness token is out already). A missing, empty or foreign
 //! dataset leaves the table empty and every query answers with that error,
 //! naming the file (the service stays up: live samples may still come). The `paper` method
 //! answers at once; `default` answers `unavailable` until its first fit
@@ -78,7 +80,27 @@ pub async fn run(
     let paths = dataset_paths(&config, &datasets);
     let rig = Some(config.rig.rig.id.clone());
     let cfg = SolverConfig::new(config.rig.rig.t_max_ms);
-    let mut solver = match load_table(&paths, rig.clone()) {
+    let fk = session.declare_queryable(keys.solver_fk()).await?;
+    let ik = session.declare_queryable(keys.solver_ik()).await?;
+    let suggest = session.declare_queryable(keys.solver_suggest()).await?;
+    let info = session.declare_queryable(keys.solver_info()).await?;
+    let samples = session.declare_subscriber(keys.dataset_sample()).await?;
+    let loading = {
+        let (paths, rig) = (paths.clone(), rig.clone());
+        tokio::task::spawn_blocking(move || load_table(&paths, rig))
+    };
+    tokio::pin!(shutdown);
+    let loaded = match tokio::select! {
+        _ = &mut shutdown => return Ok(()),
+        joined = loading => joined,
+    } {
+        Ok(result) => result,
+        Err(e) => Err(SolverError::Read(
+            PathBuf::new(),
+            format!("loading task: {e}"),
+        )),
+    };
+    let mut solver = match loaded {
         Ok(table) => {
             tracing::info!(samples = table.len(), datasets = ?table.datasets(), "table loaded");
             Solver::new(cfg, table)
@@ -104,18 +126,12 @@ pub async fn run(
         fitted_rows: AtomicU64::new(0),
         seed: AtomicU64::new(1),
     });
-    let fk = session.declare_queryable(keys.solver_fk()).await?;
-    let ik = session.declare_queryable(keys.solver_ik()).await?;
-    let suggest = session.declare_queryable(keys.solver_suggest()).await?;
-    let info = session.declare_queryable(keys.solver_info()).await?;
-    let samples = session.declare_subscriber(keys.dataset_sample()).await?;
     let mut fits: JoinSet<()> = JoinSet::new();
     maybe_refit(&shared, &mut fits);
     let slots = Arc::new(Semaphore::new(MAX_IN_FLIGHT));
     let mut tasks: JoinSet<()> = JoinSet::new();
     let mut tick = tokio::time::interval(REINDEX);
     let mut dirty = false;
-    tokio::pin!(shutdown);
     loop {
         let (query, kind) = tokio::select! {
             _ = &mut shutdown => break,

@@ -501,13 +501,25 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         assert!(r.is_err(), "{who} was answered on valves/command: {r:?}");
     }
     assert_bench_empty(&seen, "a refused query");
-    let info = rt.block_on(query::<SolverInfo>(
-        &viewer,
-        &keys.solver_info(),
-        &(),
-        Duration::from_secs(20),
-    ));
-    assert!(info.is_ok(), "the viewer may ask the solver: {info:?}");
+    // Asked until answered, within a deadline: an answer lost to a loaded
+    // machine is not a refusal (a refused viewer is never answered, however
+    // often it asks).
+    let asked = Instant::now();
+    let answered = wait_until(Duration::from_secs(40), || {
+        rt.block_on(query::<SolverInfo>(
+            &viewer,
+            &keys.solver_info(),
+            &(),
+            Duration::from_secs(10),
+        ))
+        .is_ok()
+    });
+    assert!(
+        answered,
+        "the viewer may ask the solver: no answer in {:.1} s\n{}",
+        asked.elapsed().as_secs_f64(),
+        rig.logs()
+    );
     // Anyone connected may stop the rig: the viewer's e-stop latches the bench.
     rt.block_on(async { viewer.put(keys.valves_estop(), "{}").await })
         .unwrap();
