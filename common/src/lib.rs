@@ -6,7 +6,10 @@
 //! - [`access`]: who may do what on the rig's zenoh network, and the router config;
 //! - [`keys`]: the zenoh key expressions under the rig's namespace (DESIGN §3);
 //! - [`config`]: the rig file (DESIGN §4) with validation;
+//! - [`calibration`]: the cameras' calibration file (OpenCV YAML), one reader and writer;
+//! - [`utc`]: wall-clock instants as UTC calendar text;
 //! - [`geometry`]: beacon orientation, quaternion and Euler conventions;
+//! - [`backbone`]: the arm's constant-curvature centre line;
 //! - [`shape`]: squares, triangles and circles for paths: their targets and
 //!   how far a point is from their outline;
 //! - [`session`]: zenoh session set-up from the config and the command line;
@@ -23,6 +26,8 @@
 //! [`session`], [`query`] and [`runner`]; `mcap` (default) adds [`dataset`].
 
 pub mod access;
+pub mod backbone;
+pub mod calibration;
 pub mod config;
 #[cfg(feature = "runtime")]
 pub mod credentials;
@@ -40,6 +45,7 @@ pub mod scene;
 #[cfg(feature = "runtime")]
 pub mod session;
 pub mod shape;
+pub mod utc;
 
 pub use config::{LoadedConfig, RigConfig};
 pub use keys::Keys;

@@ -50,17 +50,7 @@ pub async fn query<R: DeserializeOwned>(
         message: format!("cannot encode the request: {e}"),
     })?;
     let sent = std::time::Instant::now();
-    let replies = session
-        .get(key)
-        .payload(payload)
-        .encoding(Encoding::APPLICATION_JSON)
-        .timeout(timeout)
-        .await
-        .map_err(|e| QueryError::Zenoh {
-            key: key.to_string(),
-            message: e.to_string(),
-        })?;
-    let Ok(reply) = replies.recv_async().await else {
+    let Some(reply) = ask(session, key, &payload, timeout).await? else {
         return Err(QueryError::NoAnswer {
             key: key.to_string(),
             secs: sent.elapsed().as_secs_f64(),
@@ -93,6 +83,26 @@ pub async fn query<R: DeserializeOwned>(
             }
         }
     }
+}
+
+/// One get: its first reply, or none when zenoh ended it without one.
+async fn ask(
+    session: &zenoh::Session,
+    key: &str,
+    payload: &[u8],
+    timeout: Duration,
+) -> Result<Option<zenoh::query::Reply>, QueryError> {
+    let replies = session
+        .get(key)
+        .payload(payload.to_vec())
+        .encoding(Encoding::APPLICATION_JSON)
+        .timeout(timeout)
+        .await
+        .map_err(|e| QueryError::Zenoh {
+            key: key.to_string(),
+            message: e.to_string(),
+        })?;
+    Ok(replies.recv_async().await.ok())
 }
 
 /// Parses a query's JSON payload as `T`; an absent payload parses as `{}`.

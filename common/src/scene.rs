@@ -29,8 +29,10 @@ use foxglove::schemas::{
     Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextAnnotation, Timestamp, Vector3,
 };
 use foxglove::Encode;
-use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3 as V3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3 as V3};
 
+use crate::backbone::truth_centre_line;
+use crate::calibration::{CalibError, Calibration};
 use crate::config::LoadedConfig;
 use crate::keys::Keys;
 use crate::msg::{BeaconPose, CameraBlobs, DatasetSample, SimTruth, Spheres, Vec3};
@@ -75,8 +77,8 @@ impl SceneTopics {
     }
 }
 
-/// One camera's calibration as the scene needs it (from the rig's OpenCV
-/// YAML calibration file).
+/// One camera's calibration as the scene needs it (from the rig's
+/// calibration file, [`crate::calibration`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraView {
     pub name: String,
@@ -91,122 +93,43 @@ pub struct CameraView {
     pub translation_mm: Vec3,
 }
 
-/// Why a calibration file could not be read for the scene.
-#[derive(Debug, thiserror::Error)]
-pub enum CalibrationError {
-    #[error("calibration file {file}: {detail}")]
-    Read { file: String, detail: String },
+impl CameraView {
+    /// The cameras of a calibration that have extrinsics (a camera not yet
+    /// placed in the rig frame has nowhere to be drawn).
+    pub fn placed(cal: &Calibration) -> Vec<CameraView> {
+        cal.cameras
+            .iter()
+            .filter_map(|c| {
+                let e = c.extrinsics.as_ref()?;
+                Some(CameraView {
+                    name: c.name.clone(),
+                    width: c.image_width,
+                    height: c.image_height,
+                    k: flat(&c.camera_matrix),
+                    distortion: c.distortion.clone(),
+                    rotation: flat(&e.rotation),
+                    translation_mm: e.translation_mm,
+                })
+            })
+            .collect()
+    }
 }
 
-/// Reads the cameras of an OpenCV YAML calibration file (the layout
-/// `paulctl calibrate` writes: a `cameras` sequence with `name`,
-/// `image_width`, `image_height`, `camera_matrix`, `distortion_coefficients`,
-/// `rotation` and `translation_mm`). Cameras without extrinsics are left out.
-pub fn read_calibration(path: &Path) -> Result<Vec<CameraView>, CalibrationError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CalibrationError::Read {
-        file: path.display().to_string(),
-        detail: e.to_string(),
-    })?;
-    Ok(parse_calibration(&text))
+fn flat(m: &[[f64; 3]; 3]) -> [f64; 9] {
+    std::array::from_fn(|i| m[i / 3][i % 3])
 }
 
-/// The cameras of an OpenCV YAML calibration text (see [`read_calibration`]).
-pub fn parse_calibration(text: &str) -> Vec<CameraView> {
-    #[derive(Default)]
-    struct Partial {
-        name: Option<String>,
-        width: u32,
-        height: u32,
-        k: Vec<f64>,
-        d: Vec<f64>,
-        r: Vec<f64>,
-        t: Vec<f64>,
-    }
-    fn finish(p: Partial, out: &mut Vec<CameraView>) {
-        let (Some(name), Ok(k), Ok(rotation), Ok(t)) = (
-            p.name,
-            <[f64; 9]>::try_from(p.k),
-            <[f64; 9]>::try_from(p.r),
-            <[f64; 3]>::try_from(p.t),
-        ) else {
-            return;
-        };
-        out.push(CameraView {
-            name,
-            width: p.width,
-            height: p.height,
-            k,
-            distortion: p.d,
-            rotation,
-            translation_mm: t,
-        });
-    }
-    let mut out = Vec::new();
-    let mut current: Option<Partial> = None;
-    let mut matrix: Option<String> = None;
-    let mut data: Option<String> = None;
-    for line in text.lines() {
-        let trimmed = line.trim();
-        if let Some(buf) = data.as_mut() {
-            buf.push(' ');
-            buf.push_str(trimmed);
-        } else if trimmed == "-" || trimmed.starts_with("- ") {
-            if let Some(p) = current.take() {
-                finish(p, &mut out);
-            }
-            current = Some(Partial::default());
-            matrix = None;
-            let rest = trimmed.trim_start_matches('-').trim();
-            if let Some(name) = rest.strip_prefix("name:") {
-                if let Some(p) = current.as_mut() {
-                    p.name = Some(name.trim().trim_matches('"').to_owned());
-                }
-            }
-            continue;
-        } else if let Some((key, value)) = trimmed.split_once(':') {
-            let value = value.trim();
-            match (key.trim(), current.as_mut()) {
-                ("name", Some(p)) if matrix.is_none() => {
-                    p.name = Some(value.trim_matches('"').to_owned())
-                }
-                ("image_width", Some(p)) => p.width = value.parse().unwrap_or(0),
-                ("image_height", Some(p)) => p.height = value.parse().unwrap_or(0),
-                ("data", Some(_)) if matrix.is_some() => data = Some(value.to_owned()),
-                (k, _) if value.starts_with("!!opencv-matrix") => matrix = Some(k.to_owned()),
-                (k, _) if !matches!(k, "rows" | "cols" | "dt") => matrix = None,
-                _ => {}
-            }
-        }
-        let complete = data.as_ref().is_some_and(|d| d.contains(']'));
-        if complete {
-            let text = data.take().unwrap_or_default();
-            let numbers: Vec<f64> = text
-                .trim_matches(|c| c == '[' || c == ']' || c == ' ')
-                .split(',')
-                .filter_map(|n| n.trim().parse().ok())
-                .collect();
-            if let (Some(m), Some(p)) = (matrix.take(), current.as_mut()) {
-                match m.as_str() {
-                    "camera_matrix" => p.k = numbers,
-                    "distortion_coefficients" => p.d = numbers,
-                    "rotation" => p.r = numbers,
-                    "translation_mm" => p.t = numbers,
-                    _ => {}
-                }
-            }
-        }
-    }
-    if let Some(p) = current.take() {
-        finish(p, &mut out);
-    }
-    out
+/// The placed cameras of the calibration file at `path` (see
+/// [`CameraView::placed`]); a missing or malformed file is an error naming
+/// the field.
+pub fn read_calibration(path: &Path) -> Result<Vec<CameraView>, CalibError> {
+    Ok(CameraView::placed(&Calibration::load(path)?))
 }
 
 /// What the scene draws of the rig, from the rig file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigGeometry {
     pub cube_side_mm: f64,
-    pub segment_length_mm: f64,
     pub connector_length_mm: f64,
     pub sphere_radius_mm: f64,
 }
@@ -215,7 +138,6 @@ impl Default for RigGeometry {
     fn default() -> Self {
         Self {
             cube_side_mm: 500.0,
-            segment_length_mm: 100.0,
             connector_length_mm: 20.0,
             sphere_radius_mm: SPHERE_RADIUS_MM,
         }
@@ -228,7 +150,6 @@ impl RigGeometry {
         let mut g = Self::default();
         if let Some(sim) = &cfg.rig.sim {
             g.cube_side_mm = sim.cube_side_mm;
-            g.segment_length_mm = sim.segment_length_mm;
             g.connector_length_mm = sim.connector_length_mm;
         }
         g
@@ -335,47 +256,14 @@ pub fn sphere_color(name: &str) -> Color {
     }
 }
 
-/// Points of the arm's backbone from each segment's bend (constant
-/// curvature per segment, a straight connector below each), base first, mm.
+/// Points drawn along each segment's arc.
+const ARC_POINTS: usize = 9;
+
+/// Points of the arm's backbone from each segment's bend (the one
+/// [`crate::backbone`] the simulator's body follows), base first, then the
+/// beacon's green sphere, mm.
 pub fn backbone_mm(truth: &SimTruth, geometry: &RigGeometry) -> Vec<Vec3> {
-    const STEPS: usize = 8;
-    let mut points = vec![[0.0, 0.0, 0.0]];
-    let mut origin = V3::zeros();
-    let mut frame = Rotation3::identity();
-    let down = V3::new(0.0, 0.0, -1.0);
-    for seg in &truth.segments {
-        let theta = seg.bend_deg.to_radians();
-        let phi = seg.bend_azimuth_deg.to_radians();
-        let length = if seg.length_mm > 0.0 {
-            seg.length_mm
-        } else {
-            geometry.segment_length_mm
-        };
-        let dir = V3::new(phi.cos(), phi.sin(), 0.0);
-        let axis = Unit::new_normalize(down.cross(&dir));
-        for i in 1..=STEPS {
-            let s = length * i as f64 / STEPS as f64;
-            let local = if theta.abs() < 1e-9 {
-                down * s
-            } else {
-                let r = length / theta;
-                let a = theta * s / length;
-                dir * (r * (1.0 - a.cos())) + down * (r * a.sin())
-            };
-            let p = origin + frame * local;
-            points.push([p.x, p.y, p.z]);
-        }
-        let end = if theta.abs() < 1e-9 {
-            down * length
-        } else {
-            let r = length / theta;
-            dir * (r * (1.0 - theta.cos())) + down * (r * theta.sin())
-        };
-        origin += frame * end;
-        frame *= Rotation3::from_axis_angle(&axis, theta);
-        origin += frame * (down * geometry.connector_length_mm);
-        points.push([origin.x, origin.y, origin.z]);
-    }
+    let mut points = truth_centre_line(geometry.connector_length_mm, &truth.segments, ARC_POINTS);
     points.push(truth.spheres_mm.green);
     points
 }
@@ -403,7 +291,7 @@ impl SceneBuilder {
 
     /// The builder of a rig file: its geometry and its calibration's cameras
     /// (none when the file is missing or unreadable; the reason is returned).
-    pub fn from_config(cfg: &LoadedConfig) -> (Self, Option<CalibrationError>) {
+    pub fn from_config(cfg: &LoadedConfig) -> (Self, Option<CalibError>) {
         let keys = Keys::new(cfg.rig.rig.namespace.clone());
         let (cameras, problem) = match &cfg.rig.calibration.file {
             Some(f) => match read_calibration(&cfg.resolve(f)) {

@@ -202,11 +202,24 @@ fn the_rig_calibration_places_the_cameras_where_it_says() {
 }
 
 #[test]
-fn a_file_without_cameras_gives_none() {
-    assert!(parse_calibration("%YAML:1.0\n---\nrig: x\n").is_empty());
+fn a_file_without_cameras_or_with_a_bad_one_is_an_error_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.yaml");
+    std::fs::write(&path, "%YAML:1.0\n---\nrig: x\n").unwrap();
+    let e = read_calibration(&path).unwrap_err();
+    assert!(e.to_string().contains("field `cameras`"), "{e}");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/calibration-sim.yaml");
+    let text = std::fs::read_to_string(shipped).unwrap();
+    std::fs::write(
+        &path,
+        text.replacen("image_width: 1920", "image_width: 19x0", 1),
+    )
+    .unwrap();
+    let e = read_calibration(&path).unwrap_err();
+    assert!(e.to_string().contains("(cam0).image_width"), "{e}");
     assert!(matches!(
         read_calibration(Path::new("/nonexistent/calib.yaml")),
-        Err(CalibrationError::Read { .. })
+        Err(CalibError::Missing { .. })
     ));
 }
 

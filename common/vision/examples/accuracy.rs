@@ -198,7 +198,7 @@ fn main() {
     }
     // Baseline in the same run: the same poses solved with the simulator's
     // own camera parameters (the best any calibration can do).
-    let truth_cal = paul_vision::calib::Calibration {
+    let truth_cal = paul_common::calibration::Calibration {
         rig: "truth".into(),
         cameras: cams
             .iter()
@@ -217,7 +217,11 @@ fn main() {
     };
     println!("{n} random arm poses, target: position <= 0.5 mm RMS, orientation <= 1 deg RMS");
     for (label, pct) in [("bright", 100.0), ("dimmed 30 %", 30.0)] {
-        let runs: [(&str, &paul_vision::calib::Calibration, Box<dyn Detect>); 4] = [
+        let runs: [(
+            &str,
+            &paul_common::calibration::Calibration,
+            Box<dyn Detect>,
+        ); 4] = [
             ("calibrated, plain", &cal, Box::new(SimpleDetector)),
             (
                 "calibrated, centroid",

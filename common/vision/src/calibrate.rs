@@ -15,7 +15,7 @@ use opencv::core::{
 };
 use opencv::imgproc::{corner_sub_pix, cvt_color_def, COLOR_BGR2GRAY};
 
-use crate::calib::{utc_now, CameraCalibration, Extrinsics};
+use paul_common::calibration::{utc_now, CameraCalibration, Extrinsics};
 
 /// The calibration board: inner corners per row and per column, square side.
 #[derive(Debug, Clone, Copy, PartialEq)]

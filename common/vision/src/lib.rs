@@ -1,9 +1,9 @@
 //! The rig's vision, plain and synchronous (OpenCV, no zenoh): what the
 //! camera service detects in each frame, what the triangulator makes of the
-//! cameras' detections, and how a calibration is estimated from images.
+//! cameras' detections, and how a calibration is estimated from images
+//! (the calibration file itself is `paul_common::calibration`'s).
 //!
 //! - [`detect`]: the per-frame beacon detector (DESIGN §7);
-//! - [`calib`]: the rig's calibration file (OpenCV YAML), read and written;
 //! - [`calibrate`]: intrinsics and extrinsics estimated from checkerboard images;
 //! - [`undistort`]: pixels to normalised image coordinates;
 //! - [`matcher`]: frames of every camera grouped by capture stamp;
@@ -12,7 +12,6 @@
 //! - [`rigid`]: that fit refined on the pixels of every view;
 //! - [`pose`]: one frame set to one `BeaconPose`, with the gates and reasons.
 
-pub mod calib;
 pub mod calibrate;
 pub mod detect;
 pub mod kabsch;
@@ -21,3 +20,6 @@ pub mod pose;
 pub mod rigid;
 pub mod triangulate;
 pub mod undistort;
+
+#[cfg(test)]
+mod opencv_yaml;

@@ -11,12 +11,12 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
 use paul_common::msg::{BeaconPose, Blob, Spheres};
 
-use crate::calib::{CalibError, Calibration, CameraCalibration};
 use crate::kabsch;
 use crate::matcher::FrameSet;
 use crate::rigid::{self, Observation, RigidPose};
 use crate::triangulate::{triangulate, Triangulated, View};
 use crate::undistort::undistort_pixels;
+use paul_common::calibration::{CalibError, Calibration, CameraCalibration};
 
 /// The sphere keys, in DESIGN §11's order.
 pub const SPHERES: [&str; 3] = ["green", "red", "blue"];

@@ -5,7 +5,7 @@
 use opencv::calib3d::undistort_points_iter;
 use opencv::core::{no_array, Mat, Point2d, TermCriteria, TermCriteria_Type, Vector};
 
-use crate::calib::CameraCalibration;
+use paul_common::calibration::CameraCalibration;
 
 /// The ideal pinhole pixels of raw pixels `px` of camera `cal`.
 pub fn undistort_pixels(cal: &CameraCalibration, px: &[[f64; 2]]) -> opencv::Result<Vec<[f64; 2]>> {
@@ -28,7 +28,7 @@ pub fn undistort_pixels(cal: &CameraCalibration, px: &[[f64; 2]]) -> opencv::Res
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calib::tests::sample;
+    use crate::opencv_yaml::sample;
 
     /// OpenCV's distortion model, applied by hand.
     fn distort(cal: &CameraCalibration, x: f64, y: f64) -> [f64; 2] {

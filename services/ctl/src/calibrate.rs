@@ -15,13 +15,13 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use nalgebra::Vector3;
+use paul_common::calibration::Calibration;
 use paul_common::geometry::quat_from_wxyz;
 use paul_common::msg::{BoardPlacement, BoardTruth, CameraImageMeta, SimControl, SimFaults};
 use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
 use paul_common::{Keys, LoadedConfig};
-use paul_vision::calib::Calibration;
 use paul_vision::calibrate::{self, Board};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -14,7 +14,7 @@ use serde::Serialize;
 use tokio::sync::mpsc;
 use zenoh::bytes::Encoding;
 
-use paul_vision::calib::{CalibError, Calibration};
+use paul_common::calibration::{CalibError, Calibration};
 use paul_vision::matcher::Matcher;
 use paul_vision::pose::{BeaconGeometry, Gates, PoseSolver};
 

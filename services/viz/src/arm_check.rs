@@ -1,6 +1,7 @@
 //! Checks the scene's arm against the simulated rig's own body: the backbone
-//! `paul_common::scene` draws from a simulated truth runs through the
-//! physics' segment ends (the sim's `Arm::backbone`), bent or straight.
+//! `paul_common::scene` draws from a simulated truth (its reported bends) is
+//! the sim's `Arm::backbone` (its internal curvatures), point for point, bent
+//! or straight.
 
 use std::time::Duration;
 
@@ -12,7 +13,6 @@ use paul_twin::physics::Arm;
 fn geometry(p: &SimParams) -> RigGeometry {
     RigGeometry {
         cube_side_mm: p.cube_side_mm,
-        segment_length_mm: p.segment_length_mm,
         connector_length_mm: p.connector_length_mm,
         ..RigGeometry::default()
     }
@@ -21,18 +21,21 @@ fn geometry(p: &SimParams) -> RigGeometry {
 fn compare(arm: &Arm) -> f64 {
     const PER_SEGMENT: usize = 9;
     let truth = arm.truth(1);
-    let drawn = backbone_mm(&truth, &geometry(arm.params()));
+    let mut drawn = backbone_mm(&truth, &geometry(arm.params()));
+    assert_eq!(
+        drawn.pop(),
+        Some(truth.spheres_mm.green),
+        "the line ends at the beacon"
+    );
     let body = arm.backbone(PER_SEGMENT);
-    let mut worst = 0.0f64;
-    for j in 0..arm.segments() {
-        // Each connector's end: the body's last point of segment j, and the
-        // scene's (base, then 8 arc points and a connector per segment).
-        let b = body[j * (PER_SEGMENT + 1) + PER_SEGMENT];
-        let d = drawn[(j + 1) * 9];
-        let err = (0..3).map(|i| (b[i] - d[i]).powi(2)).sum::<f64>().sqrt();
-        worst = worst.max(err);
-    }
-    worst
+    assert_eq!(drawn.len(), body.len());
+    let dist =
+        |a: &[f64; 3], b: &[f64; 3]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    drawn
+        .iter()
+        .zip(&body)
+        .map(|(d, b)| dist(d, b))
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -52,5 +55,5 @@ fn the_drawn_arm_follows_the_simulated_body() {
     let bend: f64 = arm.truth(1).segments.iter().map(|s| s.bend_deg.abs()).sum();
     assert!(bend > 10.0, "the arm bent: {bend} deg");
     let worst = compare(&arm);
-    assert!(worst < 1.0, "the drawn arm is {worst:.3} mm off the body");
+    assert!(worst < 1e-6, "the drawn arm is {worst:.3} mm off the body");
 }

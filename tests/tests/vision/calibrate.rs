@@ -72,7 +72,7 @@ fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
     assert!(out.status.success(), "{out:?}");
     println!("{}", String::from_utf8_lossy(&out.stdout));
 
-    let cal = paul_vision::calib::Calibration::load(&file).unwrap();
+    let cal = paul_common::calibration::Calibration::load(&file).unwrap();
     for (i, name) in ["cam0", "cam1"].into_iter().enumerate() {
         let c = cal.camera(name).unwrap();
         let truth = default_camera(i).unwrap();

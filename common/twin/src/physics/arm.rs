@@ -21,8 +21,8 @@ use rand_distr::{Distribution, Normal};
 use super::bladder::{parallel_share, Bladder};
 use super::chamber::Chamber;
 use super::dynamics::{chain, Body, Chain, Mechanics, MAX_SEGMENTS};
-use super::kinematics::{arc, axis_angle_deg, curvature_from_lengths, V3};
 use super::ChannelMode;
+use paul_common::backbone::{axis_angle_deg, centre_line, curvature_from_lengths, V3};
 
 /// Bladders per segment of the simulated arm.
 pub use paul_protocol::paul::BLADDERS_PER_SEGMENT;
@@ -338,17 +338,12 @@ impl Arm {
     /// `points_per_segment` (≥ 2) points along each segment's arc (both ends
     /// included); the thin beacon rod runs on from the last point to green.
     pub fn backbone(&self, points_per_segment: usize) -> Vec<V3> {
-        let n = points_per_segment.max(2);
-        let c = self.chain();
-        let mut out = Vec::with_capacity(self.segments() * (n + 1));
-        for j in 0..self.segments() {
-            for i in 0..n {
-                let s = self.mech.len[j] * i as f64 / (n - 1) as f64;
-                out.push(c.seg_base[j].point(&arc(self.mech.k[j], s).pos));
-            }
-            out.push(c.seg_end[j].point(&[0.0, 0.0, self.p.connector_length_mm]));
-        }
-        out
+        centre_line(
+            self.p.connector_length_mm,
+            &self.mech.k,
+            &self.mech.len,
+            points_per_segment,
+        )
     }
 
     /// The ground truth now, stamped `stamp_ns` (wall clock).

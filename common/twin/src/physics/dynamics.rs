@@ -12,7 +12,7 @@
 
 use paul_common::config::SimParams;
 
-use super::kinematics::{arc, cross, mul_tv, sub, Frame, V3};
+use paul_common::backbone::{arc, cross, mul_tv, sub, Frame, BASE, V3};
 
 /// Standard gravity, m/s².
 pub const GRAVITY: f64 = 9.81;
@@ -38,10 +38,7 @@ impl Body {
     /// The body of `p`; the arm hangs from the rig origin, local z = rig −z.
     pub fn new(p: &SimParams) -> Self {
         Self {
-            base: Frame {
-                rot: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
-                pos: [0.0; 3],
-            },
+            base: BASE,
             segment_mass_kg: p.segment_mass_g * 1e-3,
             connector_mm: p.connector_length_mm,
             connector_mass_kg: p.connector_mass_g * 1e-3,

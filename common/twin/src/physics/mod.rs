@@ -1,7 +1,7 @@
 //! Physics of the simulated PAUL arm (DESIGN §5): valve modes drive air into
 //! bladders ([`bladder`]), fill elongates chambers through a play operator
 //! ([`chamber`]), chamber lengths give piecewise-constant-curvature segments
-//! ([`kinematics`]), gravity and a lightly damped second-order response settle
+//! (`paul_common::backbone`), gravity and a lightly damped second-order response settle
 //! the arm ([`dynamics`]), and [`arm`] ties them together behind [`Arm`].
 //!
 //! Units: lengths mm, masses g, air in ms-equivalents (the fill one lone
@@ -12,7 +12,6 @@ pub mod arm;
 pub mod bladder;
 pub mod chamber;
 pub mod dynamics;
-pub mod kinematics;
 
 pub use arm::{Arm, ArmError, Fault, SegmentState};
 /// What one valve channel does: inflate, hold or exhaust (the bench

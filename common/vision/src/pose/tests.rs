@@ -4,7 +4,7 @@
 //! pose whose reason names the camera and the sphere.
 
 use super::*;
-use crate::calib::{Calibration, CameraCalibration, Extrinsics};
+use paul_common::calibration::{Calibration, CameraCalibration, Extrinsics};
 use paul_common::geometry::{angle_between_deg, beacon_orientation, quat_from_wxyz};
 use paul_common::msg::{Blob, CameraBlobs};
 use paul_twin::render::{default_cameras, Camera};

@@ -16,6 +16,7 @@ use std::time::Duration;
 use nalgebra::Vector3;
 use opencv::core::{Mat, MatTraitConst, Scalar, Vec3b, CV_32S};
 use opencv::imgproc;
+use paul_common::calibration::Calibration;
 use paul_common::config::SimParams;
 use paul_common::geometry::{angle_between_deg, beacon_orientation, distance_mm, quat_from_wxyz};
 use paul_common::msg::{Blob, CameraBlobs};
@@ -23,7 +24,6 @@ use paul_twin::physics::{Arm, ChannelMode as ValveMode};
 use paul_twin::render::{
     BoardPose, Camera, CameraRenderer, Checkerboard, Frame, RenderParams, Scene, AIM_POINT,
 };
-use paul_vision::calib::Calibration;
 use paul_vision::calibrate::{self, Board};
 use paul_vision::matcher::FrameSet;
 use paul_vision::pose::{BeaconGeometry, Gates, PoseSolver};

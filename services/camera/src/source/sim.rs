@@ -15,10 +15,10 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use paul_common::backbone::truth_centre_line;
 use paul_common::config::SimParams;
-use paul_common::msg::{SegmentTruth, SimTruth};
-use paul_twin::physics::dynamics::{chain, Body};
-use paul_twin::physics::kinematics::arc;
+use paul_common::msg::SimTruth;
+use paul_twin::physics::dynamics::Body;
 use paul_twin::render::{occluded_for, BoardPose, CameraRenderer, Checkerboard, Frame, Scene};
 
 use super::{sleep_unless, Captured, Image, Source, SourceError};
@@ -203,72 +203,17 @@ pub fn render(
             .render_checkerboard(&Checkerboard::default(), &board_pose, seq, out)
             .map(|_| ());
     }
-    let backbone = backbone(body, &truth.segments, 6);
+    let backbone = truth_centre_line(body.connector_mm, &truth.segments, 6);
     let occluded = occluded_for(cam, &truth.occluded);
     let mut scene = Scene::new(truth.spheres_mm, truth.led_rgb, &backbone);
     scene.occluded = &occluded;
     renderer.render_into(&scene, seq, out)
 }
 
-/// The arm body's centre line from the segments' bends (as the simulator's
-/// `Arm::backbone` draws it): `per_segment` points along each arc, then the
-/// end of its connector.
-pub fn backbone(body: &Body, segments: &[SegmentTruth], per_segment: usize) -> Vec<[f64; 3]> {
-    // The truth's azimuth is seen in the rig frame; the segment's local
-    // frame has y flipped (local φ = −azimuth) and k = κ (−sin φ, cos φ).
-    let k: Vec<[f64; 2]> = segments
-        .iter()
-        .map(|s| {
-            let phi = -s.bend_azimuth_deg.to_radians();
-            [
-                -phi.sin() * s.curvature_per_mm,
-                phi.cos() * s.curvature_per_mm,
-            ]
-        })
-        .collect();
-    let len: Vec<f64> = segments.iter().map(|s| s.length_mm).collect();
-    let c = chain(body, &k, &len);
-    let n = per_segment.max(2);
-    let mut out = Vec::with_capacity(segments.len() * (n + 1));
-    for (j, seg) in segments.iter().enumerate() {
-        for i in 0..n {
-            let s = seg.length_mm * i as f64 / (n - 1) as f64;
-            out.push(c.seg_base[j].point(&arc(k[j], s).pos));
-        }
-        out.push(c.seg_end[j].point(&[0.0, 0.0, body.connector_mm]));
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use paul_twin::physics::Arm;
-
-    #[test]
-    fn the_body_from_the_truth_is_the_simulators_body() {
-        let params = SimParams::default();
-        let mut arm = Arm::new(&params, 3).unwrap();
-        arm.set_valve(0, paul_common::msg::ChannelMode::Inflate)
-            .unwrap();
-        arm.set_valve(4, paul_common::msg::ChannelMode::Inflate)
-            .unwrap();
-        arm.advance(Duration::from_millis(600));
-        let truth = arm.truth(0);
-        let ours = backbone(&Body::new(&params), &truth.segments, 6);
-        let theirs = arm.backbone(6);
-        assert_eq!(ours.len(), theirs.len());
-        for (a, b) in ours.iter().zip(&theirs) {
-            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-            assert!(d < 1e-6, "{a:?} vs {b:?}");
-        }
-        // The green sphere is beyond the body's end, along the rod.
-        let end = theirs.last().unwrap();
-        let g = truth.spheres_mm.green;
-        let rod =
-            ((g[0] - end[0]).powi(2) + (g[1] - end[1]).powi(2) + (g[2] - end[2]).powi(2)).sqrt();
-        assert!((rod - params.rod_length_mm).abs() < 1e-6, "{rod}");
-    }
 
     #[test]
     fn cameras_on_one_grid_pick_the_same_truth() {

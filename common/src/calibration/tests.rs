@@ -39,7 +39,7 @@ pub(crate) fn sample() -> Calibration {
 }
 
 #[test]
-fn round_trips_through_opencv_yaml() {
+fn round_trips_through_its_yaml() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sub/calibration.yaml");
     let cal = sample();
@@ -135,8 +135,46 @@ fn bad_fields_are_named() {
 }
 
 #[test]
-fn dates_are_iso_utc() {
-    assert_eq!(utc_date(0), "1970-01-01T00:00:00Z");
-    assert_eq!(utc_date(1_738_317_600), "2025-01-31T10:00:00Z");
-    assert_eq!(utc_date(951_782_400), "2000-02-29T00:00:00Z");
+fn the_flow_style_of_the_layout_comment_loads_too() {
+    let k = "{ rows: 3, cols: 3, dt: d, data: [ 1400., 0., 960., 0., 1400., 540., 0., 0., 1. ] }";
+    let cal = load_text(&one_camera(k, GOOD_D, "")).unwrap();
+    assert_eq!(cal.cameras[0].camera_matrix[0], [1400.0, 0.0, 960.0]);
+}
+
+#[test]
+fn numbers_that_are_not_numbers_are_named_not_zeroed() {
+    let e = load_text(
+        &one_camera(GOOD_K, GOOD_D, "").replace("image_width: 1920", "image_width: wide"),
+    )
+    .unwrap_err();
+    assert_eq!(field_of(&e), "cameras[0] (cam0).image_width", "{e}");
+    let e = load_text(&one_camera(
+        &GOOD_K.replace("1400., 0., 960.", "1400., x, 960."),
+        GOOD_D,
+        "",
+    ))
+    .unwrap_err();
+    assert_eq!(field_of(&e), "cameras[0] (cam0).camera_matrix", "{e}");
+    assert!(e.to_string().contains("other than numbers"), "{e}");
+}
+
+#[test]
+fn numbers_are_written_so_they_read_back_exactly() {
+    let mut cal = sample();
+    cal.cameras[0].distortion = vec![1e-5, -2.5e-12, 0.1 + 0.2, 1e300, 0.0];
+    let text = cal.to_yaml();
+    assert!(text.contains("1.0e-5"), "{text}");
+    let back = Calibration::parse(&text, Path::new("x.yaml")).unwrap();
+    assert_eq!(back, cal);
+}
+
+#[test]
+fn an_empty_camera_list_is_written_as_one() {
+    let cal = Calibration {
+        rig: "r".into(),
+        cameras: Vec::new(),
+    };
+    let text = cal.to_yaml();
+    assert!(text.contains("cameras: []"), "{text}");
+    assert_eq!(Calibration::parse(&text, Path::new("x.yaml")).unwrap(), cal);
 }

@@ -27,12 +27,19 @@
 //! The rig frame is DESIGN §11's: origin at the centre of the arm's base,
 //! z up. A missing or corrupt file, or a field that is absent or of the wrong
 //! shape, is an error naming the file and the field.
+//!
+//! One reader and one writer for every process (the triangulator, the
+//! viewer's scene, `paulctl calibrate`), in plain Rust: OpenCV's
+//! `FileStorage` reads what [`Calibration::save`] writes and this reads what
+//! OpenCV writes (both checked by paul-vision's tests, which link OpenCV).
+
+mod yaml;
 
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
-use opencv::core::{FileNode, FileNodeTraitConst, FileStorage, FileStorageTraitConst, Mat};
-use opencv::core::{FileStorageTrait, FileStorage_Mode, MatTraitConst, CV_64F};
+
+use yaml::{Document, Emitter, Node};
 
 /// What went wrong with a calibration file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -132,33 +139,31 @@ impl Calibration {
                 file: path.to_path_buf(),
             });
         }
-        let unreadable = |detail: String| CalibError::Unreadable {
+        let text = std::fs::read_to_string(path).map_err(|e| CalibError::Unreadable {
+            file: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses the text of the file at `path` (named in the errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Calibration, CalibError> {
+        let doc = Document::parse(text).map_err(|detail| CalibError::Unreadable {
             file: path.to_path_buf(),
             detail,
-        };
-        let name = path
-            .to_str()
-            .ok_or_else(|| unreadable("the path is not UTF-8".into()))?;
-        let fs = FileStorage::new(name, FileStorage_Mode::READ as i32, "")
-            .map_err(|e| unreadable(e.message))?;
-        if !fs.is_opened().map_err(|e| unreadable(e.message))? {
-            return Err(unreadable("OpenCV cannot open it".into()));
-        }
+        })?;
+        let root = doc.root();
         let r = Reader { file: path };
-        let root = fs.root(0).map_err(|e| unreadable(e.message))?;
-        let rig = r.opt_string(&root, "rig", "rig")?.unwrap_or_default();
-        let cams = r.node(&root, "cameras", "cameras")?;
-        if !cams.is_seq().unwrap_or(false) {
+        let rig = r.opt_string(root, "rig", "rig")?.unwrap_or_default();
+        let cams = r.node(root, "cameras", "cameras")?;
+        let Some(cams) = cams.as_seq() else {
             return Err(r.field("cameras", "expected a sequence of cameras"));
-        }
-        let n = cams.size().unwrap_or(0);
-        let mut cameras = Vec::with_capacity(n);
-        for i in 0..n {
-            let node = cams
-                .at(i as i32)
-                .map_err(|e| r.field(&format!("cameras[{i}]"), &e.message))?;
-            cameras.push(r.camera(&node, i)?);
-        }
+        };
+        let cameras = cams
+            .iter()
+            .enumerate()
+            .map(|(i, node)| r.camera(*node, i))
+            .collect::<Result<_, _>>()?;
         Ok(Calibration { rig, cameras })
     }
 
@@ -172,40 +177,40 @@ impl Calibration {
             std::fs::create_dir_all(dir).map_err(|e| write(e.to_string()))?;
         }
         let tmp = path.with_extension("yaml.tmp");
-        let tmp_name = tmp
-            .to_str()
-            .ok_or_else(|| write("the path is not UTF-8".into()))?;
-        self.write_to(tmp_name).map_err(|e| write(e.message))?;
+        std::fs::write(&tmp, self.to_yaml()).map_err(|e| write(e.to_string()))?;
         std::fs::rename(&tmp, path).map_err(|e| write(e.to_string()))
     }
 
-    fn write_to(&self, name: &str) -> opencv::Result<()> {
-        let mut fs = FileStorage::new(name, FileStorage_Mode::WRITE as i32, "")?;
-        fs.write_str("rig", &self.rig)?;
-        fs.start_write_struct("cameras", opencv::core::FileNode_SEQ, "")?;
+    /// The file's text, laid out as OpenCV's `FileStorage` writes it.
+    pub fn to_yaml(&self) -> String {
+        let mut y = Emitter::new();
+        y.string("rig", &self.rig);
+        y.start_seq("cameras");
         for c in &self.cameras {
-            fs.start_write_struct("", opencv::core::FileNode_MAP, "")?;
-            fs.write_str("name", &c.name)?;
-            fs.write_i32("image_width", c.image_width as i32)?;
-            fs.write_i32("image_height", c.image_height as i32)?;
-            fs.write_mat("camera_matrix", &Mat::from_slice_2d(&c.camera_matrix)?)?;
-            let d = Mat::from_slice_2d(&[c.distortion.as_slice()])?;
-            fs.write_mat("distortion_coefficients", &d)?;
-            fs.write_f64("rms_px", c.rms_px)?;
-            fs.write_i32("views", c.views as i32)?;
-            fs.write_str("date", &c.date)?;
+            y.start_item();
+            y.string("name", &c.name);
+            y.int("image_width", c.image_width);
+            y.int("image_height", c.image_height);
+            y.matrix("camera_matrix", 3, 3, c.camera_matrix.iter().flatten());
+            y.matrix(
+                "distortion_coefficients",
+                1,
+                c.distortion.len(),
+                &c.distortion,
+            );
+            y.real("rms_px", c.rms_px);
+            y.int("views", c.views);
+            y.string("date", &c.date);
             if let Some(e) = &c.extrinsics {
-                fs.write_mat("rotation", &Mat::from_slice_2d(&e.rotation)?)?;
-                let col = |v: [f64; 3]| Mat::from_slice_2d(&[[v[0]], [v[1]], [v[2]]]);
-                fs.write_mat("translation_mm", &col(e.translation_mm)?)?;
-                fs.write_mat("position_mm", &col(e.position_mm())?)?;
-                fs.write_f64("extrinsics_rms_px", e.rms_px)?;
-                fs.write_str("extrinsics_date", &e.date)?;
+                y.matrix("rotation", 3, 3, e.rotation.iter().flatten());
+                y.matrix("translation_mm", 3, 1, &e.translation_mm);
+                y.matrix("position_mm", 3, 1, &e.position_mm());
+                y.real("extrinsics_rms_px", e.rms_px);
+                y.string("extrinsics_date", &e.date);
             }
-            fs.end_write_struct()?;
+            y.end_item();
         }
-        fs.end_write_struct()?;
-        fs.release()
+        y.finish()
     }
 }
 
@@ -223,43 +228,30 @@ impl Reader<'_> {
         }
     }
 
-    fn opt_node(
-        &self,
-        parent: &FileNode,
-        key: &str,
-        field: &str,
-    ) -> Result<Option<FileNode>, CalibError> {
-        let n = parent.get(key).map_err(|e| self.field(field, &e.message))?;
-        Ok((!n.is_none().unwrap_or(true)).then_some(n))
-    }
-
-    fn node(&self, parent: &FileNode, key: &str, field: &str) -> Result<FileNode, CalibError> {
-        self.opt_node(parent, key, field)?
-            .ok_or_else(|| self.field(field, "missing"))
+    fn node<'n>(&self, parent: Node<'n>, key: &str, field: &str) -> Result<Node<'n>, CalibError> {
+        parent.get(key).ok_or_else(|| self.field(field, "missing"))
     }
 
     fn opt_string(
         &self,
-        parent: &FileNode,
+        parent: Node,
         key: &str,
         field: &str,
     ) -> Result<Option<String>, CalibError> {
-        match self.opt_node(parent, key, field)? {
+        match parent.get(key) {
             None => Ok(None),
-            Some(n) if n.is_string().unwrap_or(false) => n
-                .to_string()
-                .map(Some)
-                .map_err(|e| self.field(field, &e.message)),
-            Some(_) => Err(self.field(field, "expected a string")),
+            Some(n) => n
+                .as_str()
+                .map(|s| Some(s.to_string()))
+                .ok_or_else(|| self.field(field, "expected a string")),
         }
     }
 
-    fn number(&self, parent: &FileNode, key: &str, field: &str) -> Result<f64, CalibError> {
-        let n = self.node(parent, key, field)?;
-        if !(n.is_real().unwrap_or(false) || n.is_int().unwrap_or(false)) {
-            return Err(self.field(field, "expected a number"));
-        }
-        let v = n.to_f64().map_err(|e| self.field(field, &e.message))?;
+    fn number(&self, parent: Node, key: &str, field: &str) -> Result<f64, CalibError> {
+        let v = self
+            .node(parent, key, field)?
+            .as_f64()
+            .ok_or_else(|| self.field(field, "expected a number"))?;
         if v.is_finite() {
             Ok(v)
         } else {
@@ -267,13 +259,7 @@ impl Reader<'_> {
         }
     }
 
-    fn count(
-        &self,
-        parent: &FileNode,
-        key: &str,
-        field: &str,
-        min: f64,
-    ) -> Result<u32, CalibError> {
+    fn count(&self, parent: Node, key: &str, field: &str, min: f64) -> Result<u32, CalibError> {
         let v = self.number(parent, key, field)?;
         if v.fract() == 0.0 && v >= min && v <= u32::MAX as f64 {
             Ok(v as u32)
@@ -282,76 +268,53 @@ impl Reader<'_> {
         }
     }
 
-    /// A matrix of `rows × cols` (either may be flexible: `None`).
+    /// A matrix of `rows × cols` (either may be flexible: `None`), row-major.
     fn matrix(
         &self,
-        parent: &FileNode,
+        parent: Node,
         key: &str,
         field: &str,
-        rows: Option<i32>,
-        cols: Option<i32>,
-    ) -> Result<Vec<Vec<f64>>, CalibError> {
-        let n = self.node(parent, key, field)?;
-        let m = n.mat().map_err(|e| {
-            self.field(
-                field,
-                &format!("expected an !!opencv-matrix: {}", e.message),
-            )
-        })?;
-        if m.empty() {
-            return Err(self.field(
-                field,
-                "expected an !!opencv-matrix, found none or an empty one",
-            ));
-        }
-        let shape_ok = rows.is_none_or(|r| r == m.rows()) && cols.is_none_or(|c| c == m.cols());
-        if !shape_ok || m.channels() != 1 {
-            let want = |d: Option<i32>| d.map_or("n".to_string(), |d| d.to_string());
+        rows: Option<usize>,
+        cols: Option<usize>,
+    ) -> Result<Vec<f64>, CalibError> {
+        let m = self
+            .node(parent, key, field)?
+            .as_matrix()
+            .map_err(|why| self.field(field, &format!("expected an !!opencv-matrix: {why}")))?;
+        let shape_ok = rows.is_none_or(|r| r == m.rows) && cols.is_none_or(|c| c == m.cols);
+        if !shape_ok {
+            let want = |d: Option<usize>| d.map_or("n".to_string(), |d| d.to_string());
             return Err(self.field(
                 field,
                 &format!(
-                    "expected a {}x{} matrix, got {}x{} with {} channel(s)",
+                    "expected a {}x{} matrix, got {}x{}",
                     want(rows),
                     want(cols),
-                    m.rows(),
-                    m.cols(),
-                    m.channels()
+                    m.rows,
+                    m.cols
                 ),
             ));
         }
-        let mut d = Mat::default();
-        m.convert_to(&mut d, CV_64F, 1.0, 0.0)
-            .map_err(|e| self.field(field, &e.message))?;
-        let mut out = Vec::with_capacity(d.rows() as usize);
-        for i in 0..d.rows() {
-            let mut row = Vec::with_capacity(d.cols() as usize);
-            for j in 0..d.cols() {
-                let v = *d
-                    .at_2d::<f64>(i, j)
-                    .map_err(|e| self.field(field, &e.message))?;
-                if !v.is_finite() {
-                    return Err(self.field(field, "every entry must be a finite number"));
-                }
-                row.push(v);
-            }
-            out.push(row);
+        if m.data.iter().any(|v| !v.is_finite()) {
+            return Err(self.field(field, "every entry must be a finite number"));
         }
-        Ok(out)
+        Ok(m.data)
     }
 
-    fn mat3(&self, parent: &FileNode, key: &str, field: &str) -> Result<[[f64; 3]; 3], CalibError> {
+    fn mat3(&self, parent: Node, key: &str, field: &str) -> Result<[[f64; 3]; 3], CalibError> {
         let m = self.matrix(parent, key, field, Some(3), Some(3))?;
-        Ok(std::array::from_fn(|i| std::array::from_fn(|j| m[i][j])))
+        Ok(std::array::from_fn(|i| {
+            std::array::from_fn(|j| m[3 * i + j])
+        }))
     }
 
-    fn vec3(&self, parent: &FileNode, key: &str, field: &str) -> Result<[f64; 3], CalibError> {
-        let m = self.matrix(parent, key, field, None, None)?;
-        let flat: Vec<f64> = m.into_iter().flatten().collect();
+    fn vec3(&self, parent: Node, key: &str, field: &str) -> Result<[f64; 3], CalibError> {
+        let flat = self.matrix(parent, key, field, None, None)?;
         <[f64; 3]>::try_from(flat.as_slice())
             .map_err(|_| self.field(field, &format!("expected 3 values, got {}", flat.len())))
     }
 
-    fn camera(&self, node: &FileNode, i: usize) -> Result<CameraCalibration, CalibError> {
+    fn camera(&self, node: Node, i: usize) -> Result<CameraCalibration, CalibError> {
         let name_field = format!("cameras[{i}].name");
         let name = self
             .opt_string(node, "name", &name_field)?
@@ -366,14 +329,13 @@ impl Reader<'_> {
                 "expected [fx s cx; 0 fy cy; 0 0 1] with positive focal lengths",
             ));
         }
-        let d = self.matrix(
+        let distortion = self.matrix(
             node,
             "distortion_coefficients",
             &f("distortion_coefficients"),
             None,
             None,
         )?;
-        let distortion: Vec<f64> = d.into_iter().flatten().collect();
         if ![4, 5, 8].contains(&distortion.len()) {
             return Err(self.field(
                 &f("distortion_coefficients"),
@@ -383,7 +345,7 @@ impl Reader<'_> {
                 ),
             ));
         }
-        let extrinsics = match self.opt_node(node, "rotation", &f("rotation"))? {
+        let extrinsics = match node.get("rotation") {
             None => None,
             Some(_) => {
                 let rotation = self.mat3(node, "rotation", &f("rotation"))?;
@@ -423,34 +385,8 @@ impl Reader<'_> {
 
 /// Now as ISO 8601 UTC, e.g. `2025-01-31T10:00:00Z` (for the `date` fields).
 pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    utc_date(secs)
-}
-
-/// Seconds since the Unix epoch as ISO 8601 UTC.
-pub fn utc_date(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
+    crate::utc::iso_seconds(crate::now_ns() / 1_000_000_000)
 }
 
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;

@@ -1,5 +1,8 @@
-//! Piecewise-constant-curvature kinematics (Webster & Jones 2010) on plain
-//! arrays, fast enough to run every millisecond in a debug build.
+//! The arm's centre line, once for every process: piecewise-constant-
+//! curvature kinematics (Webster & Jones 2010) on plain arrays, fast enough
+//! for the simulator to run every millisecond in a debug build, and the
+//! backbone drawn from them ([`centre_line`]; from a truth's segments,
+//! [`truth_centre_line`]) by the simulator, its cameras and the live scene.
 //!
 //! A segment's bend is a curvature vector `k = (k_x, k_y)` in its base frame:
 //! the rotation per mm of arc, about the local x and y axes (local z runs
@@ -7,6 +10,8 @@
 //! `k = κ (−sin φ, cos φ)`. From `n ≥ 3` chambers at azimuths `α_i`, radius
 //! `d`, with lengths `l_i = l̄ (1 − κ d cos(α_i − φ))`, the backbone length is
 //! the mean `l̄` and `κ d l̄ (cos φ, sin φ) = −(2/n) Σ l_i (cos α_i, sin α_i)`.
+
+use crate::msg::SegmentTruth;
 
 /// A 3-vector.
 pub type V3 = [f64; 3];
@@ -127,6 +132,54 @@ pub fn arc(k: [f64; 2], s: f64) -> Frame {
         rot,
         pos: [radial * ay, -radial * ax, st / kappa],
     }
+}
+
+/// The frame the arm hangs from: the rig origin, local z along rig −z (local
+/// y along rig −y, so the frame stays right-handed).
+pub const BASE: Frame = Frame {
+    rot: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+    pos: [0.0; 3],
+};
+
+/// The arm's centre line from [`BASE`]: `per_segment` (at least 2) points
+/// along each segment's arc (curvature `k[j]`, length `len[j]`), base to
+/// end, then the end of the connector below it.
+pub fn centre_line(connector_mm: f64, k: &[[f64; 2]], len: &[f64], per_segment: usize) -> Vec<V3> {
+    let n = per_segment.max(2);
+    let mut out = Vec::with_capacity(k.len() * (n + 1));
+    let mut base = BASE;
+    for (kj, lj) in k.iter().zip(len) {
+        for i in 0..n {
+            let s = lj * i as f64 / (n - 1) as f64;
+            out.push(base.point(&arc(*kj, s).pos));
+        }
+        let end = base.then(&arc(*kj, *lj));
+        out.push(end.point(&[0.0, 0.0, connector_mm]));
+        base = end.then(&Frame::straight(connector_mm));
+    }
+    out
+}
+
+/// A segment's curvature vector in its base frame from its truth: the
+/// truth's azimuth is seen from above, and the local frame has y flipped
+/// (local φ = −azimuth), so `k = κ (−sin φ, cos φ)`.
+pub fn curvature(seg: &SegmentTruth) -> [f64; 2] {
+    let phi = -seg.bend_azimuth_deg.to_radians();
+    [
+        -phi.sin() * seg.curvature_per_mm,
+        phi.cos() * seg.curvature_per_mm,
+    ]
+}
+
+/// [`centre_line`] of the bends a truth reports.
+pub fn truth_centre_line(
+    connector_mm: f64,
+    segments: &[SegmentTruth],
+    per_segment: usize,
+) -> Vec<V3> {
+    let k: Vec<[f64; 2]> = segments.iter().map(curvature).collect();
+    let len: Vec<f64> = segments.iter().map(|s| s.length_mm).collect();
+    centre_line(connector_mm, &k, &len, per_segment)
 }
 
 /// Free curvature and backbone length of a segment from its chamber lengths;
