@@ -38,6 +38,7 @@ mod yaml;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use yaml::{Document, Emitter, Node};
 
@@ -60,7 +61,8 @@ pub enum CalibError {
 
 /// Where a camera is in the rig frame (OpenCV's convention:
 /// `X_camera = rotation * X_rig + translation_mm`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Extrinsics {
     pub rotation: [[f64; 3]; 3],
     pub translation_mm: [f64; 3],
@@ -85,8 +87,9 @@ impl Extrinsics {
     }
 }
 
-/// One camera's calibration.
-#[derive(Debug, Clone, PartialEq)]
+/// One camera's calibration (also the reply of `<ns>/triangulator/intrinsics`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CameraCalibration {
     pub name: String,
     pub image_width: u32,
@@ -382,6 +385,9 @@ impl Reader<'_> {
         })
     }
 }
+
+/// At least this many board views for a lens calibration.
+pub const MIN_VIEWS: usize = 8;
 
 /// Now as ISO 8601 UTC, e.g. `2025-01-31T10:00:00Z` (for the `date` fields).
 pub fn utc_now() -> String {

@@ -38,6 +38,20 @@ impl Keys {
     pub fn beacon_pose(&self) -> String {
         self.key("beacon/pose")
     }
+    /// `<ns>/triangulator/board`: the calibration board's corners in a
+    /// camera's next image.
+    pub fn triangulator_board(&self) -> String {
+        self.key("triangulator/board")
+    }
+    /// `<ns>/triangulator/intrinsics`: a lens calibration from board views.
+    pub fn triangulator_intrinsics(&self) -> String {
+        self.key("triangulator/intrinsics")
+    }
+    /// `<ns>/triangulator/extrinsics`: a camera's pose in the rig frame from
+    /// views of the board on the calibration mark.
+    pub fn triangulator_extrinsics(&self) -> String {
+        self.key("triangulator/extrinsics")
+    }
     /// `<ns>/valves/command`
     pub fn valves_command(&self) -> String {
         self.key("valves/command")

@@ -92,10 +92,15 @@ pub fn rig_users(keys: &Keys) -> Vec<Grants> {
 
     let mut tri = service(
         "triangulator",
-        "the triangulator: reads the cameras' blobs, publishes the beacon pose",
+        "the triangulator: reads the cameras' blobs, publishes the beacon pose; reads their images to answer calibration estimates",
     );
-    tri.subscribe = vec![keys.camera_blobs("*")];
+    tri.subscribe = vec![keys.camera_blobs("*"), keys.camera_image("*")];
     tri.publish = vec![keys.beacon_pose()];
+    tri.answer.extend([
+        keys.triangulator_board(),
+        keys.triangulator_intrinsics(),
+        keys.triangulator_extrinsics(),
+    ]);
     users.push(tri);
 
     let mut valves = service(

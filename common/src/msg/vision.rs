@@ -1,4 +1,6 @@
-//! Vision: camera blobs and info, calibration requests (camera, triangulator, `paulctl calibrate`).
+//! Vision: camera blobs and info, calibration requests (camera, triangulator,
+//! `paulctl calibrate`): the board views and the calibrations the
+//! triangulator estimates for `paulctl calibrate`.
 
 use serde::{Deserialize, Serialize};
 
@@ -142,4 +144,58 @@ mod camera_info_tests {
         assert_eq!(meta.seq, 7);
         assert_eq!(serde_json::to_string(&meta).unwrap(), text);
     }
+}
+
+/// `<ns>/triangulator/board` request: find the calibration board in the
+/// first image of `camera` stamped at or after `after_ns`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoardViewRequest {
+    pub camera: String,
+    /// Wall-clock ns; an image captured earlier is skipped (the board may
+    /// have been elsewhere then).
+    #[serde(default)]
+    pub after_ns: u64,
+}
+
+/// `<ns>/triangulator/board` reply: the board's inner corners in that image,
+/// or none when the whole board is not in view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoardView {
+    pub camera: String,
+    /// The image's capture stamp, ns.
+    pub stamp_ns: u64,
+    pub image_width: u32,
+    pub image_height: u32,
+    /// Sub-pixel corners in the board's row order, px (absent: not found).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub corners_px: Option<Vec<[f64; 2]>>,
+}
+
+/// `<ns>/triangulator/intrinsics` request: one camera's lens from views of
+/// the board at many places and angles (the corners of each view, as
+/// [`BoardView`] gives them). The reply is the camera's
+/// [`crate::calibration::CameraCalibration`], without extrinsics; refused when
+/// there are too few views or the fit is poor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsRequest {
+    pub camera: String,
+    pub image_width: u32,
+    pub image_height: u32,
+    pub views: Vec<Vec<[f64; 2]>>,
+}
+
+/// `<ns>/triangulator/extrinsics` request: the camera's pose in the rig frame
+/// from still views of the board at `board` (averaged corner by corner). The
+/// reply is its [`crate::calibration::Extrinsics`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtrinsicsRequest {
+    /// The camera, with its intrinsics.
+    pub camera: crate::calibration::CameraCalibration,
+    pub views: Vec<Vec<[f64; 2]>>,
+    /// Where the board is in the rig frame.
+    pub board: super::BoardTruth,
 }

@@ -15,7 +15,7 @@ use opencv::core::{
 };
 use opencv::imgproc::{corner_sub_pix, cvt_color_def, COLOR_BGR2GRAY};
 
-use paul_common::calibration::{utc_now, CameraCalibration, Extrinsics};
+use paul_common::calibration::{utc_now, CameraCalibration, Extrinsics, MIN_VIEWS};
 
 /// The calibration board: inner corners per row and per column, square side.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,8 +80,6 @@ impl From<opencv::Error> for CalibrateError {
     }
 }
 
-/// At least this many views for intrinsics.
-pub const MIN_VIEWS: usize = 8;
 /// An intrinsic calibration with a larger RMS reprojection error is refused, px.
 pub const MAX_RMS_PX: f64 = 1.0;
 

@@ -5,6 +5,9 @@
 //! `extrinsics` takes one still view of the board on the rig's calibration
 //! mark and gives each calibrated camera its pose in the rig frame. Both
 //! write the rig's calibration file (`[calibration] file`, OpenCV YAML).
+//! The images are read and the estimates made by the triangulator
+//! (`<ns>/triangulator/{board,intrinsics,extrinsics}`), which links OpenCV,
+//! so `paulctl` does not.
 //!
 //! On the simulated rig the command also places the board, through
 //! `<ns>/sim/control` (the renderer draws it); on a real rig a person moves
@@ -14,15 +17,15 @@ use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use nalgebra::Vector3;
-use paul_common::calibration::Calibration;
-use paul_common::geometry::quat_from_wxyz;
-use paul_common::msg::{BoardPlacement, BoardTruth, CameraImageMeta, SimControl, SimFaults};
+use paul_common::calibration::{Calibration, CameraCalibration, Extrinsics, MIN_VIEWS};
+use paul_common::msg::{
+    BoardPlacement, BoardTruth, BoardView, BoardViewRequest, ExtrinsicsRequest, IntrinsicsRequest,
+    SimControl, SimFaults,
+};
 use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
 use paul_common::session::Participant;
 use paul_common::{Keys, LoadedConfig};
-use paul_vision::calibrate::{self, Board};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -76,8 +79,11 @@ pub enum CalibrateCmd {
     },
 }
 
-/// Longest wait for one camera image.
-const IMAGE_TIMEOUT: Duration = Duration::from_secs(10);
+/// Longest wait for the triangulator to find the board in one image (it
+/// waits up to 10 s for the image itself).
+const BOARD_TIMEOUT: Duration = Duration::from_secs(20);
+/// Longest wait for an estimate (OpenCV's fit over every view).
+const ESTIMATE_TIMEOUT: Duration = Duration::from_secs(120);
 /// Still views of the board on the mark averaged per camera.
 const MARK_VIEWS: usize = 5;
 
@@ -95,6 +101,7 @@ pub async fn run(a: CalibrateArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
         .context("joining the rig's zenoh network")?;
     let keys = Keys::new(cfg.rig.rig.namespace.clone());
     require_alive(&session, &keys, "camera").await?;
+    require_alive(&session, &keys, "triangulator").await?;
     let sim = is_alive(&session, &keys, "sim").await;
     let result = match a.cmd {
         CalibrateCmd::Intrinsics {
@@ -139,27 +146,14 @@ async fn place(
     Ok(query(session, &keys.sim_control(), &req, Duration::from_secs(5)).await?)
 }
 
-/// The next JPEG of `cam` captured at or after `after_ns`.
-async fn image_after(
-    images: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
-    cam: &str,
-    after_ns: u64,
-) -> anyhow::Result<Vec<u8>> {
-    let deadline = tokio::time::Instant::now() + IMAGE_TIMEOUT;
-    loop {
-        let sample = tokio::time::timeout_at(deadline, images.recv_async())
-            .await
-            .with_context(|| {
-                format!("no image from camera {cam} within {IMAGE_TIMEOUT:?} (is `image_fps` 0?)")
-            })?
-            .map_err(|e| anyhow::anyhow!("image subscriber closed: {e}"))?;
-        let meta: Option<CameraImageMeta> = sample
-            .attachment()
-            .and_then(|a| serde_json::from_slice(&a.to_bytes()).ok());
-        if meta.is_some_and(|m| m.stamp_ns >= after_ns) {
-            return Ok(sample.payload().to_bytes().into_owned());
-        }
-    }
+/// The board as the triangulator finds it in the first image of `cam`
+/// captured from now on.
+async fn board_now(session: &zenoh::Session, keys: &Keys, cam: &str) -> anyhow::Result<BoardView> {
+    let req = BoardViewRequest {
+        camera: cam.to_string(),
+        after_ns: paul_common::now_ns(),
+    };
+    Ok(query(session, &keys.triangulator_board(), &req, BOARD_TIMEOUT).await?)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -184,20 +178,14 @@ async fn intrinsics(
             .join(", ")
     );
     anyhow::ensure!(
-        views >= calibrate::MIN_VIEWS,
-        "--views {views}: at least {} are needed",
-        calibrate::MIN_VIEWS
+        views >= MIN_VIEWS,
+        "--views {views}: at least {MIN_VIEWS} are needed"
     );
-    let images = session
-        .declare_subscriber(keys.camera_image(cam))
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot subscribe to the images: {e}"))?;
     if !sim {
         eprintln!(
             "paulctl: hold the board in front of {cam} and move it: {views} views to collect"
         );
     }
-    let board = Board::default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut found, mut size) = (Vec::new(), (0, 0));
     let mut tries = 0;
@@ -223,19 +211,30 @@ async fn intrinsics(
             };
             place(session, keys, SimControl::ShowBoard { board: at }).await?;
         }
-        let jpeg = image_after(&images, cam, paul_common::now_ns()).await?;
-        let (corners, w, h) = calibrate::find_corners_jpeg(&board, &jpeg)?;
-        if let Some(c) = corners {
+        let view = board_now(session, keys, cam).await?;
+        if let Some(c) = view.corners_px {
             found.push(c);
-            size = (w, h);
+            size = (view.image_width, view.image_height);
             eprintln!("paulctl: {cam}: view {}/{views}", found.len());
         }
     }
-    let c = calibrate::calibrate_intrinsics(cam, &board, &found, size.0, size.1)?;
+    let req = IntrinsicsRequest {
+        camera: cam.to_string(),
+        image_width: size.0,
+        image_height: size.1,
+        views: found,
+    };
+    let c: CameraCalibration = query(
+        session,
+        &keys.triangulator_intrinsics(),
+        &req,
+        ESTIMATE_TIMEOUT,
+    )
+    .await?;
     println!(
         "{cam}: RMS reprojection error {:.3} px over {} views; fx {:.1} fy {:.1} cx {:.1} cy {:.1} px",
         c.rms_px,
-        found.len(),
+        c.views,
         c.camera_matrix[0][0],
         c.camera_matrix[1][1],
         c.camera_matrix[0][2],
@@ -273,10 +272,6 @@ async fn extrinsics(
             "put the board on the rig's calibration mark and give its pose: --board-at-mm X Y Z --board-quaternion W X Y Z"
         ),
     };
-    let r = quat_from_wxyz(mark.quaternion_wxyz).to_rotation_matrix();
-    let t = Vector3::from(mark.translation_mm);
-    let board = Board::default();
-    let after = paul_common::now_ns();
     let mut done = 0;
     for section in &cfg.rig.cameras {
         let Some(mut c) = cal.camera(&section.name).cloned() else {
@@ -287,34 +282,37 @@ async fn extrinsics(
             );
             continue;
         };
-        let images = session
-            .declare_subscriber(keys.camera_image(&section.name))
-            .await
-            .map_err(|e| anyhow::anyhow!("cannot subscribe to the images: {e}"))?;
         let mut shots = Vec::new();
-        let mut since = after;
         for _ in 0..MARK_VIEWS * 2 {
             if shots.len() == MARK_VIEWS {
                 break;
             }
-            let jpeg = image_after(&images, &section.name, since).await?;
-            since = paul_common::now_ns();
-            if let (Some(corners), _, _) = calibrate::find_corners_jpeg(&board, &jpeg)? {
+            if let Some(corners) = board_now(session, keys, &section.name).await?.corners_px {
                 shots.push(corners);
             }
         }
-        let corners = calibrate::average_corners(&shots)
-            .ok_or_else(|| calibrate::CalibrateError::NoBoard(section.name.clone()))?;
-        let e = calibrate::calibrate_extrinsics(&c, &board, &corners, (r, t))?;
+        anyhow::ensure!(
+            !shots.is_empty(),
+            "the board was not found in the images of {}: it must be whole in view",
+            section.name
+        );
+        let n = shots.len();
+        let req = ExtrinsicsRequest {
+            camera: c.clone(),
+            views: shots,
+            board: mark,
+        };
+        let e: Extrinsics = query(
+            session,
+            &keys.triangulator_extrinsics(),
+            &req,
+            ESTIMATE_TIMEOUT,
+        )
+        .await?;
         let p = e.position_mm();
         println!(
             "{}: at {:.1} {:.1} {:.1} mm in the rig frame, RMS {:.3} px over {} views",
-            section.name,
-            p[0],
-            p[1],
-            p[2],
-            e.rms_px,
-            shots.len()
+            section.name, p[0], p[1], p[2], e.rms_px, n
         );
         c.extrinsics = Some(e);
         cal.upsert(c);

@@ -1,5 +1,6 @@
 //! The `paul-triangulator` process: subscribes every camera's blobs, matches
-//! them by stamp, solves each frame set and publishes `<ns>/beacon/pose`.
+//! them by stamp, solves each frame set and publishes `<ns>/beacon/pose`;
+//! beside it answers the calibration keys ([`crate::calibration`]).
 //! The calibration file is re-read when it changes (so `paulctl calibrate`
 //! takes effect at once); while it is missing or bad every pose is invalid
 //! and says why.
@@ -173,6 +174,12 @@ pub async fn run(
         .await
         .map_err(zerr)?;
 
+    let calibration = tokio::spawn(crate::calibration::serve(
+        session.clone(),
+        keys.clone(),
+        settings.cameras.clone(),
+    ));
+
     let mut matcher = Matcher::new(
         settings.cameras.clone(),
         settings.tolerance_ns,
@@ -218,6 +225,7 @@ pub async fn run(
             _ = report.tick() => stats.log(&matcher),
         }
     }
+    calibration.abort();
     drop(subscribers);
     drop(publisher);
     Ok(())

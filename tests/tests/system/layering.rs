@@ -2,8 +2,10 @@
 //! what two processes share is a library under `common/` (or `firmware/`),
 //! so no crate's normal dependencies include a crate under `services/`; the
 //! libraries that run no process (`paul-twin`, `paul-vision`,
-//! `paul-kinematics`) do not depend on zenoh or tokio; and inside every
-//! crate no two top-level modules import each other.
+//! `paul-kinematics`) do not depend on zenoh or tokio; `paulctl` links no
+//! OpenCV and the contract alone (`paul-common` without its default
+//! features) no zenoh, tokio, mcap or OpenCV, in their whole trees; and
+//! inside every crate no two top-level modules import each other.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -83,6 +85,54 @@ fn no_crate_links_a_service_and_the_pure_libraries_join_no_network() {
         }
     }
     assert!(wrong.is_empty(), "{wrong:#?}");
+}
+
+/// The crates in `package`'s tree of normal dependencies (`cargo tree`).
+fn normal_tree(package: &str, features: &[&str]) -> BTreeSet<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "tree",
+            "-p",
+            package,
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "--offline",
+        ])
+        .args(features)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn paulctl_links_no_opencv_and_the_contract_alone_no_runtime() {
+    let ctl = normal_tree("paul-ctl", &[]);
+    assert!(ctl.contains("zenoh"), "the tree was read: {ctl:?}");
+    assert!(!ctl.contains("opencv"), "paulctl's tree holds opencv");
+    let contract = normal_tree("paul-common", &["--no-default-features"]);
+    assert!(
+        contract.contains("serde"),
+        "the tree was read: {contract:?}"
+    );
+    for heavy in ["zenoh", "tokio", "mcap", "opencv"] {
+        assert!(
+            !contract.contains(heavy),
+            "the contract's tree holds {heavy}"
+        );
+    }
 }
 
 /// The top-level modules of a crate each file under `src` belongs to, and

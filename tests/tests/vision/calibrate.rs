@@ -1,7 +1,7 @@
 //! `paulctl calibrate` end to end on the simulated rig: the simulator, both
-//! camera processes, and the command placing the board through
-//! `<ns>/sim/control` and reading it back from the cameras' JPEG images
-//! only. The file it writes is checked against the virtual cameras the
+//! camera processes, the triangulator (which reads the cameras' JPEG images
+//! and makes the estimates), and the command placing the board through
+//! `<ns>/sim/control` and asking the triangulator what it sees. The file it writes is checked against the virtual cameras the
 //! simulator renders with (the test may look; the command may not).
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
@@ -54,6 +54,7 @@ fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
         &["paul-camera", "--camera", "cam1"],
         &d.join("cam1.log"),
     );
+    let _tri = spawn_service(&cfg, &["paul-triangulator"], &d.join("tri.log"));
 
     // Extrinsics need the lenses first: said, with the command to run.
     let early = paulctl(&cfg, &["extrinsics"]);
