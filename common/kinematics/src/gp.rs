@@ -20,7 +20,7 @@ use rand::seq::index::sample;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::gp_fit::{self, FitOptions, GpParams};
+use crate::gp_fit::{self, kernel_matrix, sq, FitOptions, GpParams};
 use crate::table::TimesIndex;
 use crate::table::{Table, Times, CHANNELS};
 use crate::{projection, SolverError};
@@ -359,15 +359,8 @@ impl Gp {
     /// K⁻¹ Y over the rows `idx`.
     fn solve(&self, idx: &[usize]) -> Option<Vec<Out>> {
         let m = idx.len();
-        let mut k = DMatrix::<f64>::zeros(m, m);
-        for a in 0..m {
-            k[(a, a)] = self.params.signal_var + self.params.noise_var;
-            for b in 0..a {
-                let v = kernel(&self.params, &self.u[idx[a]], &self.u[idx[b]]);
-                k[(a, b)] = v;
-                k[(b, a)] = v;
-            }
-        }
+        let points: Vec<&Times> = idx.iter().map(|&i| &self.u[i]).collect();
+        let k = kernel_matrix(&self.params, &points, self.params.noise_var);
         let y = DMatrix::from_fn(m, OUT, |r, c| self.y[idx[r]][c]);
         let alpha = crate::linalg::cholesky(k)?.solve(&y);
         Some(
@@ -626,21 +619,6 @@ pub fn to_pose(o: &Out) -> Pose {
         quaternion_wxyz: quat_wxyz(&q),
         euler_zyx_deg: euler_zyx_deg(&q),
     }
-}
-
-/// The kernel between two scaled inputs.
-pub fn kernel(p: &GpParams, a: &Times, b: &Times) -> f64 {
-    p.signal_var * (-0.5 * sq(a, b)).exp()
-}
-
-/// The squared distance of two scaled inputs.
-pub fn sq(a: &Times, b: &Times) -> f64 {
-    let mut s = 0.0;
-    for d in 0..CHANNELS {
-        let v = a[d] - b[d];
-        s += v * v;
-    }
-    s
 }
 
 #[cfg(test)]

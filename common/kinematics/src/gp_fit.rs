@@ -24,7 +24,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::linalg;
-use crate::table::CHANNELS;
+use crate::table::{Times, CHANNELS};
 
 /// ARD RBF kernel parameters (inputs in units of `t_max`, outputs standardised).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -366,21 +366,45 @@ fn warped(raw: &[[f64; CHANNELS]], rise: f64) -> Vec<[f64; CHANNELS]> {
 
 /// The kernel matrix of `x` (warped) without the noise: `σ² e^(−r²/2)`.
 fn signal_kernel(x: &[[f64; CHANNELS]], p: &GpParams) -> DMatrix<f64> {
-    let m = x.len();
-    let inv_l2 = inv_l2(p);
-    let mut kf = DMatrix::<f64>::zeros(m, m);
-    for i in 0..m {
-        kf[(i, i)] = p.signal_var;
-        for j in 0..i {
-            let r2: f64 = (0..CHANNELS)
-                .map(|d| (x[i][d] - x[j][d]).powi(2) * inv_l2[d])
-                .sum();
-            let v = p.signal_var * (-0.5 * r2).exp();
-            kf[(i, j)] = v;
-            kf[(j, i)] = v;
+    let inv_len = p.length.map(|l| 1.0 / l);
+    let scaled: Vec<Times> = x
+        .iter()
+        .map(|v| std::array::from_fn(|d| v[d] * inv_len[d]))
+        .collect();
+    let points: Vec<&Times> = scaled.iter().collect();
+    kernel_matrix(p, &points, 0.0)
+}
+
+/// The kernel between two scaled inputs (divided by the length scales).
+pub fn kernel(p: &GpParams, a: &Times, b: &Times) -> f64 {
+    p.signal_var * (-0.5 * sq(a, b)).exp()
+}
+
+/// The kernel matrix of `points` (scaled inputs), `diagonal` added on its
+/// diagonal (the noise variance, or a jitter): the one builder of every
+/// kernel matrix of the model, its fit and its suggestions.
+pub fn kernel_matrix(p: &GpParams, points: &[&Times], diagonal: f64) -> DMatrix<f64> {
+    let m = points.len();
+    let mut k = DMatrix::<f64>::zeros(m, m);
+    for a in 0..m {
+        k[(a, a)] = p.signal_var + diagonal;
+        for b in 0..a {
+            let v = kernel(p, points[a], points[b]);
+            k[(a, b)] = v;
+            k[(b, a)] = v;
         }
     }
-    kf
+    k
+}
+
+/// The squared distance of two scaled inputs.
+pub fn sq(a: &Times, b: &Times) -> f64 {
+    let mut s = 0.0;
+    for d in 0..CHANNELS {
+        let v = a[d] - b[d];
+        s += v * v;
+    }
+    s
 }
 
 #[cfg(test)]

@@ -15,8 +15,9 @@
 
 use nalgebra::DMatrix;
 
-use crate::gp::{kernel, Out, OUT};
+use crate::gp::{Out, OUT};
 use crate::gp_fit::GpParams;
+use crate::gp_fit::{kernel, kernel_matrix};
 use crate::linalg::{add_lower_gram, cholesky, forward_solve};
 use crate::table::Times;
 
@@ -29,9 +30,8 @@ const CHUNK: usize = 1024;
 /// the outputs `y` of every row; `None` if a factorisation fails.
 pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<Vec<Out>> {
     let m = basis.len();
-    let kbb = DMatrix::from_fn(m, m, |r, c| {
-        kernel(p, &u[basis[r]], &u[basis[c]]) + if r == c { JITTER * p.signal_var } else { 0.0 }
-    });
+    let points: Vec<&Times> = basis.iter().map(|&r| &u[r]).collect();
+    let kbb = kernel_matrix(p, &points, JITTER * p.signal_var);
     let l = cholesky(kbb)?.l();
     // σ²I + V Vᵀ (its lower triangle) and V Y, over the rows in two halves
     // on two threads.
@@ -66,8 +66,9 @@ pub fn weights(u: &[Times], y: &[Out], basis: &[usize], p: &GpParams) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gp::{kernel, Gp};
+    use crate::gp::Gp;
     use crate::gp_fit::FitOptions;
+    use crate::gp_fit::{kernel, kernel_matrix};
     use crate::table::{Table, CHANNELS};
     use paul_common::config::SimParams;
     use paul_twin::generator::{Generator, GeneratorConfig};
@@ -104,9 +105,7 @@ mod tests {
             .collect();
         let all: Vec<usize> = (0..u.len()).collect();
         let w = weights(&u, &y, &all, &p).unwrap();
-        let k = DMatrix::from_fn(300, 300, |r, c| {
-            kernel(&p, &u[r], &u[c]) + if r == c { p.noise_var } else { 0.0 }
-        });
+        let k = kernel_matrix(&p, &u.iter().take(300).collect::<Vec<_>>(), p.noise_var);
         let ym = DMatrix::from_fn(300, OUT, |r, c| y[r][c]);
         let exact = k.cholesky().unwrap().solve(&ym);
         let exact: Vec<Out> = (0..300)

@@ -46,13 +46,14 @@
 //! With too few samples for a model: uniform draws; while the model of
 //! enough samples is being fitted: `unavailable` (retry shortly).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use paul_common::msg::{ErrorKind, ErrorReply, SuggestReply, SuggestRequest};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::gp::{kernel, sq, Gp};
+use crate::gp::Gp;
+use crate::gp_fit::{kernel, kernel_matrix, sq};
 use crate::table::TimesIndex;
 use crate::table::{Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 use crate::Solver;
@@ -106,9 +107,8 @@ pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
     if k == 0 {
         return p.signal_var;
     }
-    let km = DMatrix::from_fn(k, k, |a, b| {
-        kernel(p, &xs[rows[a]], &xs[rows[b]]) + if a == b { p.noise_var } else { 0.0 }
-    });
+    let points: Vec<&Times> = rows.iter().map(|&r| &xs[r]).collect();
+    let km = kernel_matrix(p, &points, p.noise_var);
     let ks = DVector::from_fn(k, |a, _| kernel(p, &xs[rows[a]], u));
     match km.cholesky() {
         Some(c) => (p.signal_var - ks.dot(&c.solve(&ks))).max(0.0),
