@@ -10,6 +10,7 @@
 //! - [`utc`]: wall-clock instants as UTC calendar text;
 //! - [`geometry`]: beacon orientation, quaternion and Euler conventions;
 //! - [`backbone`]: the arm's constant-curvature centre line;
+//! - [`path_file`]: path files of move targets (CSV or JSON), read whole;
 //! - [`shape`]: squares, triangles and circles for paths: their targets and
 //!   how far a point is from their outline;
 //! - [`session`]: zenoh session set-up from the config and the command line;
@@ -36,6 +37,7 @@ pub mod dataset;
 pub mod geometry;
 pub mod keys;
 pub mod msg;
+pub mod path_file;
 #[cfg(feature = "runtime")]
 pub mod query;
 #[cfg(feature = "runtime")]

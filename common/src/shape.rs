@@ -389,22 +389,17 @@ mod tests {
         .is_err());
     }
 
-    /// The shipped shape paths (deploy/paths/), as `x,y,z` rows after `#`
-    /// comments and the header.
+    /// The shipped shape paths (deploy/paths/), read as `paulctl path` reads them.
     fn read_path_file(name: &str) -> Vec<[f64; 3]> {
         let path = format!("{}/../deploy/paths/{name}", env!("CARGO_MANIFEST_DIR"));
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        let mut rows = text
-            .lines()
-            .map(|l| l.split('#').next().unwrap_or("").trim())
-            .filter(|l| !l.is_empty());
-        assert_eq!(rows.next(), Some("x,y,z"), "{name}: the header");
-        rows.map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-            assert_eq!(v.len(), 3, "{name}: {l}");
-            [v[0], v[1], v[2]]
-        })
-        .collect()
+        crate::path_file::read(std::path::Path::new(&path))
+            .unwrap_or_else(|e| panic!("{e}"))
+            .into_iter()
+            .map(|t| {
+                assert_eq!(t.euler_zyx_deg, None, "{name}: positions only");
+                t.position_mm
+            })
+            .collect()
     }
 
     /// What deploy/paths/{square,triangle,circle}.csv draw: 60 mm shapes of

@@ -19,7 +19,6 @@
 //! - [`experiment`]: `paulctl experiment NAME`, the paper's experiments with reports;
 //! - [`motion`]: `paulctl move|path|motion`, clients of the motion service,
 //!   and the experiments' handle on it;
-//! - [`path_file`]: path files (CSV or JSON), read whole before anything moves;
 //! - [`report`]: experiment reports (PNG plots, CSV, `report.md`);
 //! - [`router`]: `paulctl router`, the zenohd router's config, passwords and check.
 
@@ -32,7 +31,6 @@ pub mod export;
 pub mod kinematics;
 pub mod launcher;
 pub mod motion;
-pub mod path_file;
 pub mod query;
 pub mod record;
 pub mod replay;

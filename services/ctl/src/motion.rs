@@ -444,7 +444,7 @@ pub fn path_request(a: &PathArgs) -> anyhow::Result<PathRequest> {
         unknown: Default::default(),
     };
     match (&a.file, a.shape) {
-        (Some(file), _) => req.targets = crate::path_file::read(file)?,
+        (Some(file), _) => req.targets = paul_common::path_file::read(file)?,
         (None, Some(kind)) => {
             let shape = Shape {
                 kind,

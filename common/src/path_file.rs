@@ -1,11 +1,13 @@
-//! Path files: a list of move targets, read whole before anything moves. CSV
-//! (`x,y,z` or `x,y,z,yaw,pitch,roll` per line, mm and degrees; `#` starts a
-//! comment; a first line of names is a header) or JSON (a list of
-//! `{"position_mm":[..],"euler_zyx_deg"?:[..]}` or of `[x,y,z]`).
+//! Path files: a list of move targets, read whole before anything moves
+//! (`paulctl path`, a lab's own tool, the shipped `deploy/paths/` checked
+//! against their shapes). CSV (`x,y,z` or `x,y,z,yaw,pitch,roll` per
+//! record, mm and degrees; `#` starts a comment; a first record of names is
+//! a header; read by the `csv` crate, so quoting and `\r\n` are CSV's) or JSON
+//! (a list of `{"position_mm":[..],"euler_zyx_deg"?:[..]}` or of `[x,y,z]`).
 
 use std::path::Path;
 
-use paul_common::msg::MoveTarget;
+use crate::msg::MoveTarget;
 
 /// Why a path file was not read: the line and what is wrong with it.
 #[derive(Debug, thiserror::Error)]
@@ -121,29 +123,47 @@ fn line_of_entry(text: &str, i: usize) -> usize {
 }
 
 fn parse_csv(text: &str) -> Result<Vec<MoveTarget>, (usize, String)> {
+    // A `#` comment may end any line; CSV itself knows only whole-line ones.
+    let uncommented: String = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(uncommented.as_bytes());
     let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
+    for record in reader.records() {
+        let record = record.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line() as usize);
+            (line, format!("not CSV: {e}"))
+        })?;
+        let line = record.position().map_or(0, |p| p.line() as usize);
+        if record.iter().all(str::is_empty) {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let numbers: Result<Vec<f64>, _> = fields.iter().map(|f| f.parse::<f64>()).collect();
-        let numbers = match numbers {
+        let shown = record.iter().collect::<Vec<_>>().join(",");
+        let numbers = match record
+            .iter()
+            .map(str::parse::<f64>)
+            .collect::<Result<Vec<_>, _>>()
+        {
             Ok(n) => n,
-            // A first line of names is a header.
-            Err(_) if out.is_empty() && fields.iter().all(|f| f.parse::<f64>().is_err()) => {
+            // A first record of names is a header.
+            Err(_) if out.is_empty() && record.iter().all(|f| f.parse::<f64>().is_err()) => {
                 continue
             }
             Err(_) => {
                 return Err((
-                    i + 1,
-                    format!("`{line}`: expected numbers x,y,z[,yaw,pitch,roll] (mm, degrees)"),
+                    line,
+                    format!("`{shown}`: expected numbers x,y,z[,yaw,pitch,roll] (mm, degrees)"),
                 ))
             }
         };
         if let Some(bad) = numbers.iter().position(|v| !v.is_finite()) {
-            return Err((i + 1, format!("value {} is not a finite number", bad + 1)));
+            return Err((line, format!("value {} is not a finite number", bad + 1)));
         }
         let target = match numbers.as_slice() {
             [x, y, z] => MoveTarget {
@@ -156,7 +176,7 @@ fn parse_csv(text: &str) -> Result<Vec<MoveTarget>, (usize, String)> {
             },
             other => {
                 return Err((
-                    i + 1,
+                    line,
                     format!(
                         "{} values: expected 3 (x,y,z) or 6 (x,y,z,yaw,pitch,roll)",
                         other.len()
@@ -180,6 +200,13 @@ mod tests {
         assert_eq!(t[0].position_mm, [10.0, 0.0, -370.0]);
         assert_eq!(t[0].euler_zyx_deg, None);
         assert_eq!(t[1].euler_zyx_deg, Some([0.0, 0.0, 0.0]));
+    }
+
+    #[test]
+    fn windows_line_ends_and_quoted_fields_are_csv() {
+        let t = parse("x,y,z\r\n10,0,-370\r\n\"1\",2,-375\r\n").unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t[1].position_mm, [1.0, 2.0, -375.0]);
     }
 
     #[test]
