@@ -77,6 +77,10 @@ if ! python3 -c 'import websockets' 2>/dev/null; then
   echo "setup: installing the Python websockets client (the Foxglove viewer's test client)"
   python3 -m pip install -q websockets 2>/dev/null || python3 -m pip install -q --break-system-packages websockets
 fi
+if ! python3 -c 'import jsonschema' 2>/dev/null; then
+  echo "setup: installing the Python jsonschema validator (the recordings' schemas' test)"
+  python3 -m pip install -q jsonschema 2>/dev/null || python3 -m pip install -q --break-system-packages jsonschema
+fi
 # The rig's zenoh client for Python, the version of the zenoh crate: the
 # examples in examples/python (a lab's own scripts) and their test.
 if ! python3 -c 'import importlib.metadata as m, sys; sys.exit(m.version("eclipse-zenoh") != "1.10.2")' 2>/dev/null; then

@@ -85,11 +85,14 @@ impl std::str::FromStr for Sphere {
 }
 
 /// The three beacon sphere centres, mm. The tip position is the green one.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Spheres {
+    /// Green sphere centre, mm.
     pub green: Vec3,
+    /// Red sphere centre, mm.
     pub red: Vec3,
+    /// Blue sphere centre, mm.
     pub blue: Vec3,
 }
 
@@ -138,7 +141,9 @@ pub struct CameraBlobs {
 
 /// Where a dataset's poses came from. A generated dataset (straight from the
 /// simulated physics, no cameras) must never pass for a measured one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SampleSource {
     /// Measured by the cameras and the triangulator (real or simulated rig).
@@ -163,30 +168,45 @@ impl std::fmt::Display for SampleSource {
 }
 
 /// Conditions a dataset sample was taken under.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SampleMeta {
+    /// Line pressure, bar.
     pub pressure_bar: f64,
+    /// Temperature, °C.
     pub temperature_c: f64,
+    /// Payload at the tip, g.
     pub payload_g: f64,
 }
 
 /// `<ns>/dataset/sample` and the MCAP dataset channel: one inflation-time
 /// vector and the pose it produced.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct DatasetSample {
+    /// Rig id.
     pub rig: String,
+    /// Dataset id.
     pub dataset: String,
+    /// Sample index in the dataset.
     pub index: u64,
+    /// ns since the Unix epoch, wall clock, of the settled pose.
     pub stamp_ns: u64,
+    /// Longest inflation time, ms.
     pub t_max_ms: f64,
     /// Inflation times, percent of `t_max_ms`, one per channel.
     pub times_pct: Vec<f64>,
+    /// Tip (green sphere) position in the rig frame, mm.
     pub position_mm: Vec3,
+    /// Tip orientation, unit quaternion [w, x, y, z].
     pub quaternion_wxyz: QuatWxyz,
+    /// Tip orientation, intrinsic Z-Y-X Euler angles [yaw, pitch, roll], degrees.
     pub euler_zyx_deg: EulerZyxDeg,
+    /// Beacon sphere centres in the rig frame, mm.
     pub spheres_mm: Spheres,
+    /// Mean reprojection error, px.
     pub reprojection_px: f64,
+    /// Time waited for the arm to settle, ms.
     pub settle_ms: f64,
+    /// Conditions the sample was taken under.
     pub meta: SampleMeta,
     /// Camera-measured or generated; absent means camera-measured.
     #[serde(default)]
@@ -379,7 +399,7 @@ impl From<ValveCommand> for ValveRequest {
 }
 
 /// Who holds the valves, in [`ValveState::hold`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ValveHold {
     /// The holder's name, e.g. `campaign c-3`.
     pub holder: String,
@@ -426,7 +446,7 @@ pub use paul_protocol::ChannelMode;
 pub const EMPTY_MS: f64 = 0.5;
 
 /// One channel in the valve state.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ChannelState {
     pub mode: ChannelMode,
     /// Estimated fill, ms-equivalents of inflation.
@@ -443,7 +463,7 @@ impl ChannelState {
 }
 
 /// `<ns>/valves/state`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ValveState {
     pub stamp_ns: u64,
     pub connected: bool,
@@ -495,7 +515,9 @@ impl ValveState {
 }
 
 /// What the bench reports of itself, in [`ValveState`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 pub struct BenchCounters {
     pub uptime_ms: u32,
     /// Timed commands waiting on the bench.
@@ -508,7 +530,9 @@ pub struct BenchCounters {
 }
 
 /// The gateway's side of the serial link, in [`ValveState`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 pub struct LinkCounters {
     /// Frames resent.
     pub resends: u64,

@@ -11,6 +11,7 @@ use crate::{ERASE_BAUD, MAX_CHANNELS};
     derive(serde::Serialize, serde::Deserialize),
     serde(rename_all = "snake_case")
 )]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum ChannelMode {
     /// Both valves closed: the bladder keeps its air. The state after a
     /// timed command ends.

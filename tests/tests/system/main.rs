@@ -18,6 +18,7 @@ mod protocols;
 mod recorder;
 mod rig_up;
 mod router;
+mod schemas;
 mod sim_and_valves;
 mod sim_rig;
 mod solver;
