@@ -711,6 +711,15 @@ pub enum ErrorKind {
 }
 
 impl ErrorKind {
+    /// Whether a job's step failing with this kind ends the whole run (an
+    /// experiment, a path), not just the point: stopped, or a service it
+    /// needs gone silent.
+    pub fn ends_a_run(self) -> bool {
+        matches!(self, ErrorKind::Stopping | ErrorKind::Unavailable)
+    }
+}
+
+impl ErrorKind {
     /// The wire string, e.g. `bad_request`.
     pub fn as_str(self) -> &'static str {
         match self {

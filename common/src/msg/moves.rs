@@ -442,6 +442,10 @@ pub struct MoveReport {
     /// Step 0 is the open-loop move; later ones are corrections.
     pub steps: Vec<MoveStep>,
     pub end: MoveEnd,
+    /// The error kind of a `stopped` end (`stopping`: stopped on
+    /// `<ns>/motion/stop`; `unavailable`: a service it needs went silent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped_by: Option<super::ErrorKind>,
 }
 
 impl MoveReport {
@@ -489,6 +493,7 @@ mod tests {
                 back_to_best: false,
             }],
             end: MoveEnd::Stopped("poses lost".into()),
+            stopped_by: Some(crate::msg::ErrorKind::Unavailable),
         };
         let text = serde_json::to_string(&r).unwrap();
         assert!(

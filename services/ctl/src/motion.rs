@@ -272,9 +272,9 @@ impl Motion {
             .await?)
     }
 
-    /// One drive step through `<ns>/motion/drive`; the error is the
-    /// service's sentence (where it left the arm, what to do).
-    pub async fn drive_step(&mut self, req: DriveRequest) -> Result<DriveReply, String> {
+    /// One drive step through `<ns>/motion/drive`; the error carries the
+    /// service's sentence (where it left the arm, what to do) and its kind.
+    pub async fn drive_step(&mut self, req: DriveRequest) -> Result<DriveReply, StepError> {
         let req = DriveRequest {
             pose_source: self.pose_source,
             wait_s: self.wait_s,
@@ -283,10 +283,7 @@ impl Motion {
         let r: DriveReply = self
             .ask(&self.keys.motion_drive(), &req, STEP_TIMEOUT)
             .await
-            .map_err(|e| match e.reply() {
-                Some(r) => r.detail.clone(),
-                None => e.to_string(),
-            })?;
+            .map_err(|e| StepError::from_query(&e))?;
         self.current.clone_from(&r.times_ms);
         Ok(r)
     }
@@ -303,31 +300,31 @@ impl Motion {
     }
 
     /// Vents to zero (every bladder empty).
-    pub async fn empty(&mut self) -> Result<(), String> {
+    pub async fn empty(&mut self) -> Result<(), StepError> {
         self.drive_step(Self::step(true, None, false))
             .await
             .map(|_| ())
     }
 
     /// Vents to zero and measures the settled rest pose.
-    pub async fn vent(&mut self) -> Result<Pose, String> {
+    pub async fn vent(&mut self) -> Result<Pose, StepError> {
         Self::pose(self.drive_step(Self::step(true, None, true)).await?)
     }
 
     /// The settled pose here (an error when the bench did not hold its times).
-    pub async fn measure(&mut self) -> Result<Pose, String> {
+    pub async fn measure(&mut self) -> Result<Pose, StepError> {
         Self::pose(self.drive_step(Self::step(false, None, true)).await?)
     }
 
     /// An error when the bench latched a fault (and vented) since the last step.
-    pub async fn held(&mut self) -> Result<(), String> {
+    pub async fn held(&mut self) -> Result<(), StepError> {
         self.drive_step(Self::step(false, None, false))
             .await
             .map(|_| ())
     }
 
     /// Sets `times` from the current state and measures the settled pose.
-    pub async fn drive(&mut self, times: &[f64]) -> Result<(Pose, u64), String> {
+    pub async fn drive(&mut self, times: &[f64]) -> Result<(Pose, u64), StepError> {
         let r = self
             .drive_step(Self::step(false, Some(times), true))
             .await?;
@@ -336,22 +333,25 @@ impl Motion {
     }
 
     /// One point from zero, as the dataset's samples were measured.
-    pub async fn drive_from_zero(&mut self, times: &[f64]) -> Result<(Pose, u64), String> {
+    pub async fn drive_from_zero(&mut self, times: &[f64]) -> Result<(Pose, u64), StepError> {
         let r = self.drive_step(Self::step(true, Some(times), true)).await?;
         let stamp = r.stamp_ns.unwrap_or_default();
         Ok((Self::pose(r)?, stamp))
     }
 
     /// Sends one raw valve command (the gateway's policy applies).
-    pub async fn command(&mut self, cmd: &ValveCommand) -> Result<(), String> {
+    pub async fn command(&mut self, cmd: &ValveCommand) -> Result<(), StepError> {
         let mut req = Self::step(false, None, false);
         req.commands.push(cmd.clone());
         self.drive_step(req).await.map(|_| ())
     }
 
-    fn pose(r: DriveReply) -> Result<Pose, String> {
-        r.pose
-            .ok_or_else(|| "the motion service measured no pose".to_string())
+    fn pose(r: DriveReply) -> Result<Pose, StepError> {
+        r.pose.ok_or_else(|| StepError {
+            detail: "the motion service measured no pose".into(),
+            kind: None,
+            ends_run: false,
+        })
     }
 
     /// The solver's inverse kinematics for `target` at `aim`.
@@ -410,11 +410,53 @@ impl Motion {
     }
 }
 
-/// Whether a failure ends a whole experiment run (stopped, or a service or
-/// stream gone silent), not just the point it happened at: the motion
-/// service's own words for those.
-pub fn ends_the_run(why: &str) -> bool {
-    why.contains("stopped (") || why.contains("no answer from") || why.contains("no answer on")
+/// Why an experiment's step failed: the motion service's sentence, its
+/// error kind, and whether the failure ends the whole run (stopped, or the
+/// motion service or a service it waits for gone silent) rather than just
+/// the point it happened at.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{detail}")]
+pub struct StepError {
+    pub detail: String,
+    /// The motion service's error kind (none: it did not answer).
+    pub kind: Option<ErrorKind>,
+    pub ends_run: bool,
+}
+
+impl StepError {
+    /// A failed `<ns>/motion/drive` query: stopped (`stopping`), a service
+    /// it needs silent (`unavailable`), or no answer from the motion service
+    /// itself end the run.
+    pub fn from_query(e: &QueryError) -> StepError {
+        match e.reply() {
+            Some(r) => StepError {
+                detail: r.detail.clone(),
+                kind: Some(r.error),
+                ends_run: r.error.ends_a_run(),
+            },
+            None => StepError {
+                detail: e.to_string(),
+                kind: None,
+                ends_run: true,
+            },
+        }
+    }
+
+    /// The same failure, said with what was being done first.
+    pub fn during(self, what: impl std::fmt::Display) -> StepError {
+        StepError {
+            detail: format!("{what}: {}", self.detail),
+            ..self
+        }
+    }
+
+    /// Whether the gateway or the bench refused the step (retrying will not help).
+    pub fn refused(&self) -> bool {
+        matches!(
+            self.kind,
+            Some(ErrorKind::Refused | ErrorKind::BenchRefused)
+        )
+    }
 }
 
 /// Runs `paulctl move`.

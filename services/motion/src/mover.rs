@@ -388,6 +388,7 @@ impl Mover {
             reachable: ik.reachable,
             steps: Vec::new(),
             end: MoveEnd::OpenLoop,
+            stopped_by: None,
         };
         if !ik.reachable {
             report.end = MoveEnd::Unreachable;
@@ -395,6 +396,7 @@ impl Mover {
         }
         if from_zero {
             if let Err(why) = self.empty().await {
+                report.stopped_by = Some(why.kind);
                 report.end = MoveEnd::Stopped(why.detail);
                 return Ok(report);
             }
@@ -415,6 +417,7 @@ impl Mover {
                 StepKind::Correction
             };
             if let Err(why) = self.step(&mut report, &times, kind, expected).await {
+                report.stopped_by = Some(why.kind);
                 report.end = MoveEnd::Stopped(why.detail);
                 return Ok(report);
             }
@@ -433,6 +436,7 @@ impl Mover {
                     break;
                 }
                 Err(e) => {
+                    report.stopped_by = Some(e.kind);
                     report.end = MoveEnd::Stopped(e.detail);
                     return Ok(report);
                 }
@@ -447,6 +451,7 @@ impl Mover {
             // a small transition from here is mostly lost to the valves'
             // opening and the silicone's play, so the arm would hardly move.
             if let Err(why) = self.empty().await {
+                report.stopped_by = Some(why.kind);
                 report.end = MoveEnd::Stopped(why.detail);
                 return Ok(report);
             }
@@ -473,6 +478,7 @@ impl Mover {
                 Err(e) => Err(e),
             };
             if let Err(why) = back {
+                report.stopped_by = Some(why.kind);
                 report.end = MoveEnd::Stopped(why.detail);
                 break;
             }

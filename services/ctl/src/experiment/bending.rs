@@ -22,7 +22,7 @@ use paul_common::geometry::quat_from_wxyz;
 use paul_common::msg::{Pose, QuatWxyz, ValveCommand, Vec3};
 use paul_common::LoadedConfig;
 
-use super::rig::{ends_the_run, open_rig, pose_source_text};
+use super::rig::{open_rig, pose_source_text, StepError};
 use super::{paper, progress, Context};
 use crate::motion::Motion;
 use crate::report::{Markdown, Series};
@@ -104,9 +104,9 @@ struct Curve {
     below: usize,
     points: Vec<Point>,
     /// Why the curve ended before the last step, if it did.
-    ended: Option<String>,
+    ended: Option<StepError>,
     /// Why the first attempt ended early, when the curve was measured again.
-    retried: Option<String>,
+    retried: Option<StepError>,
 }
 
 impl Curve {
@@ -176,7 +176,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
             curve.points = points;
             curve.ended = ended;
             let retry = match &curve.ended {
-                Some(why) => attempt == 0 && !ends_the_run(why) && !why.contains("refused"),
+                Some(why) => attempt == 0 && !why.ends_run && !why.refused(),
                 None => false,
             };
             if !retry {
@@ -185,9 +185,9 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
             curve.retried = curve.ended.take();
         }
         // Ctrl-C or a silent service ends the run.
-        let stop = curve.ended.as_deref().is_some_and(ends_the_run);
+        let stop = curve.ended.as_ref().is_some_and(|why| why.ends_run);
         if stop {
-            failure = curve.ended.clone();
+            failure = curve.ended.as_ref().map(ToString::to_string);
         }
         curves.push(curve);
         if stop {
@@ -223,13 +223,13 @@ async fn measure_curve(
     (k, channel): (usize, usize),
     totals: &[f64],
     bar: &indicatif::ProgressBar,
-) -> (Vec<Point>, Option<String>) {
+) -> (Vec<Point>, Option<StepError>) {
     let rest = match mover.vent().await {
         Ok(p) => p,
         Err(why) => {
             return (
                 Vec::new(),
-                Some(format!("venting before segment {k}: {why}")),
+                Some(why.during(format!("venting before segment {k}"))),
             )
         }
     };
@@ -244,7 +244,10 @@ async fn measure_curve(
     for &total in totals {
         if a.from_zero {
             if let Err(why) = mover.empty().await {
-                return (points, Some(format!("venting before {total} ms: {why}")));
+                return (
+                    points,
+                    Some(why.during(format!("venting before {total} ms"))),
+                );
             }
             done = 0.0;
         }
@@ -253,13 +256,13 @@ async fn measure_curve(
             if let Some(why) = mover.held().await.err() {
                 return (
                     points,
-                    Some(format!("before the step to {total} ms: {why}")),
+                    Some(why.during(format!("before the step to {total} ms"))),
                 );
             }
         }
         let ms = (total - done).round();
         if let Err(why) = mover.command(&ValveCommand::Inflate { channel, ms }).await {
-            let why = format!("inflating channel {channel} to {total} ms: {why}");
+            let why = why.during(format!("inflating channel {channel} to {total} ms"));
             return (points, Some(why));
         }
         done = total;
@@ -272,7 +275,7 @@ async fn measure_curve(
                 paper_deg: paper_angle_deg(rest.position_mm, pose.position_mm, base),
                 pose,
             }),
-            Err(why) => return (points, Some(format!("measuring at {total} ms: {why}"))),
+            Err(why) => return (points, Some(why.during(format!("measuring at {total} ms")))),
         }
         bar.inc(1);
     }

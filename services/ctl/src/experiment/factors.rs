@@ -14,7 +14,7 @@ use paul_rig::times::{times_for, TimeRules};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::rig::{drive_from_zero, ends_the_run};
+use super::rig::{drive_from_zero, StepError};
 use super::{paper, progress, stats, Context};
 use crate::motion::Motion;
 use crate::report::Markdown;
@@ -122,15 +122,13 @@ pub fn moves(
         .collect()
 }
 
-async fn arrive(mover: &mut Motion, pair: &Pair, cmds: &[ValveCommand]) -> anyhow::Result<Vec3> {
-    let fail = |e: String| anyhow::anyhow!("{e}");
-    mover.empty().await.map_err(fail)?;
-    mover.drive(&pair.a).await.map_err(fail)?;
+async fn arrive(mover: &mut Motion, pair: &Pair, cmds: &[ValveCommand]) -> Result<Vec3, StepError> {
+    mover.empty().await?;
+    mover.drive(&pair.a).await?;
     for c in cmds {
-        mover.command(c).await.map_err(fail)?;
+        mover.command(c).await?;
     }
-    let at = mover.measure().await.map_err(fail)?.position_mm;
-    Ok(at)
+    Ok(mover.measure().await?.position_mm)
 }
 
 /// One sweep: `(factor, errors over the pairs)`.
@@ -146,7 +144,7 @@ async fn sweep(
     for pair in pairs {
         let reference = match drive_from_zero(mover, &pair.b).await {
             Ok((pose, _)) => pose.position_mm,
-            Err(why) if ends_the_run(&why) => anyhow::bail!("{why}"),
+            Err(why) if why.ends_run => anyhow::bail!("{why}"),
             // Not measured: this pair's trials count as missing.
             Err(_) => [f64::NAN; 3],
         };
@@ -155,7 +153,7 @@ async fn sweep(
             let cmds = moves(pair, which, *f, &ctx.cfg.rig.safety);
             let at = match arrive(mover, pair, &cmds).await {
                 Ok(at) => at,
-                Err(e) if ends_the_run(&e.to_string()) => return Err(e),
+                Err(e) if e.ends_run => return Err(e.into()),
                 Err(_) => [f64::NAN; 3],
             };
             errs.push(paul_common::geometry::distance_mm(at, reference));

@@ -11,7 +11,7 @@ use paul_common::geometry::distance_mm;
 use paul_common::msg::{ErrorStats, Method, Vec3};
 use paul_rig::times::times_for;
 
-use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
+use super::rig::{drive_from_zero, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, stats, Context};
 use crate::report::Markdown;
 
@@ -73,7 +73,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         }
         let measured = match drive_from_zero(&mut mover, &times).await {
             Ok((pose, _)) => pose.position_mm,
-            Err(why) if ends_the_run(&why) => {
+            Err(why) if why.ends_run => {
                 stopped = Some(format!("point {}: {why}", i + 1));
                 break;
             }

@@ -190,7 +190,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
                     "point {}: stopped: {why}",
                     crate::motion::show3(*p)
                 ));
-                stop = super::rig::ends_the_run(why);
+                stop = r.stopped_by.is_some_and(|k| k.ends_a_run());
             }
             reports.push(r);
             bar.inc(1);

@@ -10,7 +10,7 @@ use std::time::Duration;
 use paul_common::msg::{Method, SimControl, SimFaults, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
-use super::rig::{drive_from_zero, ends_the_run};
+use super::rig::drive_from_zero;
 use super::{paper, progress, stats, Context};
 use crate::query::query;
 use crate::report::Markdown;
@@ -84,7 +84,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         for (i, t) in vectors.iter().enumerate() {
             match drive_from_zero(&mut mover, t).await {
                 Ok((pose, _)) => at.push(pose.position_mm),
-                Err(why) if ends_the_run(&why) => anyhow::bail!("payload {g} g, point {i}: {why}"),
+                Err(why) if why.ends_run => anyhow::bail!("payload {g} g, point {i}: {why}"),
                 Err(why) => {
                     bar.println(format!("payload {g} g, point {i}: not measured: {why}"));
                     at.push([f64::NAN; 3]);

@@ -56,10 +56,10 @@ pub fn paper_rules(rig: &RigConfig) -> TimeRules {
     }
 }
 
-pub use crate::motion::ends_the_run;
+pub use crate::motion::StepError;
 
 /// One point from zero, as the dataset's samples were measured: vent, set
 /// `times`, the settled pose (an error when the bench did not hold them).
-pub async fn drive_from_zero(mover: &mut Motion, times: &[f64]) -> Result<(Pose, u64), String> {
+pub async fn drive_from_zero(mover: &mut Motion, times: &[f64]) -> Result<(Pose, u64), StepError> {
     mover.drive_from_zero(times).await
 }

@@ -15,7 +15,7 @@ use anyhow::Context as _;
 use paul_common::msg::{DatasetSample, EulerZyxDeg, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
-use super::rig::{drive_from_zero, ends_the_run, open_rig, paper_rules, pose_source_text};
+use super::rig::{drive_from_zero, open_rig, paper_rules, pose_source_text};
 use super::{paper, progress, Context};
 use crate::report::Markdown;
 
@@ -263,7 +263,7 @@ async fn measure_segment(a: &Args, ctx: &Context<'_>, in_data: usize) -> Segment
                 position_mm: pose.position_mm,
                 euler_zyx_deg: pose.euler_zyx_deg,
             }),
-            Err(why) if ends_the_run(&why) => stopped = Some(format!("sample {}: {why}", i + 1)),
+            Err(why) if why.ends_run => stopped = Some(format!("sample {}: {why}", i + 1)),
             Err(why) => missed.push(format!("sample {}: {why}", i + 1)),
         }
         bar.inc(1);
