@@ -4,42 +4,16 @@
 
 use opencv::core::{FileNodeTraitConst, MatTraitConst};
 use opencv::core::{FileStorage, FileStorageTrait, FileStorageTraitConst, FileStorage_Mode, Mat};
-use paul_common::calibration::{Calibration, CameraCalibration, Extrinsics};
+use paul_common::calibration::Calibration;
 
-/// Two cameras, one with extrinsics and one without.
+/// The shipped calibration of the simulated rig, the second camera without
+/// its extrinsics (as before `paulctl calibrate extrinsics` has run).
 pub(crate) fn sample() -> Calibration {
-    Calibration {
-        rig: "sim-paul".into(),
-        cameras: vec![
-            CameraCalibration {
-                name: "cam0".into(),
-                image_width: 1920,
-                image_height: 1080,
-                camera_matrix: [[1400.1, 0.0, 961.3], [0.0, 1401.5, 538.2], [0.0, 0.0, 1.0]],
-                distortion: vec![-0.12, 0.09, 0.0008, -0.0005, -0.02],
-                rms_px: 0.125,
-                views: 20,
-                date: "2025-01-31T10:00:00Z".into(),
-                extrinsics: Some(Extrinsics {
-                    rotation: [[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]],
-                    translation_mm: [10.5, -220.0, 950.25],
-                    rms_px: 0.08,
-                    date: "2025-01-31T11:00:00Z".into(),
-                }),
-            },
-            CameraCalibration {
-                name: "cam1".into(),
-                image_width: 1280,
-                image_height: 720,
-                camera_matrix: [[900.0, 0.0, 640.0], [0.0, 900.0, 360.0], [0.0, 0.0, 1.0]],
-                distortion: vec![1e-5, 0.0, 0.0, 0.0, 0.0],
-                rms_px: 0.3,
-                views: 12,
-                date: String::new(),
-                extrinsics: None,
-            },
-        ],
-    }
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/calibration-sim.yaml");
+    let mut cal = Calibration::load(&path).unwrap();
+    cal.cameras[1].extrinsics = None;
+    cal
 }
 
 fn mat_rows(m: &Mat) -> Vec<Vec<f64>> {

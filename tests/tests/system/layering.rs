@@ -21,25 +21,26 @@ struct Package {
     normal: Vec<(String, Option<PathBuf>)>,
 }
 
-fn packages() -> Vec<Package> {
+/// `cargo <args>` in the workspace, offline; its standard output.
+fn cargo(args: &[&str]) -> Vec<u8> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
-        .args([
-            "metadata",
-            "--format-version",
-            "1",
-            "--no-deps",
-            "--offline",
-        ])
+        .args(args)
+        .arg("--offline")
         .current_dir(root())
         .output()
         .unwrap();
     assert!(
         out.status.success(),
-        "{}",
+        "cargo {args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    out.stdout
+}
+
+fn packages() -> Vec<Package> {
+    let out = cargo(&["metadata", "--format-version", "1", "--no-deps"]);
+    let meta: serde_json::Value = serde_json::from_slice(&out).unwrap();
     meta["packages"]
         .as_array()
         .unwrap()
@@ -89,28 +90,9 @@ fn no_crate_links_a_service_and_the_pure_libraries_join_no_network() {
 
 /// The crates in `package`'s tree of normal dependencies (`cargo tree`).
 fn normal_tree(package: &str, features: &[&str]) -> BTreeSet<String> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .args([
-            "tree",
-            "-p",
-            package,
-            "-e",
-            "normal",
-            "--prefix",
-            "none",
-            "--offline",
-        ])
-        .args(features)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout)
+    let mut args = vec!["tree", "-p", package, "-e", "normal", "--prefix", "none"];
+    args.extend_from_slice(features);
+    String::from_utf8_lossy(&cargo(&args))
         .lines()
         .filter_map(|l| l.split_whitespace().next())
         .map(str::to_string)
