@@ -176,6 +176,38 @@ pub fn spawn_service(cfg: &Path, args: &[&str], log: &Path) -> Guard {
     )
 }
 
+/// Starts `paul-<service>` on the rig file `cfg`, its output appended to
+/// `<dir>/<service>.log` (a service started again adds to its log).
+pub fn start_service(cfg: &Path, service: &str, dir: &Path) -> Guard {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join(format!("{service}.log")))
+        .unwrap();
+    Guard(
+        Command::new(bin(&format!("paul-{service}")))
+            .arg("--config")
+            .arg(cfg)
+            .stdout(std::process::Stdio::from(log.try_clone().unwrap()))
+            .stderr(std::process::Stdio::from(log))
+            .spawn()
+            .unwrap(),
+    )
+}
+
+/// The last 30 lines of each `<dir>/<service>.log`, for an assertion's message.
+pub fn service_logs(dir: &Path, services: &[&str]) -> String {
+    services
+        .iter()
+        .map(|s| {
+            let text = std::fs::read_to_string(dir.join(format!("{s}.log"))).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(30).collect();
+            let tail: Vec<&str> = tail.into_iter().rev().collect();
+            format!("--- {s}:\n{}\n", tail.join("\n"))
+        })
+        .collect()
+}
+
 /// CPU seconds (user + system) a process has used, from /proc/<pid>/stat.
 pub fn cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();

@@ -11,7 +11,7 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -22,33 +22,8 @@ use paul_common::query::{query, QueryError};
 use paul_common::{Keys, RigConfig};
 use paul_integration::*;
 
-fn start(cfg: &Path, service: &str, dir: &Path) -> Guard {
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(dir.join(format!("{service}.log")))
-        .unwrap();
-    Guard(
-        Command::new(bin(&format!("paul-{service}")))
-            .arg("--config")
-            .arg(cfg)
-            .stdout(Stdio::from(log.try_clone().unwrap()))
-            .stderr(Stdio::from(log))
-            .spawn()
-            .unwrap(),
-    )
-}
-
 fn logs(dir: &Path) -> String {
-    ["sim", "valves", "recorder"]
-        .iter()
-        .map(|s| {
-            let text = std::fs::read_to_string(dir.join(format!("{s}.log"))).unwrap_or_default();
-            let tail: Vec<&str> = text.lines().rev().take(30).collect();
-            let tail: Vec<&str> = tail.into_iter().rev().collect();
-            format!("--- {s}:\n{}\n", tail.join("\n"))
-        })
-        .collect()
+    service_logs(dir, &["sim", "valves", "recorder"])
 }
 
 const SHORT: Duration = Duration::from_secs(30);
@@ -117,10 +92,10 @@ fn one_driver_of_the_valves_at_a_time() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = scaled_config(d, 10.0);
-    let _sim = start(&cfg, "sim", d);
-    let _valves = start(&cfg, "valves", d);
+    let _sim = start_service(&cfg, "sim", d);
+    let _valves = start_service(&cfg, "valves", d);
     ready(&cfg, d);
-    let mut recorder = start(&cfg, "recorder", d);
+    let mut recorder = start_service(&cfg, "recorder", d);
 
     let rt = tokio::runtime::Runtime::new().unwrap();
     let loaded = RigConfig::load(&cfg).unwrap();
@@ -319,7 +294,7 @@ fn one_driver_of_the_valves_at_a_time() {
     );
 
     // (c) A hold of the test's own: a campaign's start is refused, naming it.
-    let recorder = start(&cfg, "recorder", d);
+    let recorder = start_service(&cfg, "recorder", d);
     ready(&cfg, d);
     let key = keys.valves_command();
     let ask = |cmd: ValveCommand| -> Result<ValveReply, QueryError> {
@@ -394,8 +369,8 @@ fn a_campaign_that_finds_the_valves_held_once_running_fails_saying_why() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = scaled_config(d, 10.0);
-    let _sim = start(&cfg, "sim", d);
-    let _recorder = start(&cfg, "recorder", d);
+    let _sim = start_service(&cfg, "sim", d);
+    let _recorder = start_service(&cfg, "recorder", d);
     let rt = tokio::runtime::Runtime::new().unwrap();
     let loaded = RigConfig::load(&cfg).unwrap();
     let keys = Keys::new(loaded.rig.rig.namespace.clone());

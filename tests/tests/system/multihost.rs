@@ -671,6 +671,21 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         p.failures
     );
     rig.assert_none_died();
+    // The campaign gives the valves back as it ends; if that release was
+    // lost (a query zenoh ends at once after the router's restart), the
+    // hold lapses within its lease. A move before then is refused `busy`.
+    let free = || {
+        seen.lock()
+            .unwrap()
+            .state
+            .as_ref()
+            .is_some_and(|(_, s)| s.hold.is_none())
+    };
+    assert!(
+        wait_until(Duration::from_secs(15), free),
+        "the campaign's hold on the valves never ended\n{}",
+        rig.logs()
+    );
 
     // The rig PC cut off in the middle of a move: first what the move will ask.
     let ik = rig.paulctl(

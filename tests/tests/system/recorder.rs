@@ -11,7 +11,7 @@
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use paul_common::dataset::{read_dataset, read_raw};
@@ -23,33 +23,8 @@ fn ok(out: Output) -> Output {
     out
 }
 
-fn start(cfg: &Path, service: &str, log: &Path) -> Guard {
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(log)
-        .unwrap();
-    Guard(
-        Command::new(bin(&format!("paul-{service}")))
-            .arg("--config")
-            .arg(cfg)
-            .stdout(Stdio::from(log.try_clone().unwrap()))
-            .stderr(Stdio::from(log))
-            .spawn()
-            .unwrap(),
-    )
-}
-
 fn logs(dir: &Path) -> String {
-    ["sim", "valves", "recorder"]
-        .iter()
-        .map(|s| {
-            let text = std::fs::read_to_string(dir.join(format!("{s}.log"))).unwrap_or_default();
-            let tail: Vec<&str> = text.lines().rev().take(30).collect();
-            let tail: Vec<&str> = tail.into_iter().rev().collect();
-            format!("--- {s}:\n{}\n", tail.join("\n"))
-        })
-        .collect()
+    service_logs(dir, &["sim", "valves", "recorder"])
 }
 
 /// Waits for the gateway to see the bench (re-arming a start-up latch).
@@ -79,8 +54,8 @@ fn wait_for_bench(cfg: &Path, dir: &Path) {
 /// the gateway), the gateway connected to the bench.
 fn rig_at_10x(d: &Path) -> (PathBuf, [Guard; 2]) {
     let cfg = scaled_config(d, 10.0);
-    let sim = start(&cfg, "sim", &d.join("sim.log"));
-    let valves = start(&cfg, "valves", &d.join("valves.log"));
+    let sim = start_service(&cfg, "sim", d);
+    let valves = start_service(&cfg, "valves", d);
     wait_for_bench(&cfg, d);
     (cfg, [sim, valves])
 }
@@ -120,7 +95,7 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let (cfg, _rig) = rig_at_10x(d);
-    let mut recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    let mut recorder = start_service(&cfg, "recorder", d);
     let long = Duration::from_secs(600);
 
     // A recording of the campaign's samples and progress, beside it.
@@ -273,7 +248,7 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     recorder.0.wait().unwrap();
     let before = indices(&ck);
     assert!(before.len() >= 4, "{before:?}");
-    let mut recorder2 = start(&cfg, "recorder", &d.join("recorder.log"));
+    let mut recorder2 = start_service(&cfg, "recorder", d);
     // The restarted recorder joins the network first.
     let t0 = Instant::now();
     let out = loop {
@@ -388,7 +363,7 @@ fn a_campaign_without_a_rig_says_what_it_waits_for_and_gives_up() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = scaled_config(d, 1.0);
-    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    let _recorder = start_service(&cfg, "recorder", d);
     let out_file = d.join("alone.mcap");
     let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &out_file, "truth", "uniform");
     assert_waited_and_gave_up(&lines, &out, &out_file, "paul/sim/truth", "paul-sim");
@@ -495,8 +470,8 @@ fn a_campaign_names_the_absent_gateway_then_the_absent_triangulator() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let cfg = scaled_config(d, 10.0);
-    let _sim = start(&cfg, "sim", &d.join("sim.log"));
-    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    let _sim = start_service(&cfg, "sim", d);
+    let _recorder = start_service(&cfg, "recorder", d);
     // The sim's truth flows but no gateway answers: the campaign waits for it.
     let no_gateway = d.join("no-gateway.mcap");
     let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_gateway, "truth", "uniform");
@@ -509,7 +484,7 @@ fn a_campaign_names_the_absent_gateway_then_the_absent_triangulator() {
     );
     // With the gateway up but no triangulator, a camera campaign waits for
     // the beacon poses.
-    let _valves = start(&cfg, "valves", &d.join("valves.log"));
+    let _valves = start_service(&cfg, "valves", d);
     wait_for_bench(&cfg, d);
     let no_triangulator = d.join("no-triangulator.mcap");
     let (lines, out) = campaign_alone(&cfg, &no_triangulator, "beacon", "uniform");
@@ -550,7 +525,7 @@ fn adaptive_campaigns_wait_for_the_solver_then_measure_where_it_suggests() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let (cfg, _rig) = rig_at_10x(d);
-    let _recorder = start(&cfg, "recorder", &d.join("recorder.log"));
+    let _recorder = start_service(&cfg, "recorder", d);
     // No solver: the campaign says it waits for one, then gives up.
     let no_solver = d.join("no-solver.mcap");
     let (lines, out) = campaign_once_the_recorder_is_up(&cfg, &no_solver, "truth", "adaptive");
@@ -566,7 +541,7 @@ fn adaptive_campaigns_wait_for_the_solver_then_measure_where_it_suggests() {
         .all(|p| p.strategy == paul_common::msg::CampaignStrategy::Adaptive));
 
     // With the solver (the shipped dataset): twelve samples where it suggests.
-    let _solver = start(&cfg, "solver", &d.join("solver.log"));
+    let _solver = start_service(&cfg, "solver", d);
     let file = d.join("adaptive.mcap");
     let out = paulctl(
         &cfg,
