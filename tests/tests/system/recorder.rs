@@ -97,6 +97,17 @@ fn campaigns_record_resume_and_replay_on_the_simulated_rig() {
     let (cfg, _rig) = rig_at_10x(d);
     let mut recorder = start_service(&cfg, "recorder", d);
     let long = Duration::from_secs(600);
+    // The recorder may still be joining the rig (its queryables come just
+    // after its liveliness token): wait until it answers.
+    wait_for(Duration::from_secs(30), Duration::from_millis(200), || {
+        let s = paulctl(
+            &cfg,
+            &["record", "status", "--json"],
+            Duration::from_secs(10),
+        );
+        s.status.success().then_some(())
+    })
+    .unwrap_or_else(|| panic!("the recorder never answered\n{}", logs(d)));
 
     // A recording of the campaign's samples and progress, beside it.
     let rec_prefix = d.join("samples-rec");
