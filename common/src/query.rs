@@ -38,7 +38,19 @@ impl QueryError {
     }
 }
 
+/// A query zenoh ends this soon with no reply met no queryable it knew of.
+const AT_ONCE: Duration = Duration::from_millis(50);
+/// How long such a query waits for zenoh to learn of a queryable before it
+/// is sent once more (see [`query`]).
+pub const DISCOVERY_WAIT: Duration = Duration::from_millis(500);
+
 /// Sends `body` as JSON to the queryable at `key` and reads its one reply as `R`.
+///
+/// A query zenoh ends at once with no reply met no queryable it knew of;
+/// zenoh can be wrong about that for a moment (eclipse-zenoh/zenoh#2767:
+/// routes not yet rebuilt after a peer or the router came or went), so it
+/// waits up to [`DISCOVERY_WAIT`] for a queryable to be declared to this
+/// session and, if one is, is sent once more.
 pub async fn query<R: DeserializeOwned>(
     session: &zenoh::Session,
     key: &str,
@@ -50,7 +62,15 @@ pub async fn query<R: DeserializeOwned>(
         message: format!("cannot encode the request: {e}"),
     })?;
     let sent = std::time::Instant::now();
-    let Some(reply) = ask(session, key, &payload, timeout).await? else {
+    let mut first = ask(session, key, &payload, timeout).await?;
+    if first.is_none()
+        && sent.elapsed() < AT_ONCE
+        && appears(session, key, DISCOVERY_WAIT.min(timeout)).await
+    {
+        let left = timeout.saturating_sub(sent.elapsed());
+        first = ask(session, key, &payload, left).await?;
+    }
+    let Some(reply) = first else {
         return Err(QueryError::NoAnswer {
             key: key.to_string(),
             secs: sent.elapsed().as_secs_f64(),
@@ -103,6 +123,31 @@ async fn ask(
             message: e.to_string(),
         })?;
     Ok(replies.recv_async().await.ok())
+}
+
+/// Whether a queryable for `key` is (or, within `within`, becomes) known to
+/// this session.
+async fn appears(session: &zenoh::Session, key: &str, within: Duration) -> bool {
+    let Ok(querier) = session.declare_querier(key.to_string()).await else {
+        return false;
+    };
+    let Ok(changes) = querier.matching_listener().await else {
+        return false;
+    };
+    if querier.matching_status().await.is_ok_and(|m| m.matching()) {
+        return true;
+    }
+    let until_matching = async {
+        while let Ok(m) = changes.recv_async().await {
+            if m.matching() {
+                return true;
+            }
+        }
+        false
+    };
+    tokio::time::timeout(within, until_matching)
+        .await
+        .unwrap_or(false)
 }
 
 /// Parses a query's JSON payload as `T`; an absent payload parses as `{}`.

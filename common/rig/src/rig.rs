@@ -270,12 +270,13 @@ impl Rig {
     }
 
     async fn wait_a_bit(&mut self, since: Instant, what: String) -> Result<(), Abort> {
-        if since.elapsed() >= self.wait {
-            return Err(Abort::GaveUp(what));
-        }
+        // Said before giving up, so a watcher always learns what was missing.
         if self.waiting.borrow().as_deref() != Some(what.as_str()) {
             tracing::warn!("waiting for {what}");
-            self.waiting.send_replace(Some(what));
+            self.waiting.send_replace(Some(what.clone()));
+        }
+        if since.elapsed() >= self.wait {
+            return Err(Abort::GaveUp(what));
         }
         self.sleep_wall(Duration::from_millis(250)).await
     }

@@ -362,8 +362,9 @@ fn one_driver_of_the_valves_at_a_time() {
 /// A campaign that could not reach the gateway at its start takes the hold
 /// in its run; another tool holding the valves then ends it failed, the
 /// gateway's reason in its status. A stand-in gateway (this test's own
-/// queryable) drops the first hold request unanswered (as if absent) and
-/// refuses every later one with `busy`.
+/// queryable) drops the first hold request unanswered, and the query's one
+/// retry after it (`paul_common::query`), as if absent, and refuses every
+/// later one with `busy`.
 #[test]
 fn a_campaign_that_finds_the_valves_held_once_running_fails_saying_why() {
     let dir = tempfile::tempdir().unwrap();
@@ -392,12 +393,12 @@ fn a_campaign_that_finds_the_valves_held_once_running_fails_saying_why() {
             while let Ok(query) = q.recv_async().await {
                 let body = query.payload().map(|p| p.to_bytes().into_owned());
                 let req: ValveRequest = serde_json::from_slice(&body.unwrap_or_default()).unwrap();
-                let first = {
+                let unanswered = {
                     let mut log = log.lock().unwrap();
                     log.push(req);
-                    log.len() == 1
+                    log.len() <= 2
                 };
-                if !first {
+                if !unanswered {
                     let busy = paul_common::msg::ErrorReply::new(
                         paul_common::msg::ErrorKind::Busy,
                         "the valves are held by fake-tool (a stand-in's hold) since 1.0 s; wait for it to end, or stop it",
@@ -427,7 +428,7 @@ fn a_campaign_that_finds_the_valves_held_once_running_fails_saying_why() {
         "{end:?}"
     );
     let asked = asked.lock().unwrap().clone();
-    assert!(asked.len() >= 2, "{asked:?}");
+    assert!(asked.len() >= 3, "{asked:?}");
     assert!(
         asked
             .iter()
