@@ -459,9 +459,21 @@ impl MoveReport {
         self.steps.first()
     }
 
-    /// Correction steps taken after the open-loop one.
+    /// Correction steps taken after the open-loop one (at most the
+    /// request's `max_steps`; the steps back to the best one's times are
+    /// not corrections and are counted by [`MoveReport::steps_back`]).
     pub fn corrections(&self) -> usize {
-        self.steps.len().saturating_sub(1)
+        self.steps
+            .iter()
+            .skip(1)
+            .filter(|s| !s.back_to_best)
+            .count()
+    }
+
+    /// Steps that went back to the best step's times after the loop ended
+    /// worse than it.
+    pub fn steps_back(&self) -> usize {
+        self.steps.iter().filter(|s| s.back_to_best).count()
     }
 }
 
@@ -503,6 +515,15 @@ mod tests {
         let back: MoveReport = serde_json::from_str(&text).unwrap();
         assert_eq!(back, r);
         assert_eq!(back.corrections(), 0);
+        // Two corrections, then a step back to the best one's times.
+        let mut looped = back.clone();
+        looped.steps.push(looped.steps[0].clone());
+        looped.steps.push(looped.steps[0].clone());
+        looped.steps.push(MoveStep {
+            back_to_best: true,
+            ..looped.steps[0].clone()
+        });
+        assert_eq!((looped.corrections(), looped.steps_back()), (2, 1));
         let open: MoveEnd = serde_json::from_str(r#"{"kind":"open_loop"}"#).unwrap();
         assert_eq!(open, MoveEnd::OpenLoop);
     }

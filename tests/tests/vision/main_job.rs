@@ -106,7 +106,14 @@ fn the_main_job_moves_the_arm_where_it_says() {
                 s.reached.position_mm
             );
         }
-        assert!(m.corrections() <= 4, "at most 4 corrections");
+        // max_steps 4 corrections, then at most 4 steps back to the best
+        // one's times (paul-motion's BACK_TRIES).
+        assert!(
+            m.corrections() <= 4 && m.steps_back() <= 4,
+            "{} corrections, {} steps back: {m:?}",
+            m.corrections(),
+            m.steps_back()
+        );
         if let Some(first) = m.steps.first() {
             open_truth.push(distance_mm(
                 truth_at(&truth, first.stamp_ns),
