@@ -17,6 +17,8 @@
 //! - [`credentials`]: the user and password a process signs in to the router with;
 //! - [`query`]: typed zenoh queries and replies, with the shared error body;
 //! - [`runner`]: logging, signals, liveliness, systemd notification, `info`;
+//! - [`alive`]: who is alive on the rig, watched from liveliness, and the
+//!   rig's status;
 //! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas;
 //! - [`scene`]: the live scene in Foxglove's own schemas (feature `scene`),
 //!   for the viewer and the recorder.
@@ -24,9 +26,11 @@
 //! Cargo features split the contract from the runtime: with
 //! `default-features = false` a tool gets the types, keys, config and
 //! geometry alone, without zenoh, tokio or mcap. `runtime` (default) adds
-//! [`session`], [`query`] and [`runner`]; `mcap` (default) adds [`dataset`].
+//! [`session`], [`query`], [`runner`] and [`alive`]; `mcap` (default) adds [`dataset`].
 
 pub mod access;
+#[cfg(feature = "runtime")]
+pub mod alive;
 pub mod backbone;
 pub mod calibration;
 pub mod config;

@@ -33,21 +33,20 @@ impl Civil {
 
     /// `YYYY-MM-DDTHH:MM:SS.mmmZ`.
     pub fn rfc3339_millis(&self) -> String {
-        format!("{}.{:03}Z", self.date_time('-', ':'), self.millis)
+        format!("{}.{:03}Z", self.date_time("-", ":"), self.millis)
     }
 
     /// `YYYY-MM-DDTHH:MM:SSZ`.
     pub fn iso_seconds(&self) -> String {
-        format!("{}Z", self.date_time('-', ':'))
+        format!("{}Z", self.date_time("-", ":"))
     }
 
     /// `YYYYMMDDTHHMMSSZ`, for file names.
     pub fn compact(&self) -> String {
-        let s = format!("{}Z", self.date_time('\0', '\0'));
-        s.replace('\0', "")
+        format!("{}Z", self.date_time("", ""))
     }
 
-    fn date_time(&self, date_sep: char, time_sep: char) -> String {
+    fn date_time(&self, date_sep: &str, time_sep: &str) -> String {
         format!(
             "{:04}{date_sep}{:02}{date_sep}{:02}T{:02}{time_sep}{:02}{time_sep}{:02}",
             self.year, self.month, self.day, self.hour, self.minute, self.second

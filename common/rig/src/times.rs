@@ -5,6 +5,7 @@
 //! Vectors from elsewhere (the solver's suggestions) are checked against the
 //! same rules.
 
+use paul_common::RigConfig;
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -16,6 +17,28 @@ pub struct TimeRules {
     pub bladders_per_segment: usize,
     pub per_segment: usize,
     pub t_max_ms: f64,
+}
+
+impl TimeRules {
+    /// The paper's arm and rules: three segments of three bladders, at most
+    /// two of a segment inflated, below 1000 ms.
+    pub const PAPER: TimeRules = TimeRules {
+        segments: 3,
+        bladders_per_segment: 3,
+        per_segment: 2,
+        t_max_ms: 1000.0,
+    };
+
+    /// The paper's rules on `rig`: every segment, below its `t_max_ms`, at
+    /// most `max_inflated_per_segment` bladders of a segment inflated.
+    pub fn of_rig(rig: &RigConfig) -> TimeRules {
+        TimeRules {
+            segments: rig.arm.segments,
+            bladders_per_segment: rig.arm.bladders_per_segment,
+            per_segment: rig.safety.max_inflated_per_segment,
+            t_max_ms: rig.rig.t_max_ms,
+        }
+    }
 }
 
 /// The time vector of index `index`, ms, one per channel.
@@ -64,12 +87,7 @@ pub fn within_rules(rules: &TimeRules, times: &[f64]) -> Result<Vec<f64>, String
 mod tests {
     use super::*;
 
-    const RULES: TimeRules = TimeRules {
-        segments: 3,
-        bladders_per_segment: 3,
-        per_segment: 2,
-        t_max_ms: 1000.0,
-    };
+    const RULES: TimeRules = TimeRules::PAPER;
 
     #[test]
     fn vectors_follow_the_papers_rules() {

@@ -29,7 +29,7 @@ use paul_common::{Keys, LoadedConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::alive::{require_alive, AliveWatch};
+use paul_common::alive::{require_alive, AliveWatch};
 
 /// `paulctl calibrate`.
 #[derive(Debug, Clone, clap::Args)]

@@ -319,7 +319,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             )
         }
         RunOn::Truth => {
-            let mut motion = crate::motion::Motion::join(
+            let mut motion = paul_lab::motion::Motion::join(
                 &a.service,
                 cfg,
                 paul_common::msg::PoseSource::Truth,
@@ -329,12 +329,9 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             .await?;
             let handle = tokio::runtime::Handle::current();
             // Each answer is a move on the rig and a wait for it to settle.
-            let bar = indicatif::ProgressBar::new((test.len() * methods.len()) as u64).with_style(
-                indicatif::ProgressStyle::with_template(
-                    "running IK answers on the rig [{bar:30}] {pos}/{len}, {elapsed} (eta {eta})",
-                )
-                .expect("template")
-                .progress_chars("=> "),
+            let bar = paul_lab::experiment::progress(
+                (test.len() * methods.len()) as u64,
+                "running IK answers on the rig",
             );
             let report = tokio::task::block_in_place(|| {
                 // From zero, as the dataset's samples were measured; the

@@ -5,11 +5,11 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use paul_common::alive::{self, Status};
 use paul_common::runner::{self, ServiceArgs};
 use paul_common::{Keys, LoadedConfig};
 use paul_ctl::dataset::{self, DatasetCmd};
 use paul_ctl::sim::{self, SimCmd};
-use paul_ctl::status::{self, Status};
 use paul_ctl::up::{up, UpOptions};
 use paul_ctl::valves::{self, ValvesCmd};
 
@@ -67,7 +67,7 @@ enum Cmd {
     /// The motion service: stop the running move or path, or what it is doing.
     Motion(paul_ctl::motion::MotionArgs),
     /// Rerun one of the paper's experiments; writes a report folder (plots, CSV, report.md).
-    Experiment(paul_ctl::experiment::ExperimentArgs),
+    Experiment(paul_lab::experiment::ExperimentArgs),
     /// The zenohd router's files: its config with access control, the users'
     /// passwords, a check of a config; needs no rig.
     Router(paul_ctl::router::RouterArgs),
@@ -219,7 +219,7 @@ fn main() -> ExitCode {
             Cmd::Move(a) => paul_ctl::motion::run_move(a, &loaded).await,
             Cmd::Path(a) => paul_ctl::motion::run_path(a, &loaded).await,
             Cmd::Motion(a) => paul_ctl::motion::run_motion(a, &loaded).await,
-            Cmd::Experiment(a) => paul_ctl::experiment::run(a, &loaded).await,
+            Cmd::Experiment(a) => paul_lab::experiment::run(a, &loaded).await,
             Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
                 .await
                 .map(|()| ExitCode::SUCCESS),
@@ -244,7 +244,7 @@ async fn open_session(args: &ServiceArgs, cfg: &LoadedConfig) -> anyhow::Result<
 async fn status_cmd(a: StatusArgs, cfg: LoadedConfig) -> anyhow::Result<ExitCode> {
     let session = open_session(&a.service, &cfg).await?;
     let keys = Keys::new(cfg.rig.rig.namespace.clone());
-    let live = status::live_services(&session, &keys, Duration::from_millis(a.wait_ms))
+    let live = alive::live_services(&session, &keys, Duration::from_millis(a.wait_ms))
         .await
         .map_err(|e| anyhow::anyhow!("liveliness query failed: {e}"))?;
     let st = Status::new(keys.namespace(), &live, &paul_ctl::up::launch_list(&cfg)?);

@@ -6,8 +6,8 @@ use std::time::Duration;
 use paul_common::msg::{SimControl, SimFaults, SimTruth, Sphere};
 use paul_common::Keys;
 
-use crate::alive::require_alive;
-use crate::query::query;
+use paul_common::alive::require_alive;
+use paul_common::query::query;
 
 /// What to do to the simulated rig.
 #[derive(Debug, Clone, clap::Subcommand)]

@@ -14,8 +14,8 @@ use paul_common::runner::Shutdown;
 use paul_common::session::ZenohArgs;
 use paul_common::{Keys, LoadedConfig};
 
-use crate::alive::wait_alive;
 use crate::launcher::{self, LaunchError, LaunchPlan};
+use paul_common::alive::wait_alive;
 
 /// Every service of the rig, by the name used in keys, configs and binaries
 /// (`paul-<name>`), in start order: what `up` starts when `[launch] services`
@@ -173,7 +173,7 @@ pub async fn up(
     let waited = tokio::select! {
         r = wait_alive(&session, &keys, &expected, opts.alive_timeout) => {
             r.map(Some).map_err(|e| match e {
-                crate::alive::AliveError::Timeout { service, secs } => LaunchError::NotAlive { service, secs },
+                paul_common::alive::AliveError::Timeout { service, secs } => LaunchError::NotAlive { service, secs },
                 other => LaunchError::NotAlive { service: other.to_string(), secs: opts.alive_timeout.as_secs() },
             })
         }

@@ -14,8 +14,8 @@ use std::time::Duration;
 use paul_common::msg::{ValveCommand, ValveHold, ValveReply, ValveState, ValveStep};
 use paul_common::Keys;
 
-use crate::alive::require_alive;
-use crate::query::query;
+use paul_common::alive::require_alive;
+use paul_common::query::query;
 
 /// How long a command may take (a `set` runs its steps one after another;
 /// the gateway itself gives up after 60 s).

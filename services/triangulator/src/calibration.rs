@@ -7,6 +7,7 @@
 //! beside the pose loop; a bad request is answered with the field it got
 //! wrong.
 
+use std::future::Future;
 use std::time::Duration;
 
 use nalgebra::Vector3;
@@ -19,7 +20,10 @@ use paul_common::msg::{
 use paul_common::query::{parse_request, reply};
 use paul_common::Keys;
 use paul_vision::calibrate::{self, Board, CalibrateError};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 use tokio::task::JoinSet;
+use zenoh::query::Query;
 
 /// Longest wait for a camera's image.
 pub const IMAGE_TIMEOUT: Duration = Duration::from_secs(10);
@@ -44,38 +48,42 @@ pub async fn serve(
             q = boards.recv_async() => {
                 let Ok(q) = q else { break };
                 let (session, keys, cameras) = (session.clone(), keys.clone(), cameras.clone());
-                tasks.spawn(async move {
-                    let result = match parse_request::<BoardViewRequest>(&q) {
-                        Ok(req) => board_view(&session, &keys, &cameras, req).await,
-                        Err(e) => Err(e),
-                    };
-                    reply(&q, result).await;
+                answer(&mut tasks, q, move |req: BoardViewRequest| async move {
+                    board_view(&session, &keys, &cameras, req).await
                 });
             }
             q = lenses.recv_async() => {
                 let Ok(q) = q else { break };
-                tasks.spawn(async move {
-                    let result = match parse_request::<IntrinsicsRequest>(&q) {
-                        Ok(req) => blocking(move || intrinsics(&req)).await,
-                        Err(e) => Err(e),
-                    };
-                    reply(&q, result).await;
-                });
+                answer(&mut tasks, q, |req: IntrinsicsRequest| blocking(move || intrinsics(&req)));
             }
             q = poses.recv_async() => {
                 let Ok(q) = q else { break };
-                tasks.spawn(async move {
-                    let result = match parse_request::<ExtrinsicsRequest>(&q) {
-                        Ok(req) => blocking(move || extrinsics(&req)).await,
-                        Err(e) => Err(e),
-                    };
-                    reply(&q, result).await;
-                });
+                answer(&mut tasks, q, |req: ExtrinsicsRequest| blocking(move || extrinsics(&req)));
             }
             Some(_) = tasks.join_next(), if !tasks.is_empty() => {}
         }
     }
     Ok(())
+}
+
+/// Answers `q` on a task of its own: its request parsed (or refused with
+/// the field it got wrong), then `handle`'s result.
+fn answer<Req, Rep, Fut>(
+    tasks: &mut JoinSet<()>,
+    q: Query,
+    handle: impl FnOnce(Req) -> Fut + Send + 'static,
+) where
+    Req: DeserializeOwned + Send,
+    Rep: Serialize + Send,
+    Fut: Future<Output = Result<Rep, ErrorReply>> + Send,
+{
+    tasks.spawn(async move {
+        let result = match parse_request::<Req>(&q) {
+            Ok(req) => handle(req).await,
+            Err(e) => Err(e),
+        };
+        reply(&q, result).await;
+    });
 }
 
 async fn blocking<T: Send + 'static>(

@@ -2,7 +2,7 @@
 //! what two processes share is a library under `common/` (or `firmware/`),
 //! so no crate's normal dependencies include a crate under `services/`; the
 //! libraries that run no process (`paul-twin`, `paul-vision`,
-//! `paul-kinematics`) do not depend on zenoh or tokio; `paulctl` links no
+//! `paul-kinematics`) do not depend on zenoh or tokio; `paulctl` and the lab link no
 //! OpenCV and the contract alone (`paul-common` without its default
 //! features) no zenoh, tokio, mcap or OpenCV, in their whole trees; and
 //! inside every crate no two top-level modules import each other.
@@ -100,10 +100,13 @@ fn normal_tree(package: &str, features: &[&str]) -> BTreeSet<String> {
 }
 
 #[test]
-fn paulctl_links_no_opencv_and_the_contract_alone_no_runtime() {
-    let ctl = normal_tree("paul-ctl", &[]);
-    assert!(ctl.contains("zenoh"), "the tree was read: {ctl:?}");
-    assert!(!ctl.contains("opencv"), "paulctl's tree holds opencv");
+fn paulctl_and_the_lab_link_no_opencv_and_the_contract_alone_no_runtime() {
+    // paulctl, and the lab a lab's own program links to run the experiments.
+    for client in ["paul-ctl", "paul-lab"] {
+        let tree = normal_tree(client, &[]);
+        assert!(tree.contains("zenoh"), "the tree was read: {tree:?}");
+        assert!(!tree.contains("opencv"), "{client}'s tree holds opencv");
+    }
     let contract = normal_tree("paul-common", &["--no-default-features"]);
     assert!(
         contract.contains("serde"),

@@ -176,6 +176,15 @@ struct Seen {
 
 type Shared = Arc<Mutex<Seen>>;
 
+/// Whether the latest valve state seen holds `test`.
+fn state_is(seen: &Shared, test: impl Fn(&ValveState) -> bool) -> bool {
+    seen.lock()
+        .unwrap()
+        .state
+        .as_ref()
+        .is_some_and(|(_, s)| test(s))
+}
+
 fn setup() -> Option<Rig> {
     let mut lab = match Lab::new(&["rig", "vision", "lab"]) {
         Ok(l) => l,
@@ -523,13 +532,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
     // Anyone connected may stop the rig: the viewer's e-stop latches the bench.
     rt.block_on(async { viewer.put(keys.valves_estop(), "{}").await })
         .unwrap();
-    let latched = || {
-        seen.lock()
-            .unwrap()
-            .state
-            .as_ref()
-            .is_some_and(|(_, s)| s.latched_fault.is_some())
-    };
+    let latched = || state_is(&seen, |s| s.latched_fault.is_some());
     assert!(
         wait_until(Duration::from_secs(10), latched),
         "the viewer's e-stop did not reach the bench\n{}",
@@ -674,13 +677,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
     // The campaign gives the valves back as it ends; if that release was
     // lost (a query zenoh ends at once after the router's restart), the
     // hold lapses within its lease. A move before then is refused `busy`.
-    let free = || {
-        seen.lock()
-            .unwrap()
-            .state
-            .as_ref()
-            .is_some_and(|(_, s)| s.hold.is_none())
-    };
+    let free = || state_is(&seen, |s| s.hold.is_none());
     assert!(
         wait_until(Duration::from_secs(15), free),
         "the campaign's hold on the valves never ended\n{}",
@@ -715,7 +712,7 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
         c.spawn().unwrap()
     };
     let inflating = || {
-        seen.lock().unwrap().state.as_ref().is_some_and(|(_, s)| {
+        state_is(&seen, |s| {
             s.channels
                 .iter()
                 .any(|c| c.mode == paul_common::msg::ChannelMode::Inflate)

@@ -95,7 +95,7 @@ fn alive(cfg: &Path, cred: &Path) -> Vec<String> {
     if !o.status.success() {
         return vec![];
     }
-    let st: paul_ctl::status::Status = serde_json::from_slice(&o.stdout).unwrap();
+    let st: paul_common::alive::Status = serde_json::from_slice(&o.stdout).unwrap();
     st.services
         .into_iter()
         .filter(|s| s.alive)

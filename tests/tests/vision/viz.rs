@@ -52,23 +52,18 @@ fn client() -> PathBuf {
 }
 
 fn logs(dir: &Path) -> String {
-    [
-        "sim",
-        "valves",
-        "cam0",
-        "cam1",
-        "triangulator",
-        "recorder",
-        "viz",
-    ]
-    .iter()
-    .map(|s| {
-        let text = std::fs::read_to_string(dir.join(format!("{s}.log"))).unwrap_or_default();
-        let tail: Vec<&str> = text.lines().rev().take(15).collect();
-        let tail: Vec<&str> = tail.into_iter().rev().collect();
-        format!("--- {s}:\n{}\n", tail.join("\n"))
-    })
-    .collect()
+    service_logs(
+        dir,
+        &[
+            "sim",
+            "valves",
+            "cam0",
+            "cam1",
+            "triangulator",
+            "recorder",
+            "viz",
+        ],
+    )
 }
 
 fn paulctl(cfg: &Path, args: &[&str]) -> std::process::Output {

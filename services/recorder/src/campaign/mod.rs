@@ -352,10 +352,8 @@ impl Campaigns {
         }
         let plan = run::Plan {
             rules: TimeRules {
-                segments: rig_cfg.arm.segments,
-                bladders_per_segment: rig_cfg.arm.bladders_per_segment,
-                per_segment: rig_cfg.safety.max_inflated_per_segment,
                 t_max_ms: request.t_max_ms,
+                ..TimeRules::of_rig(rig_cfg)
             },
             settle: request.settle.unwrap_or_else(default_params),
             meta: SampleMeta {

@@ -1,12 +1,7 @@
 //! What every experiment that drives the arm shares: joining the rig (and
-//! saying what is missing), the paper's rules for random times, one point
-//! measured from zero, whether a failure ends the run, and where the poses
-//! came from.
+//! saying what is missing) and where the poses came from.
 
 use anyhow::Context as _;
-use paul_common::msg::Pose;
-use paul_common::RigConfig;
-use paul_rig::times::TimeRules;
 
 use super::Context;
 use crate::motion::Motion;
@@ -25,7 +20,7 @@ pub async fn open_rig(ctx: &Context<'_>, experiment: &str) -> anyhow::Result<Mot
         .await
         .context(how.clone())?;
     if matches!(ctx.steer.pose_source, PoseSource::Truth) {
-        crate::alive::require_alive(mover.session(), mover.keys(), "sim")
+        paul_common::alive::require_alive(mover.session(), mover.keys(), "sim")
             .await
             .with_context(|| {
                 format!(
@@ -43,23 +38,4 @@ pub fn pose_source_text(ctx: &Context<'_>) -> &'static str {
         PoseSource::Beacon => "the cameras' beacon (--pose-source beacon)",
         PoseSource::Truth => "the simulated truth (--pose-source truth)",
     }
-}
-
-/// The paper's rules for random time vectors on this rig: every segment,
-/// below `t_max_ms`, at most `max_inflated_per_segment` bladders of a segment.
-pub fn paper_rules(rig: &RigConfig) -> TimeRules {
-    TimeRules {
-        segments: rig.arm.segments,
-        bladders_per_segment: rig.arm.bladders_per_segment,
-        per_segment: rig.safety.max_inflated_per_segment,
-        t_max_ms: rig.rig.t_max_ms,
-    }
-}
-
-pub use crate::motion::StepError;
-
-/// One point from zero, as the dataset's samples were measured: vent, set
-/// `times`, the settled pose (an error when the bench did not hold them).
-pub async fn drive_from_zero(mover: &mut Motion, times: &[f64]) -> Result<(Pose, u64), StepError> {
-    mover.drive_from_zero(times).await
 }

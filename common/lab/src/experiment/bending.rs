@@ -22,9 +22,9 @@ use paul_common::geometry::quat_from_wxyz;
 use paul_common::msg::{Pose, QuatWxyz, ValveCommand, Vec3};
 use paul_common::LoadedConfig;
 
-use super::rig::{open_rig, pose_source_text, StepError};
+use super::rig::{open_rig, pose_source_text};
 use super::{paper, progress, Context};
-use crate::motion::Motion;
+use crate::motion::{Motion, StepError};
 use crate::report::{Markdown, Series};
 
 /// Options of this experiment.

@@ -15,7 +15,7 @@ use anyhow::Context as _;
 use paul_common::msg::{DatasetSample, EulerZyxDeg, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
-use super::rig::{drive_from_zero, open_rig, paper_rules, pose_source_text};
+use super::rig::{open_rig, pose_source_text};
 use super::{paper, progress, Context};
 use crate::report::Markdown;
 
@@ -236,7 +236,7 @@ async fn measure_segment(a: &Args, ctx: &Context<'_>, in_data: usize) -> Segment
     let rig = &ctx.cfg.rig;
     let rules = TimeRules {
         segments: 1,
-        ..paper_rules(rig)
+        ..TimeRules::of_rig(rig)
     };
     let channels = rig.arm.channels();
     let mut out = Vec::new();
@@ -257,7 +257,7 @@ async fn measure_segment(a: &Args, ctx: &Context<'_>, in_data: usize) -> Segment
         }
         let mut times = times_for(&rules, a.seed, i);
         times.resize(channels, 0.0);
-        match drive_from_zero(&mut mover, &times).await {
+        match mover.drive_from_zero(&times).await {
             Ok((pose, _)) => out.push(TipSample {
                 times_ms: times,
                 position_mm: pose.position_mm,

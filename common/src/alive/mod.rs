@@ -3,15 +3,19 @@
 //! `<ns>/@alive/<service>/<instance>` as services come and go.
 //! [`wait_alive`] waits for a set of services (`paulctl up`);
 //! [`require_alive`] refuses, within seconds, a command whose service is not
-//! running, naming it and saying how to start it.
+//! running, naming it and saying how to start it; [`status`] is the rig's
+//! status built from them (`paulctl status`).
+
+pub mod status;
 
 use std::collections::BTreeSet;
 use std::time::Duration;
 
-use paul_common::Keys;
 use zenoh::sample::SampleKind;
 
-use crate::status::Status;
+pub use status::{live_services, Entry, Status};
+
+use crate::Keys;
 
 /// How long a command waits to hear of a service it needs before giving up.
 pub const REQUIRE_TIMEOUT: Duration = Duration::from_secs(2);

@@ -1,10 +1,11 @@
-//! `paulctl status`: which services of the rig are alive, per instance, read
-//! from the liveliness tokens `<ns>/@alive/<service>/<instance>`.
+//! The rig's status (`paulctl status`): which services are alive, per
+//! instance, read from the liveliness tokens
+//! `<ns>/@alive/<service>/<instance>`, and which expected ones are missing.
 
 use std::collections::BTreeSet;
 use std::time::Duration;
 
-use paul_common::Keys;
+use crate::Keys;
 use serde::{Deserialize, Serialize};
 
 /// One live (or expected but missing) service instance.

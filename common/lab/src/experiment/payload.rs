@@ -10,10 +10,9 @@ use std::time::Duration;
 use paul_common::msg::{Method, SimControl, SimFaults, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
-use super::rig::drive_from_zero;
 use super::{paper, progress, stats, Context};
-use crate::query::query;
 use crate::report::Markdown;
+use paul_common::query::query;
 
 /// Options of `payload`.
 #[derive(Debug, Clone, clap::Args)]
@@ -61,7 +60,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let cfg = &ctx.cfg.rig;
     let rules = TimeRules {
         t_max_ms: a.t_max_ms.unwrap_or(cfg.rig.t_max_ms),
-        ..super::rig::paper_rules(cfg)
+        ..TimeRules::of_rig(cfg)
     };
     let vectors: Vec<Vec<f64>> = (0..a.points as u64)
         .map(|i| times_for(&rules, a.seed, i))
@@ -82,7 +81,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         hang(&session, &keys, g).await?;
         let mut at = Vec::new();
         for (i, t) in vectors.iter().enumerate() {
-            match drive_from_zero(&mut mover, t).await {
+            match mover.drive_from_zero(t).await {
                 Ok((pose, _)) => at.push(pose.position_mm),
                 Err(why) if why.ends_run => anyhow::bail!("payload {g} g, point {i}: {why}"),
                 Err(why) => {

@@ -9,9 +9,9 @@
 
 use paul_common::geometry::distance_mm;
 use paul_common::msg::{ErrorStats, Method, Vec3};
-use paul_rig::times::times_for;
+use paul_rig::times::{times_for, TimeRules};
 
-use super::rig::{drive_from_zero, open_rig, paper_rules, pose_source_text};
+use super::rig::{open_rig, pose_source_text};
 use super::{paper, progress, stats, Context};
 use crate::report::Markdown;
 
@@ -58,7 +58,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     if a.points == 0 {
         anyhow::bail!("--points 0: nothing to validate");
     }
-    let rules = paper_rules(&ctx.cfg.rig);
+    let rules = TimeRules::of_rig(&ctx.cfg.rig);
     let mut mover = open_rig(ctx, "fk-validation").await?;
     let bar = progress(a.points as u64, "fk-validation");
     let mut points = Vec::new();
@@ -71,7 +71,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         for (k, (m, _)) in METHODS.iter().enumerate() {
             predicted[k] = mover.predict(&times, *m).await?.position_mm;
         }
-        let measured = match drive_from_zero(&mut mover, &times).await {
+        let measured = match mover.drive_from_zero(&times).await {
             Ok((pose, _)) => pose.position_mm,
             Err(why) if why.ends_run => {
                 stopped = Some(format!("point {}: {why}", i + 1));

@@ -14,9 +14,8 @@ use paul_rig::times::{times_for, TimeRules};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::rig::{drive_from_zero, StepError};
 use super::{paper, progress, stats, Context};
-use crate::motion::Motion;
+use crate::motion::{Motion, StepError};
 use crate::report::Markdown;
 
 /// Options of `factors`.
@@ -142,7 +141,7 @@ async fn sweep(
 ) -> anyhow::Result<Vec<(f64, Vec<f64>)>> {
     let mut errors: Vec<(f64, Vec<f64>)> = factors.iter().map(|&f| (f, Vec::new())).collect();
     for pair in pairs {
-        let reference = match drive_from_zero(mover, &pair.b).await {
+        let reference = match mover.drive_from_zero(&pair.b).await {
             Ok((pose, _)) => pose.position_mm,
             Err(why) if why.ends_run => anyhow::bail!("{why}"),
             // Not measured: this pair's trials count as missing.
@@ -166,7 +165,7 @@ async fn sweep(
 /// Runs `factors`.
 pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let cfg = &ctx.cfg.rig;
-    let rules = super::rig::paper_rules(cfg);
+    let rules = TimeRules::of_rig(cfg);
     let mut mover = super::rig::open_rig(ctx, "factors").await?;
     let total = a.pairs * (2 + a.transition.len() + a.deflation.len());
     let bar = progress(total as u64, "factors");
@@ -288,12 +287,7 @@ fn write_report(
 mod tests {
     use super::*;
 
-    const RULES: TimeRules = TimeRules {
-        segments: 3,
-        bladders_per_segment: 3,
-        per_segment: 2,
-        t_max_ms: 1000.0,
-    };
+    const RULES: TimeRules = TimeRules::PAPER;
 
     #[test]
     fn transition_pairs_only_inflate_and_deflation_pairs_only_exhaust() {

@@ -460,17 +460,17 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         cfg.path.display()
     );
     for service in ["recorder", "valves"] {
-        crate::alive::require_alive(&session, &keys, service)
+        paul_common::alive::require_alive(&session, &keys, service)
             .await
             .context(how.clone())?;
     }
     let pose_source = ctx.steer.pose_source;
     if pose_source == PoseSource::Beacon {
-        crate::alive::require_alive(&session, &keys, "triangulator")
+        paul_common::alive::require_alive(&session, &keys, "triangulator")
             .await
             .context(how.clone())?;
     }
-    let with_truth = crate::alive::require_alive(&session, &keys, "sim")
+    let with_truth = paul_common::alive::require_alive(&session, &keys, "sim")
         .await
         .is_ok();
     anyhow::ensure!(

@@ -5,7 +5,7 @@ use std::fmt;
 /// A markdown document built block by block; `to_string()` gives the text.
 ///
 /// ```
-/// use paul_ctl::report::Markdown;
+/// use paul_lab::report::Markdown;
 /// let mut md = Markdown::new();
 /// md.heading(1, "Errors")
 ///     .paragraph("Position error of the forward model.")
