@@ -1,5 +1,6 @@
 //! `paulctl`, the command line of the PAUL rig, as a library.
 //!
+//! - [`cli`]: the command line's grammar (every command, flag and help text);
 //! - [`up`]: `paulctl up`, the launcher plus liveliness and supervision;
 //! - [`launcher`]: starts the rig's services as child processes, prefixes their
 //!   logs, stops them together (`paulctl up`);
@@ -16,6 +17,7 @@
 
 pub mod calibrate;
 pub mod campaign;
+pub mod cli;
 pub mod dataset;
 pub mod export;
 pub mod kinematics;

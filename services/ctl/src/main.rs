@@ -4,133 +4,15 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use clap::{Parser, Subcommand};
+use clap::Parser as _;
 use paul_common::alive::{self, Status};
 use paul_common::runner::{self, ServiceArgs};
 use paul_common::{Keys, LoadedConfig};
-use paul_ctl::dataset::{self, DatasetCmd};
-use paul_ctl::sim::{self, SimCmd};
+use paul_ctl::cli::{Cli, Cmd, StatusArgs};
+use paul_ctl::dataset;
+use paul_ctl::sim;
 use paul_ctl::up::{up, UpOptions};
-use paul_ctl::valves::{self, ValvesCmd};
-
-/// Drive and inspect a PAUL soft-arm rig (real or simulated).
-///
-/// Every command reads the rig file (`--config`, default deploy/sim.toml) and
-/// joins the rig's zenoh network as it says; zenoh's `-m/-e/-l` options
-/// override it, to reach a rig on another machine.
-#[derive(Parser)]
-#[command(name = "paulctl", version)]
-struct Cli {
-    #[command(subcommand)]
-    cmd: Cmd,
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Start the rig's services (the `[launch]` list) as child processes, print
-    /// their logs prefixed with their names, start again one that dies (with
-    /// back-off), stop them all on Ctrl-C/SIGTERM.
-    Up(UpArgs),
-    /// Which services are alive, per instance (from liveliness tokens).
-    Status(StatusArgs),
-    /// Inject faults into the simulated rig, change its payload, read its truth.
-    Sim(SimArgs),
-    /// Generate a dataset from the simulated physics, or summarise dataset files.
-    Dataset(DatasetArgs),
-    /// Drive the valve bench by hand: inflate, exhaust, set, vent, e-stop, rearm, LED, state.
-    Valves(ValvesArgs),
-    /// Forward kinematics: nine times -> pose (the solver, or --dataset in-process).
-    Fk(paul_ctl::kinematics::FkArgs),
-    /// Inverse kinematics: position (and orientation) -> nine times.
-    Ik(paul_ctl::kinematics::IkArgs),
-    /// The paper's validation of both methods on held-out samples.
-    Eval(paul_ctl::kinematics::EvalArgs),
-    /// The solver's table and its `default` model: how many samples, from
-    /// which datasets, and what the model was fitted on and learnt.
-    Solver(paul_ctl::kinematics::SolverArgs),
-    /// Record zenoh keys to MCAP with the recorder: start, stop, status.
-    Record(paul_ctl::record::RecordArgs),
-    /// Sampling campaigns run by the recorder: start, status, stop, resume.
-    Campaign(paul_ctl::campaign::CampaignArgs),
-    /// Republish a recording's messages with their recorded timing.
-    Replay(paul_ctl::replay::ReplayArgs),
-    /// Calibrate the cameras from their images: lenses (intrinsics), then
-    /// their poses in the rig frame (extrinsics); writes `[calibration] file`.
-    Calibrate(paul_ctl::calibrate::CalibrateArgs),
-    /// Move the tip to a position (and orientation) through the motion
-    /// service: IK, the valves, the settled pose measured; `--closed-loop`
-    /// corrects from the cameras.
-    Move(paul_ctl::motion::MoveArgs),
-    /// Move through a file of targets (CSV or JSON), or draw a shape
-    /// (`--shape square|triangle|circle`), without returning to zero.
-    Path(paul_ctl::motion::PathArgs),
-    /// The motion service: stop the running move or path, or what it is doing.
-    Motion(paul_ctl::motion::MotionArgs),
-    /// Rerun one of the paper's experiments; writes a report folder (plots, CSV, report.md).
-    Experiment(paul_lab::experiment::ExperimentArgs),
-    /// The zenohd router's files: its config with access control, the users'
-    /// passwords, a check of a config; needs no rig.
-    Router(paul_ctl::router::RouterArgs),
-}
-
-#[derive(clap::Args)]
-struct ValvesArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    #[command(subcommand)]
-    cmd: ValvesCmd,
-}
-
-#[derive(clap::Args)]
-struct DatasetArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    #[command(subcommand)]
-    cmd: DatasetCmd,
-}
-
-#[derive(clap::Args)]
-struct SimArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    #[command(subcommand)]
-    cmd: SimCmd,
-}
-
-#[derive(clap::Args)]
-struct UpArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// Folder of the paul-* binaries (default: beside paulctl).
-    #[arg(long)]
-    bin_dir: Option<std::path::PathBuf>,
-    /// How long to wait for every service to come alive, seconds.
-    #[arg(long, default_value_t = 30)]
-    alive_timeout: u64,
-    /// How long a service gets to stop after SIGTERM before SIGKILL, seconds.
-    #[arg(long, default_value_t = 5)]
-    grace: u64,
-    /// Start a zenohd router with this config first (`paulctl router config`)
-    /// and make every service its client, at the config's first listen endpoint.
-    #[arg(long, value_name = "ROUTER_CONFIG")]
-    router: Option<std::path::PathBuf>,
-    /// A folder of `<user>.cred` files (`paulctl router passwords`): each
-    /// service signs in as `<service>@<namespace>`, paulctl as `operator@<namespace>`.
-    #[arg(long, value_name = "DIR")]
-    credentials: Option<std::path::PathBuf>,
-}
-
-#[derive(clap::Args)]
-struct StatusArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    json: bool,
-    /// How long to collect liveliness answers, milliseconds.
-    #[arg(long, default_value_t = 1500)]
-    wait_ms: u64,
-}
+use paul_ctl::valves;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -255,39 +137,4 @@ async fn status_cmd(a: StatusArgs, cfg: LoadedConfig) -> anyhow::Result<ExitCode
     }
     let _ = session.close().await;
     Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use clap::CommandFactory;
-
-    /// Every argument of every command, as `paulctl <path> --<flag>`, that
-    /// `--help` would list without a word of explanation.
-    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
-        for arg in cmd.get_arguments() {
-            let name = arg.get_id().as_str();
-            if matches!(name, "help" | "version") {
-                continue;
-            }
-            if arg.get_help().is_none() && arg.get_long_help().is_none() {
-                out.push(format!("{path} {name}"));
-            }
-        }
-        for sub in cmd.get_subcommands() {
-            undocumented(sub, &format!("{path} {}", sub.get_name()), out);
-        }
-    }
-
-    #[test]
-    fn every_flag_and_argument_has_help_text() {
-        let mut missing = Vec::new();
-        undocumented(&Cli::command(), "paulctl", &mut missing);
-        assert!(missing.is_empty(), "without help text: {missing:#?}");
-    }
-
-    #[test]
-    fn the_command_line_is_well_formed() {
-        Cli::command().debug_assert();
-    }
 }

@@ -66,6 +66,7 @@ pub enum RouterCmd {
     /// Check a router config: it reads as zenohd reads it, access control is
     /// on and default deny, and no rule names a key outside the rigs.
     Check {
+        /// The router config to check (json5, as `paulctl router config` writes it).
         file: PathBuf,
         #[command(flatten)]
         rigs: Rigs,

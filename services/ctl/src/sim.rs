@@ -19,6 +19,7 @@ pub enum SimCmd {
     },
     /// Give a bladder a slow leak.
     Leak {
+        /// Channel, 3 × segment + bladder (segment 0 at the base).
         channel: usize,
         /// Fraction of its air lost per second (0 stops the leak; default: the rig file's).
         #[arg(long)]
@@ -32,12 +33,23 @@ pub enum SimCmd {
         sphere: Sphere,
     },
     /// Show a hidden sphere again.
-    Reveal { camera: String, sphere: Sphere },
+    Reveal {
+        /// Camera name, e.g. cam0.
+        camera: String,
+        /// green, red or blue.
+        sphere: Sphere,
+    },
     /// Hang a payload at the tip, grams (0 removes it).
-    Payload { grams: f64 },
+    Payload {
+        /// The payload's mass, grams (0 removes it).
+        grams: f64,
+    },
     /// Set the relative std of each valve opening's flow (0 to 0.1; 0 makes
     /// every opening alike, the rig file's `sim.flow_noise` is the default).
-    FlowNoise { relative: f64 },
+    FlowNoise {
+        /// The relative std, 0 to 0.1.
+        relative: f64,
+    },
     /// List the faults in force.
     Faults,
     /// Print one ground-truth sample.
