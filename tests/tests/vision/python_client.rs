@@ -3,7 +3,8 @@
 //! the motion service), then `examples/python/move.py` (the `eclipse-zenoh`
 //! client, none of our code) asks `<ns>/motion/move` for a closed-loop move
 //! through the cameras, and `examples/python/random_moves.py` makes three
-//! more to random reachable targets, judged by the simulated truth.
+//! more to random reachable targets, judged by the simulated truth, and
+//! `examples/python/shape_path.py` draws a small triangle open loop.
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -93,4 +94,30 @@ fn a_python_client_moves_the_arm_closed_loop_through_the_cameras() {
         );
         assert!(last <= open + 0.1, "ended worse than its open loop: {m}");
     }
+
+    let o = python(
+        "shape_path.py",
+        &[
+            "--shape",
+            "triangle",
+            "--size",
+            "40",
+            "--points",
+            "3",
+            "--open-loop",
+        ],
+    );
+    assert!(o.status.success(), "{}", output_text(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    println!("{out}");
+    let summary: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let s = &summary["summary"];
+    assert_eq!(s["moved"].as_u64(), Some(3), "{summary}");
+    // Each point is judged by the truth at its last step's stamp: the
+    // cameras saw the same settled pose, within their accuracy.
+    let (truth, measured) = (
+        s["truth_mean_mm"].as_f64().unwrap(),
+        s["measured_mean_mm"].as_f64().unwrap(),
+    );
+    assert!((truth - measured).abs() <= 1.0, "{summary}");
 }
