@@ -59,6 +59,18 @@ fn report() -> (tempfile::TempDir, Report) {
     (dir, report)
 }
 
+/// A report in `$REPORT_DEMO` when set (kept, to look at the figures), else
+/// in a temporary folder.
+fn demo_report() -> (Option<tempfile::TempDir>, Report) {
+    match std::env::var_os("REPORT_DEMO") {
+        Some(dir) => (None, Report::create(Path::new(&dir)).unwrap()),
+        None => {
+            let (dir, r) = report();
+            (Some(dir), r)
+        }
+    }
+}
+
 /// Renders one figure of each kind, as an experiment would, into `r`;
 /// returns each file with its expected size and minimum coloured shades.
 fn render_all(r: &Report) -> Vec<(PathBuf, (u32, u32), usize)> {
@@ -159,31 +171,24 @@ fn render_all(r: &Report) -> Vec<(PathBuf, (u32, u32), usize)> {
     out
 }
 
+/// Every figure renders, and `report.md` shows each: `REPORT_DEMO=/tmp/report-demo
+/// cargo test -p paul-lab every_figure_renders` keeps them to look at.
 #[test]
 fn every_figure_renders() {
-    let (_dir, r) = report();
-    for (path, size, colours) in render_all(&r) {
-        check_figure(&path, size, colours);
-    }
-}
-
-/// `cargo test -p paul-ctl --lib report::tests::demo -- --ignored` writes
-/// the figures to $REPORT_DEMO or /tmp/report-demo to look at.
-#[test]
-#[ignore]
-fn demo() {
-    let dir = std::env::var("REPORT_DEMO").unwrap_or_else(|_| "/tmp/report-demo".into());
-    let r = Report::create(Path::new(&dir)).unwrap();
+    let (_dir, r) = demo_report();
     let files = render_all(&r);
-    r.histogram("no_data.png", "Nothing measured", "error (mm)", &[], 1.0)
-        .unwrap();
     let mut md = Markdown::new();
-    md.heading(1, "Report demo");
-    for (path, _, _) in &files {
+    md.heading(1, "Every figure of the reports");
+    for (path, size, colours) in &files {
+        check_figure(path, *size, *colours);
         let name = path.file_name().unwrap().to_string_lossy();
         md.heading(2, &name).image(&name, &name);
     }
-    println!("{}", r.markdown(&md).unwrap().display());
+    let text = std::fs::read_to_string(r.markdown(&md).unwrap()).unwrap();
+    for (path, _, _) in &files {
+        let name = path.file_name().unwrap().to_string_lossy();
+        assert!(text.contains(&format!("]({name})")), "{name} in:\n{text}");
+    }
 }
 
 #[test]
