@@ -23,6 +23,7 @@ use paul_common::msg::{
     BeaconPose, IkReply, SimTruth, SolverInfo, ValveCommand, ValveReply, ValveState,
 };
 use paul_common::msg::{CampaignProgress, CampaignState};
+use paul_common::msg::{MoveReport, MoveRequest, MoveTarget, Steering};
 use paul_common::query::query;
 use paul_common::session::{Participant, ZenohArgs};
 use paul_common::LoadedConfig;
@@ -508,8 +509,23 @@ fn a_rig_across_three_hosts_with_access_control_survives_its_network() {
             Duration::from_secs(3),
         ));
         assert!(r.is_err(), "{who} was answered on valves/command: {r:?}");
+        // Nor may it ask the motion service (alive) to move the arm.
+        let to = MoveRequest::new(
+            MoveTarget {
+                position_mm: [0.0, 0.0, -385.0],
+                euler_zyx_deg: None,
+            },
+            Steering::default(),
+        );
+        let r = rt.block_on(query::<MoveReport>(
+            session,
+            &keys.motion_move(),
+            &to,
+            Duration::from_secs(3),
+        ));
+        assert!(r.is_err(), "{who} was answered on motion/move: {r:?}");
     }
-    assert_bench_empty(&seen, "a refused query");
+    assert_bench_empty(&seen, "a refused query or move");
     // Asked until answered, within a deadline: an answer lost to a loaded
     // machine is not a refusal (a refused viewer is never answered, however
     // often it asks).
