@@ -80,11 +80,22 @@ type Moving = tokio::task::JoinHandle<Result<MoveReport, QueryError>>;
 
 /// Waits for the first step of `moving` on `<ns>/motion/progress` (the move
 /// is in flight); a move that ends first fails the test with its answer.
+/// The later steps of the moves before it, still queued, are skipped: a
+/// move's first step is its step 0, and each earlier move's step 0 was taken
+/// by its own wait.
 async fn first_step(sub: &Progress, moving: &mut Moving) -> MoveProgress {
+    let step_zero = async {
+        loop {
+            let got = sub.recv_async().await.unwrap();
+            let step: MoveProgress = serde_json::from_slice(&got.payload().to_bytes()).unwrap();
+            if step.step == 0 {
+                return step;
+            }
+        }
+    };
     tokio::select! {
-        got = tokio::time::timeout(Duration::from_secs(60), sub.recv_async()) => {
-            let got = got.expect("no step on paul/motion/progress within 60 s").unwrap();
-            serde_json::from_slice(&got.payload().to_bytes()).unwrap()
+        got = tokio::time::timeout(Duration::from_secs(60), step_zero) => {
+            got.expect("no first step on paul/motion/progress within 60 s")
         }
         done = moving => panic!("the move ended before its first step: {done:?}"),
     }
