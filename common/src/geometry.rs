@@ -9,6 +9,12 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 use crate::msg::{EulerZyxDeg, QuatWxyz, Spheres, Vec3};
 
+/// `x, y, z` with one decimal: a position in mm or Euler angles in degrees,
+/// as messages and reports show them.
+pub fn show3(v: Vec3) -> String {
+    format!("{:.1}, {:.1}, {:.1}", v[0], v[1], v[2])
+}
+
 /// The beacon's orientation from its sphere centres, or `None` when the three
 /// are (nearly) collinear.
 pub fn beacon_orientation(spheres: &Spheres) -> Option<UnitQuaternion<f64>> {

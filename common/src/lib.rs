@@ -19,6 +19,8 @@
 //! - [`runner`]: logging, signals, liveliness, systemd notification, `info`;
 //! - [`alive`]: who is alive on the rig, watched from liveliness, and the
 //!   rig's status;
+//! - [`motion`]: a client's handle on the motion service and the solver
+//!   (moves, paths, the drive step, predictions) and how a move is steered;
 //! - [`dataset`]: datasets and recordings in MCAP, with Foxglove schemas;
 //! - [`scene`]: the live scene in Foxglove's own schemas (feature `scene`),
 //!   for the viewer and the recorder.
@@ -26,7 +28,7 @@
 //! Cargo features split the contract from the runtime: with
 //! `default-features = false` a tool gets the types, keys, config and
 //! geometry alone, without zenoh, tokio or mcap. `runtime` (default) adds
-//! [`session`], [`query`], [`runner`] and [`alive`]; `mcap` (default) adds [`dataset`].
+//! [`session`], [`query`], [`runner`], [`alive`] and [`motion`]; `mcap` (default) adds [`dataset`].
 
 pub mod access;
 #[cfg(feature = "runtime")]
@@ -40,6 +42,8 @@ pub mod credentials;
 pub mod dataset;
 pub mod geometry;
 pub mod keys;
+#[cfg(feature = "runtime")]
+pub mod motion;
 pub mod msg;
 pub mod path_file;
 #[cfg(feature = "runtime")]

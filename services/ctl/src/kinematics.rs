@@ -319,7 +319,7 @@ pub async fn eval(a: EvalArgs, cfg: &LoadedConfig) -> anyhow::Result<()> {
             )
         }
         RunOn::Truth => {
-            let mut motion = paul_lab::motion::Motion::join(
+            let mut motion = paul_common::motion::Motion::join(
                 &a.service,
                 cfg,
                 paul_common::msg::PoseSource::Truth,

@@ -26,7 +26,7 @@ fn main() -> ExitCode {
         return match paul_ctl::router::run(a) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
-                eprintln!("paulctl: error: {e:#}");
+                eprintln!("paulctl: error: {}", paul_ctl::error_line(&e));
                 ExitCode::FAILURE
             }
         };
@@ -101,7 +101,7 @@ fn main() -> ExitCode {
             Cmd::Move(a) => paul_ctl::motion::run_move(a, &loaded).await,
             Cmd::Path(a) => paul_ctl::motion::run_path(a, &loaded).await,
             Cmd::Motion(a) => paul_ctl::motion::run_motion(a, &loaded).await,
-            Cmd::Experiment(a) => paul_lab::experiment::run(a, &loaded).await,
+            Cmd::Experiment(a) => Ok(paul_lab::experiment::run(a, &loaded).await?),
             Cmd::Calibrate(a) => paul_ctl::calibrate::run(a, &loaded)
                 .await
                 .map(|()| ExitCode::SUCCESS),
@@ -111,7 +111,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("paulctl: error: {e:#}");
+            eprintln!("paulctl: error: {}", paul_ctl::error_line(&e));
             ExitCode::FAILURE
         }
     }

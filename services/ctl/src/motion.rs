@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context as _;
+use paul_common::geometry::show3;
+use paul_common::motion::{join_rig, Motion, SteerArgs};
 use paul_common::msg::{
     MotionInfo, MoveEnd, MoveReport, MoveRequest, MoveTarget, PathReport, PathRequest, Pose,
 };
@@ -14,7 +16,6 @@ use paul_common::query::query;
 use paul_common::runner::ServiceArgs;
 use paul_common::shape::{Shape, ShapeKind};
 use paul_common::{Keys, LoadedConfig};
-use paul_lab::motion::{join_rig, show3, Motion, SteerArgs};
 
 /// `paulctl move`.
 #[derive(Debug, Clone, clap::Args)]

@@ -4,16 +4,12 @@
 //! report's figures: each point's error against its target and, for a
 //! shape, against the shape's outline.
 
+use paul_common::geometry::show3;
 use paul_common::msg::{
-    ErrorKind, ErrorStats, MoveEnd, MoveReport, MoveTarget, PathReport, PathRequest, Vec3,
+    ErrorKind, ErrorStats, MoveEnd, MoveReport, MoveTarget, PathReport, PathRequest,
 };
 
 use crate::mover::{Failed, Mover};
-
-/// `x, y, z` with one decimal.
-pub fn show3(v: Vec3) -> String {
-    format!("{:.1}, {:.1}, {:.1}", v[0], v[1], v[2])
-}
 
 /// Checks every target of `req`, then moves through them; `on_point` is
 /// told each point's index before it moves.

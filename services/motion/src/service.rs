@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use paul_common::geometry::show3;
 use paul_common::msg::{
     DriveReply, DriveRequest, ErrorKind, ErrorReply, JobSummary, MoveEnd, MoveProgress, MoveReport,
     MoveRequest, PathReport, PathRequest, PoseSource, ServiceInfo, Steering, ValveCommand,
@@ -23,7 +24,7 @@ use zenoh::bytes::Encoding;
 
 use crate::jobs::{Jobs, Started};
 use crate::mover::{Failed, Mover, StepEvent};
-use crate::path::{self, show3};
+use crate::path;
 
 /// Why the service could not run.
 #[derive(Debug, thiserror::Error)]

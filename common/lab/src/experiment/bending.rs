@@ -23,9 +23,9 @@ use paul_common::msg::{Pose, QuatWxyz, ValveCommand, Vec3};
 use paul_common::LoadedConfig;
 
 use super::rig::{open_rig, pose_source_text};
-use super::{paper, progress, Context};
-use crate::motion::{Motion, StepError};
+use super::{paper, progress, Context, During, ExperimentError};
 use crate::report::{Markdown, Series};
+use paul_common::motion::{Motion, StepError};
 
 /// Options of this experiment.
 #[derive(Debug, Clone, clap::Args)]
@@ -123,7 +123,7 @@ impl Curve {
 }
 
 /// Runs the experiment; returns the console summary.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     let arm = &ctx.cfg.rig.arm;
     let segments = if a.segments.is_empty() {
         (0..arm.segments).rev().collect()
@@ -131,27 +131,27 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         a.segments.clone()
     };
     if let Some(&k) = segments.iter().find(|&&k| k >= arm.segments) {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "--segment {k}: the rig has segments 0..{} ([arm] segments)",
             arm.segments - 1
-        );
+        )));
     }
     if a.bladder >= arm.bladders_per_segment {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "--bladder {}: a segment has bladders 0..{} ([arm] bladders_per_segment)",
             a.bladder,
             arm.bladders_per_segment - 1
-        );
+        )));
     }
     let t_max = a.max_ms.unwrap_or(ctx.cfg.rig.rig.t_max_ms);
     let budget = ctx.cfg.rig.safety.budget_ms;
     let limit = t_max.min(budget);
     let totals = step_totals(a.step_ms, limit);
     if totals.is_empty() {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "no step fits: --step-ms {} up to {limit} ms (t_max {t_max} ms, budget {budget} ms)",
             a.step_ms
-        );
+        )));
     }
 
     let mut mover = open_rig(ctx, "bending").await?;
@@ -205,12 +205,12 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         failure.as_deref(),
     )?;
     if let Some(why) = failure {
-        anyhow::bail!(
+        return Err(ExperimentError::Rig(format!(
             "bending stopped: {why}; the partial report is in {}",
             ctx.report.dir().display()
-        );
+        )));
     }
-    vented.map_err(|why| anyhow::anyhow!("venting at the end: {why}"))?;
+    vented.during("venting at the end")?;
     Ok(summary)
 }
 
@@ -295,7 +295,7 @@ fn write_report(
     curves: &[Curve],
     channel: String,
     failure: Option<&str>,
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let series: Vec<Series> = curves
         .iter()
         .map(|c| {

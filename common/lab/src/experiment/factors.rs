@@ -14,9 +14,9 @@ use paul_rig::times::{times_for, TimeRules};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{paper, progress, stats, Context};
-use crate::motion::{Motion, StepError};
+use super::{paper, progress, stats, Context, ExperimentError};
 use crate::report::Markdown;
+use paul_common::motion::{Motion, StepError};
 
 /// Options of `factors`.
 #[derive(Debug, Clone, clap::Args)]
@@ -138,12 +138,12 @@ async fn sweep(
     pairs: &[Pair],
     factors: &[f64],
     bar: &indicatif::ProgressBar,
-) -> anyhow::Result<Vec<(f64, Vec<f64>)>> {
+) -> Result<Vec<(f64, Vec<f64>)>, ExperimentError> {
     let mut errors: Vec<(f64, Vec<f64>)> = factors.iter().map(|&f| (f, Vec::new())).collect();
     for pair in pairs {
         let reference = match mover.drive_from_zero(&pair.b).await {
             Ok((pose, _)) => pose.position_mm,
-            Err(why) if why.ends_run => anyhow::bail!("{why}"),
+            Err(why) if why.ends_run => return Err(why.into()),
             // Not measured: this pair's trials count as missing.
             Err(_) => [f64::NAN; 3],
         };
@@ -163,7 +163,7 @@ async fn sweep(
 }
 
 /// Runs `factors`.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     let cfg = &ctx.cfg.rig;
     let rules = TimeRules::of_rig(cfg);
     let mut mover = super::rig::open_rig(ctx, "factors").await?;
@@ -194,7 +194,7 @@ fn write_report(
     ctx: &Context<'_>,
     t: &[(f64, Vec<f64>)],
     d: &[(f64, Vec<f64>)],
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let report = &ctx.report;
     let safety = &ctx.cfg.rig.safety;
     let mut md = Markdown::default();

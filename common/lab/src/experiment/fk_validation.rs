@@ -12,7 +12,7 @@ use paul_common::msg::{ErrorStats, Method, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
 use super::rig::{open_rig, pose_source_text};
-use super::{paper, progress, stats, Context};
+use super::{paper, progress, stats, Context, During, ExperimentError};
 use crate::report::Markdown;
 
 /// The two methods, in report order.
@@ -54,9 +54,11 @@ fn errors_of(points: &[Point], m: usize) -> Vec<f64> {
 }
 
 /// Runs the experiment; returns the console summary.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     if a.points == 0 {
-        anyhow::bail!("--points 0: nothing to validate");
+        return Err(ExperimentError::Options(
+            "--points 0: nothing to validate".into(),
+        ));
     }
     let rules = TimeRules::of_rig(&ctx.cfg.rig);
     let mut mover = open_rig(ctx, "fk-validation").await?;
@@ -69,7 +71,11 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         // the solver first: a solver that cannot answer stops before anything moves
         let mut predicted = [[f64::NAN; 3]; 2];
         for (k, (m, _)) in METHODS.iter().enumerate() {
-            predicted[k] = mover.predict(&times, *m).await?.position_mm;
+            predicted[k] = mover
+                .predict(&times, *m)
+                .await
+                .during("asking the solver for its prediction")?
+                .position_mm;
         }
         let measured = match mover.drive_from_zero(&times).await {
             Ok((pose, _)) => pose.position_mm,
@@ -95,13 +101,13 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let vented = mover.empty().await;
     let summary = write_report(a, ctx, &points, &missed, stopped.as_deref())?;
     if let Some(why) = stopped {
-        anyhow::bail!(
+        return Err(ExperimentError::Rig(format!(
             "fk-validation stopped after {} points: {why}; the partial report is in {}",
             points.len(),
             ctx.report.dir().display()
-        );
+        )));
     }
-    vented.map_err(|why| anyhow::anyhow!("venting at the end: {why}"))?;
+    vented.during("venting at the end")?;
     Ok(summary)
 }
 
@@ -122,7 +128,7 @@ fn write_report(
     points: &[Point],
     missed: &[String],
     stopped: Option<&str>,
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let channels = ctx.cfg.rig.arm.channels();
     let mut header: Vec<String> = vec!["index".into()];
     header.extend((0..channels).map(|c| format!("t{c}_ms")));

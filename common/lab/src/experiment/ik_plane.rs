@@ -5,11 +5,12 @@
 //! (corrected from the measured error, a few steps). The paper: every error
 //! below 7 mm held parallel, about 20 mm free, 10.78 mm mean over its IK tests.
 
+use paul_common::geometry::show3;
 use paul_common::msg::{MoveEnd, MoveReport, MoveRequest, MoveTarget, Steering, Vec3};
 
-use super::{paper, progress, spread, stats, Context};
-use crate::motion::Motion;
+use super::{paper, progress, spread, stats, Context, During, ExperimentError};
 use crate::report::Markdown;
+use paul_common::motion::Motion;
 
 /// Which orientation constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -76,10 +77,7 @@ impl Run {
         self.reports
             .iter()
             .filter_map(|r| match &r.end {
-                MoveEnd::Stopped(why) => Some(format!(
-                    "{} ({why})",
-                    crate::motion::show3(r.target.position_mm)
-                )),
+                MoveEnd::Stopped(why) => Some(format!("{} ({why})", show3(r.target.position_mm))),
                 _ => None,
             })
             .collect()
@@ -120,7 +118,7 @@ async fn choose_points(
     n: usize,
     t_max_ms: f64,
     opts: &Steering,
-) -> anyhow::Result<Vec<Vec3>> {
+) -> Result<Vec<Vec3>, ExperimentError> {
     let bar = progress(grid.len() as u64, "choosing reachable points");
     let mut reachable = Vec::new();
     for p in grid {
@@ -128,7 +126,10 @@ async fn choose_points(
             position_mm: *p,
             euler_zyx_deg: euler,
         };
-        let ik = mover.solve(&target, *p, None, opts).await?;
+        let ik = mover
+            .solve(&target, *p, None, opts)
+            .await
+            .during_with(|| format!("solving for {} mm", show3(*p)))?;
         let inside = ik
             .times_ms
             .iter()
@@ -143,31 +144,29 @@ async fn choose_points(
 }
 
 /// Runs `ik-plane`.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     let mut mover = super::rig::open_rig(ctx, "ik-plane").await?;
     let mut opts = ctx.steer.steering();
     opts.closed_loop = !a.open_loop_only;
-    mover
-        .empty()
-        .await
-        .map_err(|e| anyhow::anyhow!("venting to zero: {e}"))?;
+    mover.empty().await.during("venting to zero")?;
     // The rest pose as the model has it (the cameras may not see every
     // sphere apart when the arm hangs straight).
     let zero = vec![0.0; mover.current().len()];
     let rest = mover
         .predict(&zero, paul_common::msg::Method::Default)
-        .await?;
+        .await
+        .during("asking the solver for the rest pose")?;
     let z = rest.position_mm[2] + a.above_rest_mm;
     let grid = plane_grid(rest.position_mm, z, a.radius_mm, a.grid_mm);
     let parallel = Some(rest.euler_zyx_deg);
     let t_max = ctx.cfg.rig.rig.t_max_ms;
     let points = choose_points(&mover, &grid, parallel, a.points, t_max, &opts).await?;
     if points.is_empty() {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "no point of the plane z = {z:.1} mm within {} mm of the rest position is reachable \
              with the tip parallel: try a smaller --above-rest-mm or a larger --radius-mm",
             a.radius_mm
-        );
+        )));
     }
     let conditions: Vec<(&'static str, Option<Vec3>)> = match a.condition {
         Condition::Parallel => vec![("parallel", parallel)],
@@ -183,13 +182,13 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
                 position_mm: *p,
                 euler_zyx_deg: euler,
             };
-            let r = mover.move_to(&MoveRequest::new(target, opts)).await?;
+            let r = mover
+                .move_to(&MoveRequest::new(target, opts))
+                .await
+                .during_with(|| format!("moving to {} mm", show3(*p)))?;
             let mut stop = false;
             if let MoveEnd::Stopped(why) = &r.end {
-                bar.println(format!(
-                    "point {}: stopped: {why}",
-                    crate::motion::show3(*p)
-                ));
+                bar.println(format!("point {}: stopped: {why}", show3(*p)));
                 stop = r.stopped_by.is_some_and(|k| k.ends_a_run());
             }
             reports.push(r);
@@ -224,7 +223,7 @@ fn write_report(
     points: &[Vec3],
     runs: &[Run],
     closed: bool,
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let report = &ctx.report;
     let header = [
         "points",

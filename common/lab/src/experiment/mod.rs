@@ -11,9 +11,11 @@
 //! - [`factors`]: the deflation and transition factors swept;
 //! - [`protocols`]: the recorder's campaign protocols, ours against the paper's;
 //! - [`paper`]: the paper's figures;
-//! - [`rig`]: what the experiments that drive the arm share.
+//! - [`rig`]: what the experiments that drive the arm share;
+//! - [`error`]: why an experiment stopped.
 
 pub mod bending;
+pub mod error;
 pub mod factors;
 pub mod fk_validation;
 pub mod ik_plane;
@@ -26,11 +28,12 @@ pub mod workspace;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use paul_common::motion::SteerArgs;
 use paul_common::runner::ServiceArgs;
 use paul_common::LoadedConfig;
 
-use crate::motion::SteerArgs;
 use crate::report::Report;
+pub use error::{During, ExperimentError};
 
 /// `paulctl experiment`.
 #[derive(Debug, Clone, clap::Args)]
@@ -95,7 +98,7 @@ pub struct Context<'a> {
 }
 
 /// Runs one experiment and prints where its report is.
-pub async fn run(a: ExperimentArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> {
+pub async fn run(a: ExperimentArgs, cfg: &LoadedConfig) -> Result<ExitCode, ExperimentError> {
     let out = a
         .out
         .clone()

@@ -10,7 +10,7 @@ use std::time::Duration;
 use paul_common::msg::{Method, SimControl, SimFaults, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
-use super::{paper, progress, stats, Context};
+use super::{paper, progress, stats, Context, During, ExperimentError};
 use crate::report::Markdown;
 use paul_common::query::query;
 
@@ -36,7 +36,7 @@ async fn hang(
     session: &zenoh::Session,
     keys: &paul_common::Keys,
     grams: f64,
-) -> anyhow::Result<()> {
+) -> Result<(), ExperimentError> {
     let r: Result<SimFaults, _> = query(
         session,
         &keys.sim_control(),
@@ -49,14 +49,16 @@ async fn hang(
         Err(_) => {
             eprintln!("hang {grams} g at the tip (no simulated rig answers), then press Enter");
             let mut line = String::new();
-            std::io::stdin().read_line(&mut line)?;
+            std::io::stdin()
+                .read_line(&mut line)
+                .during("reading the answer from the terminal")?;
             Ok(())
         }
     }
 }
 
 /// Runs `payload`.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     let cfg = &ctx.cfg.rig;
     let rules = TimeRules {
         t_max_ms: a.t_max_ms.unwrap_or(cfg.rig.t_max_ms),
@@ -69,7 +71,13 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
     let (session, keys) = (mover.session().clone(), mover.keys().clone());
     let mut predicted = Vec::new();
     for t in &vectors {
-        predicted.push(mover.predict(t, Method::Default).await?.position_mm);
+        predicted.push(
+            mover
+                .predict(t, Method::Default)
+                .await
+                .during("asking the solver for its prediction")?
+                .position_mm,
+        );
     }
     let loads: Vec<f64> = std::iter::once(0.0)
         .chain(a.grams.iter().copied())
@@ -83,7 +91,9 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         for (i, t) in vectors.iter().enumerate() {
             match mover.drive_from_zero(t).await {
                 Ok((pose, _)) => at.push(pose.position_mm),
-                Err(why) if why.ends_run => anyhow::bail!("payload {g} g, point {i}: {why}"),
+                Err(why) if why.ends_run => {
+                    return Err(why.during(format!("payload {g} g, point {i}")).into())
+                }
                 Err(why) => {
                     bar.println(format!("payload {g} g, point {i}: not measured: {why}"));
                     at.push([f64::NAN; 3]);
@@ -105,7 +115,7 @@ fn write_report(
     vectors: &[Vec<f64>],
     predicted: &[Vec3],
     reached: &[Vec<Vec3>],
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let d = paul_common::geometry::distance_mm;
     let unloaded = &reached[0];
     let mut rows = Vec::new();

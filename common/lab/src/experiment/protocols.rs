@@ -29,22 +29,22 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::Context as _;
 use paul_common::dataset::read_dataset;
 use paul_common::geometry::distance_mm;
+use paul_common::motion::join_rig;
 use paul_common::msg::{
     CampaignControl, CampaignProgress, CampaignRequest, CampaignState, CampaignStatus,
     CampaignStrategy, DatasetSample, PoseSource, Protocol, SimControl, SimFaults, SimTruth, Vec3,
 };
 use paul_common::query::query;
-use paul_common::session::{self, Participant};
 use paul_common::Keys;
 use paul_kinematics::eval::times_of;
 use paul_kinematics::Table;
 use serde::Serialize;
 
+use super::error::ensure_options;
 use super::rig::pose_source_text;
-use super::{progress, stats, Context};
+use super::{progress, stats, Context, During, ExperimentError};
 use crate::report::{Markdown, Series};
 
 /// Options of this experiment.
@@ -223,11 +223,11 @@ impl Campaigns {
         samples: u64,
         stop_at_rig_s: Option<f64>,
         bar: &indicatif::ProgressBar,
-    ) -> anyhow::Result<Run> {
+    ) -> Result<Run, ExperimentError> {
         let out = self.dir.join(format!("{name}.mcap"));
         if out.exists() {
             std::fs::remove_file(&out)
-                .with_context(|| format!("removing the last run's {}", out.display()))?;
+                .during_with(|| format!("removing the last run's {}", out.display()))?;
         }
         let protocol_name = PROTOCOLS
             .iter()
@@ -239,7 +239,7 @@ impl Campaigns {
             .session
             .declare_subscriber(self.keys.recorder_progress())
             .await
-            .map_err(|e| anyhow::anyhow!("subscribing to the campaign progress: {e}"))?;
+            .during("subscribing to the campaign progress")?;
         self.lock().clear();
         let request = CampaignRequest {
             samples,
@@ -258,10 +258,10 @@ impl Campaigns {
         let start = CampaignControl::Start { request };
         let status: CampaignStatus = query(&self.session, &key, &start, SILENT)
             .await
-            .with_context(|| format!("starting campaign {name} on the recorder ({key})"))?;
-        let mut last = status
-            .campaign
-            .ok_or_else(|| anyhow::anyhow!("the recorder started no campaign for {name}"))?;
+            .during_with(|| format!("starting campaign {name} on the recorder ({key})"))?;
+        let mut last = status.campaign.ok_or_else(|| {
+            ExperimentError::Rig(format!("the recorder started no campaign for {name}"))
+        })?;
         let mut curve = vec![(0, 0.0)];
         let mut stop_sent = false;
         let mut shown = 0;
@@ -269,11 +269,17 @@ impl Campaigns {
             let got = tokio::time::timeout(SILENT, progress.recv_async()).await;
             let s = match got {
                 Ok(Ok(s)) => s,
-                Ok(Err(_)) => anyhow::bail!("the progress subscription closed during {name}"),
-                Err(_) => anyhow::bail!(
-                    "no progress from the recorder for {} s during campaign {name}",
-                    SILENT.as_secs()
-                ),
+                Ok(Err(_)) => {
+                    return Err(ExperimentError::Rig(format!(
+                        "the progress subscription closed during {name}"
+                    )))
+                }
+                Err(_) => {
+                    return Err(ExperimentError::Rig(format!(
+                        "no progress from the recorder for {} s during campaign {name}",
+                        SILENT.as_secs()
+                    )))
+                }
             };
             let Ok(p) = serde_json::from_slice::<CampaignProgress>(&s.payload().to_bytes()) else {
                 continue;
@@ -293,20 +299,20 @@ impl Campaigns {
                     let stop = CampaignControl::Stop;
                     let _: CampaignStatus = query(&self.session, &key, &stop, SILENT)
                         .await
-                        .with_context(|| format!("stopping campaign {name}"))?;
+                        .during_with(|| format!("stopping campaign {name}"))?;
                 }
             }
             last = p;
         }
         if last.state == CampaignState::Failed {
-            anyhow::bail!(
+            return Err(ExperimentError::Rig(format!(
                 "campaign {name} failed: {}",
                 last.error.clone().unwrap_or_default()
-            );
+            )));
         }
         let phases = self.with_truth.then(|| phases(&self.lock()));
         let samples = read_dataset(&out)
-            .with_context(|| format!("reading campaign {name}'s file"))?
+            .during_with(|| format!("reading campaign {name}'s file"))?
             .samples;
         Ok(Run {
             name: name.to_string(),
@@ -331,7 +337,7 @@ impl Campaigns {
         seed: u64,
         label: &str,
         bar: &indicatif::ProgressBar,
-    ) -> anyhow::Result<Vec<Vec<Run>>> {
+    ) -> Result<Vec<Vec<Run>>, ExperimentError> {
         let mut repeats: Vec<Vec<Run>> = vec![Vec::new(), Vec::new()];
         for r in 0..a.repeats {
             for (k, (protocol, name)) in PROTOCOLS.iter().enumerate() {
@@ -352,20 +358,20 @@ impl Campaigns {
         a: &Args,
         seed: u64,
         bar: &indicatif::ProgressBar,
-    ) -> anyhow::Result<Vec<Vec<Run>>> {
+    ) -> Result<Vec<Vec<Run>>, ExperimentError> {
         let key = self.keys.sim_control();
         let noise = |relative| SimControl::FlowNoise { relative };
         let was: SimFaults = query(&self.session, &key, &SimControl::Faults, SILENT)
             .await
-            .with_context(|| format!("asking the simulated rig its flow noise ({key})"))?;
+            .during_with(|| format!("asking the simulated rig its flow noise ({key})"))?;
         let _: SimFaults = query(&self.session, &key, &noise(0.0), SILENT)
             .await
-            .with_context(|| format!("switching the simulated rig's flow noise off ({key})"))?;
+            .during_with(|| format!("switching the simulated rig's flow noise off ({key})"))?;
         let runs = self.repeat(a, seed, "quiet", bar).await;
-        let back: anyhow::Result<SimFaults> =
+        let back: Result<SimFaults, ExperimentError> =
             query(&self.session, &key, &noise(was.flow_noise), SILENT)
                 .await
-                .with_context(|| {
+                .during_with(|| {
                     format!(
                         "putting the simulated rig's flow noise back to {} ({key})",
                         was.flow_noise
@@ -432,9 +438,8 @@ fn spreads_of(runs: &[Run], vectors: u64) -> Vec<f64> {
 }
 
 /// The paper forward model of `train` scored on `test`: position errors, mm.
-fn fk_errors(train: &[DatasetSample], test: &[DatasetSample]) -> anyhow::Result<Vec<f64>> {
-    let table = Table::from_samples(None, train)
-        .map_err(|e| anyhow::anyhow!("building the forward table: {e}"))?;
+fn fk_errors(train: &[DatasetSample], test: &[DatasetSample]) -> Result<Vec<f64>, ExperimentError> {
+    let table = Table::from_samples(None, train).during("building the forward table")?;
     Ok(test
         .iter()
         .filter_map(|s| {
@@ -445,38 +450,38 @@ fn fk_errors(train: &[DatasetSample], test: &[DatasetSample]) -> anyhow::Result<
 }
 
 /// Runs the experiment; returns the console summary.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
-    anyhow::ensure!(
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
+    ensure_options(
         a.samples >= 1 && a.repeat_vectors >= 1 && a.repeats >= 2 && a.held_out >= 1,
-        "--samples, --repeat-vectors and --held-out must be at least 1, --repeats at least 2"
-    );
+        || {
+            "--samples, --repeat-vectors and --held-out must be at least 1, --repeats at least 2"
+                .into()
+        },
+    )?;
     let cfg = ctx.cfg;
-    let session = session::open(cfg, Participant::Tool, &ctx.service.zenoh)
-        .await
-        .context("joining the rig's zenoh network")?;
-    let keys = Keys::new(cfg.rig.rig.namespace.clone());
     let how = format!(
         "experiment protocols runs campaigns on the rig in {}",
         cfg.path.display()
     );
+    let session = join_rig(ctx.service, cfg).await.during(how.clone())?;
+    let keys = Keys::new(cfg.rig.rig.namespace.clone());
     for service in ["recorder", "valves"] {
         paul_common::alive::require_alive(&session, &keys, service)
             .await
-            .context(how.clone())?;
+            .during(how.clone())?;
     }
     let pose_source = ctx.steer.pose_source;
     if pose_source == PoseSource::Beacon {
         paul_common::alive::require_alive(&session, &keys, "triangulator")
             .await
-            .context(how.clone())?;
+            .during(how.clone())?;
     }
     let with_truth = paul_common::alive::require_alive(&session, &keys, "sim")
         .await
         .is_ok();
-    anyhow::ensure!(
-        with_truth || pose_source == PoseSource::Beacon,
-        "{how}: the poses come from the simulated truth (--pose-source truth), which only the simulated rig (paul-sim) publishes"
-    );
+    ensure_options(with_truth || pose_source == PoseSource::Beacon, || {
+        format!("{how}: the poses come from the simulated truth (--pose-source truth), which only the simulated rig (paul-sim) publishes")
+    })?;
     let timeline: Timeline = Arc::default();
     let sink = timeline.clone();
     let truth = session
@@ -489,9 +494,9 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
             }
         })
         .await
-        .map_err(|e| anyhow::anyhow!("subscribing to the simulated truth: {e}"))?;
+        .during("subscribing to the simulated truth")?;
     let dir = absolute(&ctx.report.dir().join("campaigns"));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(&dir).during_with(|| format!("creating {}", dir.display()))?;
     let campaigns = Campaigns {
         session: session.clone(),
         keys,
@@ -508,7 +513,7 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         let _: paul_common::msg::ValveReply =
             query(&session, &campaigns.keys.valves_command(), &led, SILENT)
                 .await
-                .context("lighting the beacon's LEDs")?;
+                .during("lighting the beacon's LEDs")?;
     }
 
     let rep_seed = a.seed + 1000;
@@ -703,7 +708,7 @@ fn write_report(
     same_count_errors: &[f64],
     runs: &[&Run],
     held: &Run,
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let (ours, paper) = (&figures[0], &figures[1]);
     let scale = ctx.cfg.rig.rig.time_scale;
     let same = stats(same_count_errors);

@@ -11,12 +11,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context as _;
 use paul_common::msg::{DatasetSample, EulerZyxDeg, Vec3};
 use paul_rig::times::{times_for, TimeRules};
 
 use super::rig::{open_rig, pose_source_text};
-use super::{paper, progress, Context};
+use super::{paper, progress, Context, During, ExperimentError};
 use crate::report::Markdown;
 
 /// Dataset samples with only segment 0 inflated needed to skip the live run.
@@ -144,7 +143,7 @@ enum SegmentPart {
 }
 
 /// The dataset files: the options', else the rig file's, resolved.
-fn dataset_files(a: &Args, ctx: &Context<'_>) -> anyhow::Result<Vec<PathBuf>> {
+fn dataset_files(a: &Args, ctx: &Context<'_>) -> Result<Vec<PathBuf>, ExperimentError> {
     let files: Vec<PathBuf> = if a.datasets.is_empty() {
         ctx.cfg
             .rig
@@ -157,27 +156,27 @@ fn dataset_files(a: &Args, ctx: &Context<'_>) -> anyhow::Result<Vec<PathBuf>> {
         a.datasets.clone()
     };
     if files.is_empty() {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "no dataset: pass --dataset F (an MCAP dataset, e.g. from `paulctl campaign` or \
              `paulctl dataset generate`) or list files in `[solver] datasets` of {}",
             ctx.cfg.path.display()
-        );
+        )));
     }
     if let Some(f) = files.iter().find(|f| !f.exists()) {
-        anyhow::bail!(
+        return Err(ExperimentError::Options(format!(
             "dataset file {} does not exist: pass --dataset F or fix `[solver] datasets` in {}",
             f.display(),
             ctx.cfg.path.display()
-        );
+        )));
     }
     Ok(files)
 }
 
 /// Runs the experiment; returns the console summary.
-pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
+pub async fn run(a: &Args, ctx: &Context<'_>) -> Result<String, ExperimentError> {
     let files = dataset_files(a, ctx)?;
     let union = paul_common::dataset::read_datasets(&files)
-        .with_context(|| format!("reading {}", show_files(&files)))?;
+        .during_with(|| format!("reading {}", show_files(&files)))?;
     let arm: Vec<TipSample> = union
         .samples
         .iter()
@@ -185,10 +184,10 @@ pub async fn run(a: &Args, ctx: &Context<'_>) -> anyhow::Result<String> {
         .filter(TipSample::finite)
         .collect();
     if arm.is_empty() {
-        anyhow::bail!(
+        return Err(ExperimentError::Rig(format!(
             "the datasets hold no sample with a valid pose: {}",
             show_files(&files)
-        );
+        )));
     }
     let bps = ctx.cfg.rig.arm.bladders_per_segment;
     let from_data: Vec<TipSample> = arm
@@ -229,7 +228,7 @@ async fn measure_segment(a: &Args, ctx: &Context<'_>, in_data: usize) -> Segment
         Err(e) => {
             return SegmentPart::Missing(format!(
                 "the datasets hold {in_data} samples with only segment 0 inflated (fewer than \
-                 {MIN_SEGMENT_SAMPLES}) and no rig could be reached to measure them: {e:#}"
+                 {MIN_SEGMENT_SAMPLES}) and no rig could be reached to measure them: {e}"
             ))
         }
     };
@@ -291,7 +290,7 @@ fn rows_of(samples: &[TipSample]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn write_csv(ctx: &Context<'_>, name: &str, samples: &[TipSample]) -> anyhow::Result<()> {
+fn write_csv(ctx: &Context<'_>, name: &str, samples: &[TipSample]) -> Result<(), ExperimentError> {
     let channels = ctx.cfg.rig.arm.channels();
     let times: Vec<String> = (0..channels).map(|c| format!("t{c}_ms")).collect();
     let mut header = vec!["x_mm", "y_mm", "z_mm", "yaw_deg", "pitch_deg", "roll_deg"];
@@ -312,9 +311,9 @@ fn write_report(
     files: &[PathBuf],
     arm: &[TipSample],
     segment: &SegmentPart,
-) -> anyhow::Result<String> {
+) -> Result<String, ExperimentError> {
     let Some(ext) = Extent::of(arm) else {
-        anyhow::bail!("no arm samples");
+        return Err(ExperimentError::Rig("no arm samples".into()));
     };
     let points = |s: &[TipSample]| -> Vec<[f64; 3]> { s.iter().map(|s| s.position_mm).collect() };
     ctx.report.scatter_views(

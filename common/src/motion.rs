@@ -1,20 +1,21 @@
-//! The lab's handle on the rig's motion service (`paul-motion`,
+//! A client's handle on the rig's motion service (`paul-motion`,
 //! `<ns>/motion/*`) and its solver: moves and paths, the drive step (vent,
 //! set, commands, measure), the solver's predictions, and how a move is
-//! steered. `paulctl move|path` and the experiments use it alike; it talks
-//! to the rig through the public keys only.
+//! steered. `paulctl move|path`, the lab's experiments and a lab's own Rust
+//! program use it alike; it talks to the rig through the public keys only.
 
 use std::time::Duration;
 
-use paul_common::msg::{
+use crate::alive::AliveError;
+use crate::msg::{
     DriveReply, DriveRequest, ErrorKind, FkReply, FkRequest, IkReply, IkRequest, JacobianSource,
     Method, MoveReport, MoveRequest, MoveTarget, PathReport, PathRequest, Pose, PoseSource,
     Steering, ValveCommand,
 };
-use paul_common::query::{query, QueryError};
-use paul_common::runner::ServiceArgs;
-use paul_common::session::Participant;
-use paul_common::{Keys, LoadedConfig};
+use crate::query::{query, QueryError};
+use crate::runner::ServiceArgs;
+use crate::session::Participant;
+use crate::{Keys, LoadedConfig};
 
 /// Longest a move may take, wall.
 const MOVE_TIMEOUT: Duration = Duration::from_secs(30 * 60);
@@ -68,6 +69,18 @@ impl SteerArgs {
     }
 }
 
+/// Why the handle could not join the rig, or a move, a path or a solver
+/// query failed.
+#[derive(Debug, thiserror::Error)]
+pub enum MotionError {
+    #[error("joining the rig's zenoh network: {0}")]
+    Join(String),
+    #[error(transparent)]
+    Missing(#[from] AliveError),
+    #[error(transparent)]
+    Query(#[from] QueryError),
+}
+
 /// The experiments' and commands' handle on the motion service and the solver.
 pub struct Motion {
     session: zenoh::Session,
@@ -78,10 +91,13 @@ pub struct Motion {
 }
 
 /// Joins the rig's zenoh network as a tool.
-pub async fn join_rig(service: &ServiceArgs, cfg: &LoadedConfig) -> anyhow::Result<zenoh::Session> {
-    paul_common::session::open(cfg, Participant::Tool, &service.zenoh)
+pub async fn join_rig(
+    service: &ServiceArgs,
+    cfg: &LoadedConfig,
+) -> Result<zenoh::Session, MotionError> {
+    crate::session::open(cfg, Participant::Tool, &service.zenoh)
         .await
-        .map_err(|e| anyhow::anyhow!("joining the rig's zenoh network: {e}"))
+        .map_err(|e| MotionError::Join(e.to_string()))
 }
 
 impl Motion {
@@ -91,7 +107,7 @@ impl Motion {
         service: &ServiceArgs,
         cfg: &LoadedConfig,
         steer: &SteerArgs,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, MotionError> {
         Self::join(
             service,
             cfg,
@@ -110,15 +126,15 @@ impl Motion {
         pose_source: PoseSource,
         wait_s: f64,
         services: &[&str],
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, MotionError> {
         let session = join_rig(service, cfg).await?;
         let keys = Keys::new(cfg.rig.rig.namespace.clone());
         for service in services {
-            paul_common::alive::require_alive(&session, &keys, service).await?;
+            crate::alive::require_alive(&session, &keys, service).await?;
         }
         if pose_source == PoseSource::Beacon {
-            paul_common::alive::require_alive(&session, &keys, "triangulator").await?;
-            paul_common::alive::require_cameras(&session, &keys, 2).await?;
+            crate::alive::require_alive(&session, &keys, "triangulator").await?;
+            crate::alive::require_cameras(&session, &keys, 2).await?;
         }
         Ok(Self {
             session,
@@ -163,7 +179,7 @@ impl Motion {
     }
 
     /// One move through `<ns>/motion/move`.
-    pub async fn move_to(&mut self, req: &MoveRequest) -> anyhow::Result<MoveReport> {
+    pub async fn move_to(&mut self, req: &MoveRequest) -> Result<MoveReport, MotionError> {
         let r: MoveReport = self
             .ask(&self.keys.motion_move(), req, MOVE_TIMEOUT)
             .await?;
@@ -174,7 +190,7 @@ impl Motion {
     }
 
     /// A path through `<ns>/motion/path`.
-    pub async fn path(&mut self, req: &PathRequest) -> anyhow::Result<PathReport> {
+    pub async fn path(&mut self, req: &PathRequest) -> Result<PathReport, MotionError> {
         Ok(self
             .ask(&self.keys.motion_path(), req, PATH_TIMEOUT)
             .await?)
@@ -269,7 +285,7 @@ impl Motion {
         aim: [f64; 3],
         near: Option<&[f64]>,
         steer: &Steering,
-    ) -> anyhow::Result<IkReply> {
+    ) -> Result<IkReply, MotionError> {
         let req = IkRequest {
             position_mm: aim,
             quaternion_wxyz: None,
@@ -282,7 +298,7 @@ impl Motion {
     }
 
     /// The solver's forward prediction for `times`.
-    pub async fn predict(&self, times: &[f64], method: Method) -> anyhow::Result<FkReply> {
+    pub async fn predict(&self, times: &[f64], method: Method) -> Result<FkReply, MotionError> {
         let req = FkRequest {
             times_ms: times.to_vec(),
             method: Some(method),
@@ -297,7 +313,7 @@ impl Motion {
         &self,
         key: &str,
         req: &impl serde::Serialize,
-    ) -> anyhow::Result<R> {
+    ) -> Result<R, MotionError> {
         let deadline = tokio::time::Instant::now() + MODEL_WAIT;
         let mut said = false;
         loop {
@@ -365,9 +381,4 @@ impl StepError {
             Some(ErrorKind::Refused | ErrorKind::BenchRefused)
         )
     }
-}
-
-/// `x, y, z` with one decimal.
-pub fn show3(v: [f64; 3]) -> String {
-    format!("{:.1}, {:.1}, {:.1}", v[0], v[1], v[2])
 }
