@@ -1,10 +1,13 @@
-//! `paulctl replay F.mcap [--rate R] [--loop] [--keys …] [--start S]`:
-//! republishes a recording's messages on their keys with their recorded
-//! timing, as `rosbag2 play` does (the solver can be fed from it). Foxglove
-//! views the recorder derives (`foxglove.PoseInFrame`) are not republished;
-//! images go back out as JPEG. The first message waits (up to 3 s) until
-//! every key has a subscriber, and the keys that have none are named. A file that is not MCAP, or whose topics are
-//! not zenoh keys (a foreign recording), is an error naming it.
+//! `paulctl replay F.mcap [--rate R] [--loop] [--keys …] [--start S]
+//! [--namespace NS]`: republishes a recording's messages on their keys with
+//! their recorded timing, as `rosbag2 play` does (the solver can be fed from
+//! it). A recording made under another rig's namespace is mapped onto this
+//! rig's with `--namespace`, and one that would reach nobody here says so.
+//! Foxglove views the recorder derives (`foxglove.PoseInFrame`) are not
+//! republished; images go back out as JPEG. The first message waits (up to
+//! 3 s) until every key has a subscriber, and the keys that have none are
+//! named. A file that is not MCAP, or whose topics are not zenoh keys (a
+//! foreign recording), is an error naming it.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -41,13 +44,54 @@ pub struct ReplayArgs {
     /// Skip the first S seconds of the recording.
     #[arg(long, default_value_t = 0.0)]
     pub start: f64,
+    /// The recording's namespace, when it is another rig's: its keys
+    /// `NS/...` go out as `<this rig's namespace>/...` (the shipped
+    /// `recordings/sim-paul-1200.mcap` was recorded under `pproto`). Keys
+    /// outside `NS/` go out as recorded; `--keys` filters the mapped keys.
+    #[arg(long, value_name = "NS")]
+    pub namespace: Option<String>,
 }
 
-/// The messages to replay, in log-time order, with what to publish.
+/// A recording's namespace mapped onto a rig's: `from/...` becomes `to/...`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rename {
+    pub from: String,
+    pub to: String,
+}
+
+impl Rename {
+    /// `topic` under the rig's namespace, or as it is when outside `from`.
+    pub fn apply(&self, topic: &str) -> String {
+        match topic.strip_prefix(self.from.as_str()) {
+            Some(rest) if rest.is_empty() || rest.starts_with('/') => format!("{}{rest}", self.to),
+            _ => topic.to_owned(),
+        }
+    }
+}
+
+/// The namespaces (first key chunks) of `topics`, sorted, when none of
+/// them is `ns`: a recording that would reach nobody on this rig.
+pub fn foreign_namespaces<'a>(topics: impl IntoIterator<Item = &'a str>, ns: &str) -> Vec<String> {
+    let mut seen: Vec<String> = topics
+        .into_iter()
+        .map(|t| t.split('/').next().unwrap_or_default().to_owned())
+        .collect();
+    seen.sort();
+    seen.dedup();
+    if seen.iter().any(|s| s == ns) {
+        Vec::new()
+    } else {
+        seen
+    }
+}
+
+/// The messages to replay, in log-time order, with what to publish; each
+/// message's topic is the key it goes out on (after `rename`).
 pub fn plan(
     file: &std::path::Path,
     keys: &[String],
     start_s: f64,
+    rename: Option<&Rename>,
 ) -> anyhow::Result<Vec<(RawMessage, Vec<u8>, Encoding)>> {
     let rec = read_raw(file)?;
     if let Some(t) = &rec.truncated {
@@ -68,9 +112,12 @@ pub fn plan(
         .min()
         .unwrap_or(0);
     let from = t0 + (start_s.max(0.0) * 1e9) as u64;
-    for m in rec.messages {
+    for mut m in rec.messages {
         if m.schema == POSE_IN_FRAME_SCHEMA || m.log_time_ns < from {
             continue;
+        }
+        if let Some(r) = rename {
+            m.topic = r.apply(&m.topic);
         }
         let key = KeyExpr::try_from(m.topic.clone()).map_err(|_| {
             anyhow::anyhow!(
@@ -137,12 +184,54 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
         "--rate: expected a positive number, got {}",
         a.rate
     );
-    let plan = plan(&a.file, &a.keys, a.start)?;
-    anyhow::ensure!(
-        !plan.is_empty(),
-        "{}: no messages to replay",
-        a.file.display()
-    );
+    let ns = &cfg.rig.rig.namespace;
+    let rename = match &a.namespace {
+        Some(from) => {
+            KeyExpr::try_from(from.clone())
+                .ok()
+                .filter(|_| !from.is_empty() && !from.contains(['*', '$']))
+                .ok_or_else(|| {
+                    anyhow::anyhow!("--namespace: `{from}` is not a namespace (one or more key chunks, no wildcards)")
+                })?;
+            Some(Rename {
+                from: from.trim_end_matches('/').to_owned(),
+                to: ns.clone(),
+            })
+        }
+        None => None,
+    };
+    let plan = plan(&a.file, &a.keys, a.start, rename.as_ref())?;
+    if plan.is_empty() {
+        let rec = read_raw(&a.file)?;
+        let topics = rec.messages.iter().map(|m| match &rename {
+            Some(r) => r.apply(&m.topic),
+            None => m.topic.clone(),
+        });
+        let topics: Vec<String> = topics.collect();
+        match foreign_namespaces(topics.iter().map(String::as_str), ns).first() {
+            Some(other) if !a.keys.is_empty() => anyhow::bail!(
+                "{}: no messages on --keys {}: the recording's keys are under `{other}`, not this \
+                 rig's `{ns}` (add --namespace {other} to replay them onto this rig)",
+                a.file.display(),
+                a.keys.join(" ")
+            ),
+            _ => anyhow::bail!("{}: no messages to replay", a.file.display()),
+        }
+    }
+    let foreign = foreign_namespaces(plan.iter().map(|(m, _, _)| m.topic.as_str()), ns);
+    if !foreign.is_empty() {
+        eprintln!(
+            "paulctl: {} was recorded under {}, not this rig's namespace `{ns}`: nothing of this \
+             rig will hear it; to replay it onto this rig, add --namespace {}",
+            a.file.display(),
+            foreign
+                .iter()
+                .map(|f| format!("`{f}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            foreign[0]
+        );
+    }
     let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
         .await
         .context("joining the rig's zenoh network")?;
@@ -189,4 +278,58 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
     let _ = session.close().await;
     println!("replayed {sent} messages from {}", a.file.display());
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use paul_common::dataset::{RecordingWriter, WriterOptions};
+
+    /// A recording of two keys under `pproto`, one message each.
+    fn recording(dir: &std::path::Path) -> std::path::PathBuf {
+        let path = dir.join("other-rig.mcap");
+        let mut w = RecordingWriter::create(&path, WriterOptions::default()).unwrap();
+        let a = w
+            .add_raw_channel("pproto/dataset/sample", None, "json")
+            .unwrap();
+        let b = w
+            .add_raw_channel("pproto/valves/state", None, "json")
+            .unwrap();
+        w.write_raw(a, 1_000, 1_000, b"{}").unwrap();
+        w.write_raw(b, 2_000, 2_000, b"{}").unwrap();
+        w.finish().unwrap();
+        path
+    }
+
+    #[test]
+    fn a_namespace_maps_onto_the_rigs_and_filters_see_the_mapped_keys() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = recording(dir.path());
+        let as_recorded = plan(&file, &[], 0.0, None).unwrap();
+        let keys = |p: &[(RawMessage, Vec<u8>, Encoding)]| -> Vec<String> {
+            p.iter().map(|(m, _, _)| m.topic.clone()).collect()
+        };
+        let recorded = keys(&as_recorded);
+        let foreign = foreign_namespaces(recorded.iter().map(String::as_str), "paul");
+        assert_eq!(foreign, vec!["pproto"]);
+        let rename = Rename {
+            from: "pproto".into(),
+            to: "paul".into(),
+        };
+        let mapped = plan(&file, &["paul/dataset/**".into()], 0.0, Some(&rename)).unwrap();
+        let topics = keys(&mapped);
+        assert_eq!(topics, vec!["paul/dataset/sample"]);
+        assert!(foreign_namespaces(topics.iter().map(String::as_str), "paul").is_empty());
+    }
+
+    #[test]
+    fn only_whole_chunks_of_the_namespace_are_mapped() {
+        let r = Rename {
+            from: "pproto".into(),
+            to: "lab/arm2".into(),
+        };
+        assert_eq!(r.apply("pproto/beacon/pose"), "lab/arm2/beacon/pose");
+        assert_eq!(r.apply("pprotoX/beacon/pose"), "pprotoX/beacon/pose");
+        assert_eq!(r.apply("paul/beacon/pose"), "paul/beacon/pose");
+    }
 }
