@@ -13,7 +13,7 @@
 //! Gradients with respect to the times are analytic (the inverse solver's
 //! least squares uses them).
 
-use nalgebra::{DMatrix, UnitQuaternion};
+use nalgebra::{DMatrix, DVector, UnitQuaternion};
 use paul_common::geometry::{euler_zyx_deg, quat_wxyz};
 use paul_common::msg::{ModelInfo, Pose};
 use rand::seq::index::sample;
@@ -25,14 +25,12 @@ use crate::table::TimesIndex;
 use crate::table::{Table, Times, CHANNELS};
 use crate::{projection, SolverError};
 
-/// Outputs: position x, y, z (mm), quaternion w, x, y, z.
-pub const OUT: usize = 7;
-pub use crate::gp_fit::BASIS;
+pub use crate::gp_fit::{Out, BASIS, OUT};
+/// Neighbours of [`Gp::local_variance`].
+pub const VARIANCE_NEIGHBOURS: usize = 24;
 /// Squared scaled distance beyond which a kernel term is dropped (e^-30).
 const CUT: f64 = 60.0;
 
-/// One row's outputs ([`OUT`]).
-pub type Out = [f64; OUT];
 /// Derivatives of every output by every time (per ms).
 pub type Jacobian = [[f64; CHANNELS]; OUT];
 
@@ -422,11 +420,6 @@ impl Gp {
         (&self.y_mean, &self.y_std)
     }
 
-    /// The training inputs in the length-scaled space the kernel sees.
-    pub fn scaled_inputs(&self) -> &[Times] {
-        &self.u
-    }
-
     /// `times` (ms) in the length-scaled space (through the valve's rise, [`gp_fit::warp`]).
     pub fn scaled(&self, times: &Times) -> Times {
         std::array::from_fn(|d| {
@@ -469,6 +462,25 @@ impl Gp {
         }
         d.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
         d[..k].iter().map(|v| v.0).collect()
+    }
+
+    /// Predictive variance of the model at `u` (scaled), from its
+    /// [`VARIANCE_NEIGHBOURS`] nearest samples: IK's penalty on an answer
+    /// where the model extrapolates.
+    pub fn local_variance(&self, u: &Times) -> f64 {
+        let p = &self.params;
+        let rows = self.nearest_rows(u, VARIANCE_NEIGHBOURS);
+        let k = rows.len();
+        if k == 0 {
+            return p.signal_var;
+        }
+        let points: Vec<&Times> = rows.iter().map(|&r| &self.u[r]).collect();
+        let km = kernel_matrix(p, &points, p.noise_var);
+        let ks = DVector::from_fn(k, |a, _| gp_fit::kernel(p, &self.u[rows[a]], u));
+        match km.cholesky() {
+            Some(c) => (p.signal_var - ks.dot(&c.solve(&ks))).max(0.0),
+            None => p.signal_var,
+        }
     }
 
     /// The kernel-weighted sums over every block of the basis: the standardised

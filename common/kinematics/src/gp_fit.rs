@@ -26,6 +26,11 @@ use rand_chacha::ChaCha8Rng;
 use crate::linalg;
 use crate::table::{Times, CHANNELS};
 
+/// The model's outputs: position x, y, z (mm), quaternion w, x, y, z.
+pub const OUT: usize = 7;
+/// One row's outputs ([`OUT`]).
+pub type Out = [f64; OUT];
+
 /// ARD RBF kernel parameters (inputs in units of `t_max`, outputs standardised).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GpParams {

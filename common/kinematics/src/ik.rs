@@ -278,7 +278,7 @@ pub fn solve(
         .iter()
         .map(|s| {
             let (t, cost) = p.descend(s, opts.iterations);
-            let var = crate::suggest::local_variance(gp, &gp.scaled(&t));
+            let var = gp.local_variance(&gp.scaled(&t));
             (
                 t,
                 cost.sqrt() + opts.uncertainty_weight * var.sqrt() * scale,

@@ -15,9 +15,8 @@
 
 use nalgebra::DMatrix;
 
-use crate::gp::{Out, OUT};
-use crate::gp_fit::GpParams;
 use crate::gp_fit::{kernel, kernel_matrix};
+use crate::gp_fit::{GpParams, Out, OUT};
 use crate::linalg::{add_lower_gram, cholesky, forward_solve};
 use crate::table::Times;
 

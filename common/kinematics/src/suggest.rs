@@ -46,14 +46,13 @@
 //! With too few samples for a model: uniform draws; while the model of
 //! enough samples is being fitted: `unavailable` (retry shortly).
 
-use nalgebra::DVector;
 use paul_common::msg::{ErrorKind, ErrorReply, SuggestReply, SuggestRequest};
 use rand::seq::index::sample;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::gp::Gp;
-use crate::gp_fit::{kernel, kernel_matrix, sq};
+use crate::gp_fit::sq;
 use crate::table::TimesIndex;
 use crate::table::{Times, CHANNELS, PER_SEGMENT, SEGMENTS};
 use crate::Solver;
@@ -62,8 +61,6 @@ use crate::Solver;
 pub const STRATEGY: &str = "stratified_maximin";
 /// Most time vectors one request may ask for.
 pub const MAX_COUNT: usize = 10_000;
-/// Neighbours of the local variance estimate.
-const NEIGHBOURS: usize = 24;
 /// Bladder patterns under the paper's rules (one bladder of each segment at zero).
 const PATTERNS: usize = 27;
 /// Halton bases of the six inflated times of a pattern.
@@ -96,24 +93,6 @@ pub fn draw(rng: &mut impl Rng, t_max: f64) -> Times {
         }
     }
     t
-}
-
-/// Predictive variance of the model at `u` (scaled) from its nearest samples.
-pub fn local_variance(gp: &Gp, u: &Times) -> f64 {
-    let p = gp.params();
-    let xs = gp.scaled_inputs();
-    let rows = gp.nearest_rows(u, NEIGHBOURS);
-    let k = rows.len();
-    if k == 0 {
-        return p.signal_var;
-    }
-    let points: Vec<&Times> = rows.iter().map(|&r| &xs[r]).collect();
-    let km = kernel_matrix(p, &points, p.noise_var);
-    let ks = DVector::from_fn(k, |a, _| kernel(p, &xs[rows[a]], u));
-    match km.cholesky() {
-        Some(c) => (p.signal_var - ks.dot(&c.solve(&ks))).max(0.0),
-        None => p.signal_var,
-    }
 }
 
 /// Answers a suggest request with the default strategy.

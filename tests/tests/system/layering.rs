@@ -5,7 +5,8 @@
 //! `paul-kinematics`) do not depend on zenoh or tokio; `paulctl` and the lab link no
 //! OpenCV and the contract alone (`paul-common` without its default
 //! features) no zenoh, tokio, mcap or OpenCV, in their whole trees; and
-//! inside every crate no two top-level modules import each other.
+//! inside every crate no top-level modules import each other, directly or
+//! through others.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -121,7 +122,9 @@ fn paulctl_and_the_lab_link_no_opencv_and_the_contract_alone_no_runtime() {
 }
 
 /// The top-level modules of a crate each file under `src` belongs to, and
-/// the other top-level modules its non-test code names as `crate::<module>`.
+/// the other top-level modules its non-test code names: `crate::<module>`,
+/// a group `crate::{a, b}`, or the same through `super::` from the file's
+/// own depth (`super::b` in `src/a.rs`, `super::super::b` in `src/a/x.rs`).
 fn module_imports(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
         for e in std::fs::read_dir(dir).unwrap().flatten() {
@@ -140,46 +143,136 @@ fn module_imports(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
         let rel = f.strip_prefix(src).unwrap();
         let top = rel.iter().next().unwrap().to_string_lossy();
         let top = top.trim_end_matches(".rs").to_string();
+        let depth = rel.iter().count() - usize::from(rel.ends_with("mod.rs"));
         if ["lib", "main", "tests"].contains(&top.as_str()) {
             continue;
         }
         let text = std::fs::read_to_string(&f).unwrap();
         // Unit tests (the module at the end of a file) may reach anywhere.
-        let code = text.split("#[cfg(test)]").next().unwrap_or_default();
-        for line in code.lines().filter(|l| !l.trim_start().starts_with("//")) {
-            for (i, _) in line.match_indices("crate::") {
-                let name: String = line[i + 7..]
-                    .chars()
-                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                    .collect();
-                if !name.is_empty() && name != top {
-                    edges.entry(top.clone()).or_default().insert(name);
-                }
+        let code: String = text
+            .split("#[cfg(test)]")
+            .next()
+            .unwrap_or_default()
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let mut names = crate_paths(&code, "crate::");
+        names.extend(crate_paths(&code, &"super::".repeat(depth)));
+        for name in names {
+            if name != top {
+                edges.entry(top.clone()).or_default().insert(name);
             }
         }
     }
     edges
 }
 
+/// The first module of every path in `code` that starts at the crate's root
+/// as `root` (`crate::`), the ones of a group (`crate::{a, b::c}`, over
+/// several lines) too.
+fn crate_paths(code: &str, root: &str) -> Vec<String> {
+    let ident = |s: &str| -> String {
+        s.trim_start()
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect()
+    };
+    let mut names = Vec::new();
+    for (i, _) in code.match_indices(root) {
+        let after = &code[i + root.len()..];
+        if let Some(group) = after.strip_prefix('{') {
+            let mut depth = 0;
+            let mut item_start = true;
+            for (j, c) in group.char_indices() {
+                match c {
+                    '{' => depth += 1,
+                    '}' if depth == 0 => break,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => item_start = true,
+                    c if c.is_whitespace() => {}
+                    _ if item_start => {
+                        names.push(ident(&group[j..]));
+                        item_start = false;
+                    }
+                    _ => {}
+                }
+            }
+        } else {
+            names.push(ident(after));
+        }
+    }
+    names.retain(|n| !n.is_empty() && !["self", "super", "crate"].contains(&n.as_str()));
+    names
+}
+
+/// The circles of `edges` (strongly connected sets of two or more modules).
+fn circles(edges: &BTreeMap<String, BTreeSet<String>>) -> Vec<BTreeSet<String>> {
+    let reach = |from: &String| -> BTreeSet<String> {
+        let mut seen = BTreeSet::new();
+        let mut todo = vec![from.clone()];
+        while let Some(m) = todo.pop() {
+            for n in edges.get(&m).into_iter().flatten() {
+                if seen.insert(n.clone()) {
+                    todo.push(n.clone());
+                }
+            }
+        }
+        seen
+    };
+    let reached: BTreeMap<&String, BTreeSet<String>> =
+        edges.keys().map(|m| (m, reach(m))).collect();
+    let mut found: Vec<BTreeSet<String>> = Vec::new();
+    for (m, from_m) in &reached {
+        let circle: BTreeSet<String> = from_m
+            .iter()
+            .filter(|n| reached.get(n).is_some_and(|r| r.contains(*m)))
+            .cloned()
+            .collect();
+        if !circle.is_empty() && !found.iter().any(|c| c.contains(*m)) {
+            found.push(circle);
+        }
+    }
+    found
+}
+
 #[test]
-fn no_two_modules_of_a_crate_import_each_other() {
-    let mut circles = Vec::new();
+fn the_import_parser_sees_groups_and_the_circles_of_three() {
+    let code = "use crate::a::X;\nuse crate::{b, c::{D, E},\n    d::F};\nlet y = crate::e::g();";
+    assert_eq!(crate_paths(code, "crate::"), ["a", "b", "c", "d", "e"]);
+    assert_eq!(
+        crate_paths("use super::super::h::I;", "super::super::"),
+        ["h"]
+    );
+    let edges: BTreeMap<String, BTreeSet<String>> = [
+        ("ik", "suggest"),
+        ("suggest", "solver"),
+        ("solver", "ik"),
+        ("gp", "table"),
+    ]
+    .iter()
+    .map(|(a, b)| (a.to_string(), BTreeSet::from([b.to_string()])))
+    .collect();
+    let found = circles(&edges);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(
+        found[0],
+        BTreeSet::from(["ik".into(), "solver".into(), "suggest".into()])
+    );
+}
+
+#[test]
+fn no_modules_of_a_crate_import_each_other_even_through_others() {
+    let mut found = Vec::new();
     for p in packages() {
         let src = p.dir.join("src");
         if !src.is_dir() {
             continue;
         }
-        let edges = module_imports(&src);
-        for (a, to) in &edges {
-            for b in to {
-                if a < b && edges.get(b).is_some_and(|back| back.contains(a)) {
-                    circles.push(format!("{}: {a} <-> {b}", p.name));
-                }
-            }
+        for circle in circles(&module_imports(&src)) {
+            let names: Vec<&str> = circle.iter().map(String::as_str).collect();
+            found.push(format!("{}: {}", p.name, names.join(" <-> ")));
         }
     }
-    assert!(
-        circles.is_empty(),
-        "modules importing each other: {circles:#?}"
-    );
+    assert!(found.is_empty(), "modules importing each other: {found:#?}");
 }
