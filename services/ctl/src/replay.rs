@@ -9,7 +9,7 @@
 //! named. A file that is not MCAP, or whose topics are not zenoh keys (a
 //! foreign recording), is an error naming it.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -69,30 +69,36 @@ impl Rename {
     }
 }
 
-/// The namespaces (first key chunks) of `topics`, sorted, when none of
-/// them is `ns`: a recording that would reach nobody on this rig.
-pub fn foreign_namespaces<'a>(topics: impl IntoIterator<Item = &'a str>, ns: &str) -> Vec<String> {
-    let mut seen: Vec<String> = topics
-        .into_iter()
-        .map(|t| t.split('/').next().unwrap_or_default().to_owned())
-        .collect();
-    seen.sort();
-    seen.dedup();
-    if seen.iter().any(|s| s == ns) {
-        Vec::new()
-    } else {
-        seen
+/// What a replay sends.
+pub struct Plan {
+    /// The messages, in log-time order, with what to publish; each
+    /// message's topic is the key it goes out on (after the rename).
+    pub messages: Vec<(RawMessage, Vec<u8>, Encoding)>,
+    /// The namespaces (first key chunks) of the keys of every message from
+    /// `start_s` on, after the rename and before `--keys`.
+    pub namespaces: BTreeSet<String>,
+}
+
+impl Plan {
+    /// The recording's namespaces when none is `ns`: a recording that
+    /// would reach nobody on this rig.
+    pub fn foreign_namespaces(&self, ns: &str) -> Vec<&str> {
+        if self.namespaces.contains(ns) {
+            Vec::new()
+        } else {
+            self.namespaces.iter().map(String::as_str).collect()
+        }
     }
 }
 
-/// The messages to replay, in log-time order, with what to publish; each
-/// message's topic is the key it goes out on (after `rename`).
+/// What replaying `file` sends: its messages from `start_s` on, on keys
+/// matching `keys`, mapped by `rename`.
 pub fn plan(
     file: &std::path::Path,
     keys: &[String],
     start_s: f64,
     rename: Option<&Rename>,
-) -> anyhow::Result<Vec<(RawMessage, Vec<u8>, Encoding)>> {
+) -> anyhow::Result<Plan> {
     let rec = read_raw(file)?;
     if let Some(t) = &rec.truncated {
         eprintln!(
@@ -105,6 +111,7 @@ pub fn plan(
         .map(|k| KeyExpr::try_from(k.clone()).map_err(|e| anyhow::anyhow!("--keys: `{k}`: {e}")))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut out = Vec::new();
+    let mut namespaces = BTreeSet::new();
     let t0 = rec
         .messages
         .iter()
@@ -119,6 +126,7 @@ pub fn plan(
         if let Some(r) = rename {
             m.topic = r.apply(&m.topic);
         }
+        namespaces.insert(m.topic.split('/').next().unwrap_or_default().to_owned());
         let key = KeyExpr::try_from(m.topic.clone()).map_err(|_| {
             anyhow::anyhow!(
                 "{}: topic `{}` is not a zenoh key: not a recording of this rig",
@@ -148,7 +156,10 @@ pub fn plan(
         out.push((m, data, enc));
     }
     out.sort_by_key(|(m, _, _)| m.log_time_ns);
-    Ok(out)
+    Ok(Plan {
+        messages: out,
+        namespaces,
+    })
 }
 
 /// How long the player waits for each key's subscribers (a new peer's
@@ -186,29 +197,25 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
     );
     let ns = &cfg.rig.rig.namespace;
     let rename = match &a.namespace {
-        Some(from) => {
-            KeyExpr::try_from(from.clone())
-                .ok()
-                .filter(|_| !from.is_empty() && !from.contains(['*', '$']))
-                .ok_or_else(|| {
-                    anyhow::anyhow!("--namespace: `{from}` is not a namespace (one or more key chunks, no wildcards)")
-                })?;
-            Some(Rename {
-                from: from.trim_end_matches('/').to_owned(),
-                to: ns.clone(),
-            })
+        Some(from)
+            if from.is_empty()
+                || from.contains(['*', '$'])
+                || KeyExpr::try_from(from.clone()).is_err() =>
+        {
+            anyhow::bail!(
+                "--namespace: `{from}` is not a namespace (one or more key chunks, no wildcards)"
+            )
         }
+        Some(from) => Some(Rename {
+            from: from.clone(),
+            to: ns.clone(),
+        }),
         None => None,
     };
     let plan = plan(&a.file, &a.keys, a.start, rename.as_ref())?;
-    if plan.is_empty() {
-        let rec = read_raw(&a.file)?;
-        let topics = rec.messages.iter().map(|m| match &rename {
-            Some(r) => r.apply(&m.topic),
-            None => m.topic.clone(),
-        });
-        let topics: Vec<String> = topics.collect();
-        match foreign_namespaces(topics.iter().map(String::as_str), ns).first() {
+    let foreign = plan.foreign_namespaces(ns);
+    if plan.messages.is_empty() {
+        match foreign.first() {
             Some(other) if !a.keys.is_empty() => anyhow::bail!(
                 "{}: no messages on --keys {}: the recording's keys are under `{other}`, not this \
                  rig's `{ns}` (add --namespace {other} to replay them onto this rig)",
@@ -218,7 +225,6 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
             _ => anyhow::bail!("{}: no messages to replay", a.file.display()),
         }
     }
-    let foreign = foreign_namespaces(plan.iter().map(|(m, _, _)| m.topic.as_str()), ns);
     if !foreign.is_empty() {
         eprintln!(
             "paulctl: {} was recorded under {}, not this rig's namespace `{ns}`: nothing of this \
@@ -232,6 +238,7 @@ pub async fn run(a: ReplayArgs, cfg: &LoadedConfig) -> anyhow::Result<ExitCode> 
             foreign[0]
         );
     }
+    let plan = plan.messages;
     let session = session::open(cfg, Participant::Tool, &a.service.zenoh)
         .await
         .context("joining the rig's zenoh network")?;
@@ -306,20 +313,19 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let file = recording(dir.path());
         let as_recorded = plan(&file, &[], 0.0, None).unwrap();
-        let keys = |p: &[(RawMessage, Vec<u8>, Encoding)]| -> Vec<String> {
-            p.iter().map(|(m, _, _)| m.topic.clone()).collect()
-        };
-        let recorded = keys(&as_recorded);
-        let foreign = foreign_namespaces(recorded.iter().map(String::as_str), "paul");
-        assert_eq!(foreign, vec!["pproto"]);
+        assert_eq!(as_recorded.foreign_namespaces("paul"), vec!["pproto"]);
         let rename = Rename {
             from: "pproto".into(),
             to: "paul".into(),
         };
         let mapped = plan(&file, &["paul/dataset/**".into()], 0.0, Some(&rename)).unwrap();
-        let topics = keys(&mapped);
+        let topics: Vec<_> = mapped
+            .messages
+            .iter()
+            .map(|(m, _, _)| m.topic.as_str())
+            .collect();
         assert_eq!(topics, vec!["paul/dataset/sample"]);
-        assert!(foreign_namespaces(topics.iter().map(String::as_str), "paul").is_empty());
+        assert!(mapped.foreign_namespaces("paul").is_empty());
     }
 
     #[test]
