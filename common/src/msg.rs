@@ -130,13 +130,34 @@ pub struct Blob {
     pub score: f64,
 }
 
+/// What one camera frame showed of one sphere's colour, placed or not: the
+/// centroid and the area of its lit pixels as they appear, the part that
+/// nearer spheres and the arm leave in view. The triangulator's model fit
+/// explains these with the beacon's projected discs, drawn nearest first,
+/// so a sphere mostly behind another still counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlobPart {
+    /// `green`, `red` or `blue`.
+    pub color: String,
+    /// Centroid of the part in view, pixels.
+    pub u: f64,
+    pub v: f64,
+    /// Its area, pixels.
+    pub area_px: f64,
+}
+
 /// `<ns>/camera/<cam>/blobs`: the detections of one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraBlobs {
     pub cam: String,
     pub seq: u64,
     pub stamp_ns: u64,
+    /// The spheres placed (centre of each disc).
     pub blobs: Vec<Blob>,
+    /// What each colour showed (see [`BlobPart`]); empty from cameras that
+    /// do not say.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub parts: Vec<BlobPart>,
 }
 
 /// Where a dataset's poses came from. A generated dataset (straight from the
@@ -896,6 +917,7 @@ mod tests {
                     radius_px: 6.0,
                     score: 0.9,
                 }],
+                parts: Vec::new(),
             },
         );
     }

@@ -148,6 +148,7 @@ fn blobs_become_circles_on_their_camera() {
             radius_px: 7.0,
             score: 0.9,
         }],
+        parts: Vec::new(),
     };
     let out = b.on_blobs(&blobs);
     assert_eq!(out.topic, "paul/camera/cam1/annotations");

@@ -17,8 +17,8 @@
 #[path = "../tests/support/harness.rs"]
 mod harness;
 
-use harness::{calibrate_rig, dimmed, measure, Detect, SimpleDetector};
-use paul_common::msg::Blob;
+use harness::{calibrate_rig, dimmed, measure, Detect, Solve};
+use paul_common::msg::{Blob, BlobPart};
 use paul_twin::render::{default_cameras, Frame};
 use paul_vision::detect;
 
@@ -37,10 +37,10 @@ impl CameraDetector {
 }
 
 impl Detect for CameraDetector {
-    fn detect(&mut self, frame: &Frame) -> Vec<Blob> {
+    fn detect(&mut self, frame: &Frame) -> (Vec<Blob>, Vec<BlobPart>) {
         self.0
             .detect_bgr(&frame.data, frame.width, frame.height)
-            .map(|r| r.blobs())
+            .map(|r| (r.blobs(), r.parts()))
             .unwrap_or_default()
     }
 }
@@ -93,7 +93,7 @@ fn diagnose(cams: &[paul_twin::render::Camera], n: usize, led: u8) {
             let mut scene = Scene::new(truth.spheres_mm, [led; 3], &backbone);
             scene.body_radius_mm = arm.body_radius_mm();
             r.render_into(&scene, k as u64, &mut frame).unwrap();
-            let blobs = det.detect(&frame);
+            let (blobs, _) = det.detect(&frame);
             let cam = r.camera();
             let disc = |s: SphereColor| {
                 let c = s.centre(&truth.spheres_mm);
@@ -215,41 +215,62 @@ fn main() {
             })
             .collect(),
     };
-    println!("{n} random arm poses, target: position <= 0.5 mm RMS, orientation <= 1 deg RMS");
+    println!(
+        "{n} random arm poses, target (issue 26): >= 99.5 % valid, position <= 0.3 mm RMS, orientation <= 0.5 deg RMS, none valid over 3 mm or 3 deg off"
+    );
     for (label, pct) in [("bright", 100.0), ("dimmed 30 %", 30.0)] {
-        let runs: [(
-            &str,
-            &paul_common::calibration::Calibration,
-            Box<dyn Detect>,
-        ); 4] = [
-            ("calibrated, plain", &cal, Box::new(SimpleDetector)),
-            (
-                "calibrated, centroid",
-                &cal,
-                Box::new(CameraDetector::new(false)),
-            ),
-            (
-                "calibrated, outline",
-                &cal,
-                Box::new(CameraDetector::new(true)),
-            ),
-            (
-                "true cameras, outline",
-                &truth_cal,
-                Box::new(CameraDetector::new(true)),
-            ),
+        let runs = [
+            ("calibrated, blobs", &cal, Solve::Blobs),
+            ("calibrated, model fit", &cal, Solve::Fit),
+            ("true cameras, model fit", &truth_cal, Solve::Fit),
         ];
-        for (which, c, mut det) in runs {
-            let a = measure(&cams, c, n, dimmed(pct), 11, det.as_mut());
+        for (which, c, how) in runs {
+            let mut det = CameraDetector::new(true);
+            let t0 = std::time::Instant::now();
+            let a = measure(&cams, c, n, dimmed(pct), 11, &mut det, how);
             println!(
-                "  {label:<12} {which:<22} valid {}/{}: position {:.3} mm RMS (max {:.2}), orientation {:.3} deg RMS{}",
+                "  {label:<12} {which:<24} valid {}/{} ({:.2} %): position {:.3} mm RMS (max {:.2}), orientation {:.3} deg RMS (max {:.2}), {} valid over 3 mm or 3 deg ({:.1} s)",
                 a.valid,
                 a.poses,
+                100.0 * a.valid as f64 / a.poses.max(1) as f64,
                 a.position_rms_mm,
                 a.position_max_mm,
                 a.orientation_rms_deg,
-                a.first_invalid.map(|r| format!("; first invalid: {r}")).unwrap_or_default()
+                a.orientation_max_deg,
+                a.wrong,
+                t0.elapsed().as_secs_f64(),
             );
+            for (why, count) in reason_counts(&a.reasons).into_iter().take(4) {
+                println!("      {count:4} x {why}");
+            }
         }
     }
+}
+
+/// The invalid poses' reasons, numbers and camera names left out, most
+/// frequent first.
+fn reason_counts(reasons: &[String]) -> Vec<(String, usize)> {
+    let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+    for r in reasons {
+        for part in r.split("; ") {
+            let kind: String = part
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_digit() || c == '.' {
+                        '#'
+                    } else {
+                        c
+                    }
+                })
+                .collect();
+            let mut kind = kind;
+            while kind.contains("##") {
+                kind = kind.replace("##", "#");
+            }
+            *counts.entry(kind).or_default() += 1;
+        }
+    }
+    let mut out: Vec<(String, usize)> = counts.into_iter().collect();
+    out.sort_by_key(|c| std::cmp::Reverse(c.1));
+    out
 }

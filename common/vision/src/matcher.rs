@@ -24,6 +24,14 @@ pub struct FrameSet {
 }
 
 impl FrameSet {
+    /// The frame of camera `cam`, when it has one in this set.
+    pub fn frame(&self, cam: &str) -> Option<&CameraBlobs> {
+        self.frames
+            .iter()
+            .find(|(n, _)| n == cam)
+            .and_then(|(_, f)| f.as_ref())
+    }
+
     /// The cameras without a frame in this set.
     pub fn missing(&self) -> impl Iterator<Item = &str> {
         self.frames
@@ -179,6 +187,7 @@ mod tests {
             seq: stamp_ns / MS,
             stamp_ns,
             blobs: vec![],
+            parts: vec![],
         }
     }
 

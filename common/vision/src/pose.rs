@@ -77,6 +77,15 @@ pub struct Gates {
     pub geometry_mm: f64,
     /// Two fitting candidates farther apart than this are ambiguous, mm.
     pub ambiguity_mm: f64,
+    /// Largest RMS misfit of the model fit in one camera, px, and in the
+    /// sightings' standard errors.
+    pub fit_px: f64,
+    pub fit_sigmas: f64,
+    /// Largest standard errors of the model fit's orientation, degrees,
+    /// and position, mm: a pose that too little of the beacon fixes is
+    /// not reported.
+    pub fit_sigma_deg: f64,
+    pub fit_sigma_mm: f64,
 }
 
 impl Default for Gates {
@@ -85,6 +94,10 @@ impl Default for Gates {
             reprojection_px: 2.0,
             geometry_mm: 3.0,
             ambiguity_mm: 10.0,
+            fit_px: 1.0,
+            fit_sigmas: 3.0,
+            fit_sigma_deg: 1.5,
+            fit_sigma_mm: 0.5,
         }
     }
 }
@@ -175,18 +188,44 @@ impl PoseSolver {
         self.cams.iter().map(|(n, _)| n.as_str())
     }
 
-    /// The pose of one frame set, `seq` its number.
+    /// The pose of one frame set, `seq` its number: the model fit on what
+    /// every camera showed of each colour, started from the blob path
+    /// ([`PoseSolver::solve_blobs`]); the blob path's alone when no camera
+    /// said what it showed.
     pub fn solve(&self, set: &FrameSet, seq: u64) -> BeaconPose {
+        let blob = self.solve_blobs(set, seq);
+        match self.refit(set, &blob) {
+            Refit::NoParts => blob,
+            Refit::Pose(fit, reasons) => pose_of(
+                set,
+                seq,
+                &reasons,
+                refit::placed(&self.beacon.model(), &fit),
+                &fit.rotation,
+                fit.rms_px,
+            ),
+            Refit::NoFit(why) => {
+                let mut pose = blob;
+                pose.valid = false;
+                pose.reason = Some(match pose.reason.take() {
+                    Some(r) => format!("{r}; {why}"),
+                    None => why,
+                });
+                pose
+            }
+        }
+    }
+
+    /// The pose of one frame set from the placed blobs alone (one centre
+    /// per sphere per camera, triangulated): the model fit's fast start,
+    /// and the baseline it is measured against.
+    pub fn solve_blobs(&self, set: &FrameSet, seq: u64) -> BeaconPose {
         let mut reasons: Vec<String> = Vec::new();
         // Undistorted candidates per camera and sphere.
         let mut seen: [Vec<Seen>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut missing: [Vec<&str>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         for (name, cam) in &self.cams {
-            let frame = set
-                .frames
-                .iter()
-                .find(|(n, _)| n == name)
-                .and_then(|(_, f)| f.as_ref());
+            let frame = set.frame(name);
             let Some(frame) = frame else {
                 reasons.push(format!("{name}: no frame at this stamp"));
                 continue;
@@ -470,5 +509,8 @@ fn pose_of(
 }
 
 mod recover;
+mod refit;
 #[cfg(test)]
 mod tests;
+
+use refit::Refit;

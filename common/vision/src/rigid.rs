@@ -12,6 +12,7 @@
 
 use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
 
+use crate::lm;
 use crate::triangulate::View;
 
 /// One blob used by the fit: which model point (sphere) it shows, and in
@@ -72,10 +73,8 @@ pub fn refine(
     if obs.len() < 4 || obs.iter().any(|o| o.sphere >= model.len()) {
         return None;
     }
-    let (mut q, mut t) = start;
-    let mut r = residuals(model, obs, &q, &t)?;
-    let mut lambda = 1e-3;
-    for _ in 0..ITERATIONS {
+    let normal = |(q, t): &(UnitQuaternion<f64>, Vector3<f64>)| {
+        let r = residuals(model, obs, q, t)?;
         let mut jtj = Matrix6::zeros();
         let mut jtr = Vector6::zeros();
         for (o, e) in obs.iter().zip(&r) {
@@ -98,35 +97,16 @@ pub fn refine(
                 jtr += j * res;
             }
         }
-        let before = cost(&r);
-        let mut improved = false;
-        while lambda < 1e6 {
-            let mut damped = jtj;
-            for i in 0..6 {
-                damped[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
-            }
-            let Some(step) = damped.cholesky().map(|c| c.solve(&-jtr)) else {
-                lambda *= 10.0;
-                continue;
-            };
-            let omega = Vector3::new(step[0], step[1], step[2]);
-            let nq = UnitQuaternion::from_scaled_axis(omega) * q;
-            let nt = t + Vector3::new(step[3], step[4], step[5]);
-            match residuals(model, obs, &nq, &nt) {
-                Some(nr) if cost(&nr) < before => {
-                    let small = step.norm() < 1e-10;
-                    (q, t, r) = (nq, nt, nr);
-                    lambda = (lambda * 0.1).max(1e-9);
-                    improved = !small;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if !improved {
-            break;
-        }
-    }
+        Some((jtj, jtr))
+    };
+    let end = lm::minimise(
+        start,
+        ITERATIONS,
+        |(q, t)| residuals(model, obs, q, t).map(|r| cost(&r)),
+        normal,
+    )?;
+    let (q, t) = end.pose;
+    let r = residuals(model, obs, &q, &t)?;
     // Back from standard errors to pixels.
     let r: Vec<[f64; 2]> = r
         .iter()

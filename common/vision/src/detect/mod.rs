@@ -28,8 +28,8 @@ pub use colour::{default_bands, HsvBand};
 use opencv::core::{Mat, Rect, Size, ToInputArray, Vec3b};
 use opencv::prelude::*;
 
-use paul_common::msg::Blob;
 use paul_common::msg::Sphere;
+use paul_common::msg::{Blob, BlobPart};
 
 use bands::BandMasks;
 use prefilter::{Gate, Prefilter};
@@ -150,8 +150,12 @@ impl Detection {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColourResult {
     pub colour: Sphere,
-    /// The sphere, when one candidate was circular enough.
+    /// The sphere, when one candidate was circular enough and its centre
+    /// could be placed.
     pub detection: Option<Detection>,
+    /// What showed of that candidate, placed or not: the centroid `u`,
+    /// `v` and the area of its core, pixels.
+    pub seen: Option<[f64; 3]>,
     /// Components of plausible size seen in the search that decided (0: none,
     /// more than 1: a reflection or clutter beside the sphere).
     pub candidates: u32,
@@ -169,6 +173,21 @@ impl FrameResult {
     /// The found spheres as blobs, green, red, blue.
     pub fn blobs(&self) -> Vec<Blob> {
         self.detections().map(|d| d.blob()).collect()
+    }
+
+    /// What showed of each colour, placed or not, green, red, blue.
+    pub fn parts(&self) -> Vec<BlobPart> {
+        self.colours
+            .iter()
+            .filter_map(|c| {
+                c.seen.map(|[u, v, area_px]| BlobPart {
+                    color: c.colour.key().to_string(),
+                    u,
+                    v,
+                    area_px,
+                })
+            })
+            .collect()
     }
 
     /// The found spheres.
@@ -322,6 +341,7 @@ impl Detector {
         let mut out = Sphere::ALL.map(|colour| ColourResult {
             colour,
             detection: None,
+            seen: None,
             candidates: 0,
             mode: Mode::Full,
         });
@@ -353,6 +373,8 @@ impl Detector {
             }
         }
         for (i, colour) in Sphere::ALL.into_iter().enumerate() {
+            out[i].seen = found[i].map(|b| b.seen);
+            let found = found.map(|f| f.filter(|b| b.placed));
             out[i].detection = found[i].map(|b| Detection {
                 colour,
                 u: b.u,

@@ -60,6 +60,13 @@ pub struct Found {
     /// Partly hidden (by another sphere or the arm): centred on a circle
     /// fitted to its free outline.
     pub hidden: bool,
+    /// Whether its centre is placed: `false` when it is partly hidden and
+    /// too little of its outline shows (`u`, `v` are then the centroid of
+    /// what shows).
+    pub placed: bool,
+    /// The brightness-weighted centroid of its core as it shows, and the
+    /// core's area, pixels: what the pose's model fit explains.
+    pub seen: [f64; 3],
 }
 
 /// What one search found.
@@ -81,11 +88,15 @@ impl Search {
     };
 
     /// Adds another part of the same region's search: candidates add up,
-    /// the more circular best wins (the earlier one on a tie).
+    /// a placed best beats one not placed, then the more circular wins (the
+    /// earlier one on a tie).
     pub fn merge(&mut self, other: Search) {
         self.candidates += other.candidates;
         if let Some(b) = other.best {
-            if self.best.is_none_or(|a| b.circularity > a.circularity) {
+            let rank = |f: &Found| (f.placed, f.circularity);
+            if self.best.is_none_or(|a| {
+                rank(&b).partial_cmp(&rank(&a)) == Some(std::cmp::Ordering::Greater)
+            }) {
                 self.best = Some(b);
                 self.cut = other.cut;
             }
@@ -137,6 +148,7 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     )?;
     let mut candidates = 0u32;
     let mut best: Option<(i32, f64, [i32; 4])> = None;
+    let mut sliver: Option<(i32, i32, [i32; 4])> = None;
     for label in 1..n {
         let stat = |k: i32| s.stats.at_2d::<i32>(label, k).copied();
         let area = stat(imgproc::CC_STAT_AREA)?;
@@ -152,12 +164,19 @@ pub fn search<M: MatTraitConst + ToInputArray>(
         ];
         let score = circularity(area, bbox[2], bbox[3]);
         if score < p.min_score {
+            // Too ragged to place (a sliver beside a nearer sphere): only
+            // what shows of it, when nothing rounder is found.
+            if p.outline_fit && sliver.is_none_or(|(_, a, _)| area > a) {
+                sliver = Some((label, area, bbox));
+            }
             continue;
         }
         if best.is_none_or(|(_, b, _)| score > b) {
             best = Some((label, score, bbox));
         }
     }
+    let only_shows = best.is_none() && sliver.is_some();
+    let best = best.or(sliver.map(|(label, area, b)| (label, circularity(area, b[2], b[3]), b)));
     let Some((label, circ, [x, y, w, h])) = best else {
         return Ok(Search {
             best: None,
@@ -202,7 +221,7 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     let (bw, bh) = (w as usize, h as usize);
     s.core.clear();
     s.core.resize(bw * bh, false);
-    let (mut sw, mut sx, mut sy, mut area) = (0.0, 0.0, 0.0, 0i32);
+    let (mut sw, mut sx, mut sy, mut area, mut core_area) = (0.0, 0.0, 0.0, 0i32, 0i32);
     for row in y..y + h {
         let labels = s.labels.at_row::<i32>(row)?;
         let pixels = value.at_row::<u8>(row)?;
@@ -215,6 +234,7 @@ pub fn search<M: MatTraitConst + ToInputArray>(
                 let wgt = f64::from(pixels[c]) - floor;
                 if wgt > 0.0 && !pale.is(col, row, sats[c]) {
                     core_row[(col - x) as usize] = true;
+                    core_area += 1;
                     sw += wgt;
                     sx += wgt * f64::from(col);
                     sy += wgt * f64::from(row);
@@ -229,10 +249,16 @@ pub fn search<M: MatTraitConst + ToInputArray>(
         sy = f64::from(y) + f64::from(h - 1) / 2.0;
     }
     let (mut u, mut v) = (sx / sw, sy / sw);
+    let seen = [
+        f64::from(at.x) + u,
+        f64::from(at.y) + v,
+        f64::from(core_area.max(1)),
+    ];
+    let mut placed = !only_shows;
     let mut score = circ;
     let bbox = [x, y, w, h];
     let mut hidden = false;
-    if p.outline_fit {
+    if p.outline_fit && placed {
         let core = Core {
             labels: &s.labels,
             mask: &s.core,
@@ -289,14 +315,9 @@ pub fn search<M: MatTraitConst + ToInputArray>(
                     u = c.u;
                     v = c.v;
                 }
-                // Too little of it shows to place it: occluded.
-                (true, None) => {
-                    return Ok(Search {
-                        best: None,
-                        candidates,
-                        cut: false,
-                    })
-                }
+                // Too little of it shows to place it: occluded, only what
+                // shows is reported.
+                (true, None) => placed = false,
             }
         }
     }
@@ -314,6 +335,8 @@ pub fn search<M: MatTraitConst + ToInputArray>(
             circularity: circ,
             area_px: area,
             hidden,
+            placed,
+            seen,
         }),
         candidates,
         cut,

@@ -106,6 +106,7 @@ fn frames(spheres: &Spheres, n: usize, stamp_ns: u64) -> FrameSet {
                 seq: 1,
                 stamp_ns,
                 blobs,
+                parts: Vec::new(),
             };
             (name, Some(f))
         })

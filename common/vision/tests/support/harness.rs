@@ -19,7 +19,7 @@ use opencv::imgproc;
 use paul_common::calibration::Calibration;
 use paul_common::config::SimParams;
 use paul_common::geometry::{angle_between_deg, beacon_orientation, distance_mm, quat_from_wxyz};
-use paul_common::msg::{Blob, CameraBlobs};
+use paul_common::msg::{Blob, BlobPart, CameraBlobs};
 use paul_twin::physics::{Arm, ChannelMode as ValveMode};
 use paul_twin::render::{
     BoardPose, Camera, CameraRenderer, Checkerboard, Frame, RenderParams, Scene, AIM_POINT,
@@ -32,7 +32,9 @@ use rand_chacha::ChaCha8Rng;
 
 /// A blob detector on BGR8 frames.
 pub trait Detect {
-    fn detect(&mut self, frame: &Frame) -> Vec<Blob>;
+    /// The placed spheres, and what showed of each colour (empty when the
+    /// detector does not say: the pose is then the blob path's).
+    fn detect(&mut self, frame: &Frame) -> (Vec<Blob>, Vec<BlobPart>);
 }
 
 /// HSV band per colour (hue lo, hue hi, wrapping when lo > hi).
@@ -46,8 +48,8 @@ const WEIGHT_FLOOR: f64 = 0.6;
 pub struct SimpleDetector;
 
 impl Detect for SimpleDetector {
-    fn detect(&mut self, frame: &Frame) -> Vec<Blob> {
-        detect_simple(frame).unwrap_or_default()
+    fn detect(&mut self, frame: &Frame) -> (Vec<Blob>, Vec<BlobPart>) {
+        (detect_simple(frame).unwrap_or_default(), Vec::new())
     }
 }
 
@@ -233,7 +235,21 @@ pub struct Accuracy {
     pub position_rms_mm: f64,
     pub orientation_rms_deg: f64,
     pub position_max_mm: f64,
+    pub orientation_max_deg: f64,
+    /// Valid poses more than 3 mm or 3° off the truth.
+    pub wrong: usize,
     pub first_invalid: Option<String>,
+    /// Every invalid pose's reason.
+    pub reasons: Vec<String>,
+}
+
+/// How the poses are solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solve {
+    /// The placed blobs alone (one centre per sphere and camera).
+    Blobs,
+    /// The model fit on what showed, started from the blobs.
+    Fit,
 }
 
 /// Renders `n` random settled arm poses through `cams`, detects, solves
@@ -245,6 +261,7 @@ pub fn measure(
     led: [u8; 3],
     seed: u64,
     detector: &mut dyn Detect,
+    how: Solve,
 ) -> Accuracy {
     let params = SimParams::default();
     let names: Vec<String> = (0..cams.len()).map(|i| format!("cam{i}")).collect();
@@ -300,11 +317,13 @@ pub fn measure(
                 let mut scene = Scene::new(truth.spheres_mm, led, &backbone);
                 scene.body_radius_mm = arm.body_radius_mm();
                 r.render_into(&scene, k as u64, &mut frame).expect("render");
+                let (found, parts) = detector.detect(&frame);
                 let blobs = CameraBlobs {
                     cam: name.clone(),
                     seq: k as u64,
                     stamp_ns: k as u64,
-                    blobs: detector.detect(&frame),
+                    blobs: found,
+                    parts,
                 };
                 if std::env::var_os("PAUL_ACCURACY_DIAG").is_some() && k < 3 {
                     for b in &blobs.blobs {
@@ -316,17 +335,19 @@ pub fn measure(
                 (name.clone(), Some(blobs))
             })
             .collect();
-        let pose = solver.solve(
-            &FrameSet {
-                stamp_ns: k as u64,
-                frames,
-            },
-            k as u64,
-        );
+        let set = FrameSet {
+            stamp_ns: k as u64,
+            frames,
+        };
+        let pose = match how {
+            Solve::Blobs => solver.solve_blobs(&set, k as u64),
+            Solve::Fit => solver.solve(&set, k as u64),
+        };
         acc.poses += 1;
         if !pose.valid {
-            acc.first_invalid
-                .get_or_insert(pose.reason.clone().unwrap_or_default());
+            let why = pose.reason.clone().unwrap_or_default();
+            acc.first_invalid.get_or_insert(why.clone());
+            acc.reasons.push(why);
             continue;
         }
         acc.valid += 1;
@@ -336,6 +357,11 @@ pub fn measure(
         sq_p += dp * dp;
         sq_a += da * da;
         acc.position_max_mm = acc.position_max_mm.max(dp);
+        acc.orientation_max_deg = acc.orientation_max_deg.max(da);
+
+        if dp > 3.0 || da > 3.0 {
+            acc.wrong += 1;
+        }
     }
     if acc.valid > 0 {
         acc.position_rms_mm = (sq_p / acc.valid as f64).sqrt();

@@ -99,6 +99,7 @@ impl Processor {
             seq: frame.seq,
             stamp_ns: frame.stamp_ns,
             blobs: result.blobs(),
+            parts: result.parts(),
         };
         match serde_json::to_vec(&msg) {
             Ok(body) => {
