@@ -176,6 +176,19 @@ pub fn spawn_service(cfg: &Path, args: &[&str], log: &Path) -> Guard {
     )
 }
 
+/// Starts `paul-camera` for `cam0` and for `cam1` (the simulated rig's two
+/// cameras) on the rig file `cfg`, logging to `<dir>/cam0.log` and
+/// `<dir>/cam1.log`.
+pub fn spawn_cameras(cfg: &Path, dir: &Path) -> [Guard; 2] {
+    ["cam0", "cam1"].map(|cam| {
+        spawn_service(
+            cfg,
+            &["paul-camera", "--camera", cam],
+            &dir.join(format!("{cam}.log")),
+        )
+    })
+}
+
 /// Starts `paul-<service>` on the rig file `cfg`, its output appended to
 /// `<dir>/<service>.log` (a service started again adds to its log).
 pub fn start_service(cfg: &Path, service: &str, dir: &Path) -> Guard {

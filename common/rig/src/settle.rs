@@ -39,12 +39,17 @@ pub struct Settled {
 /// Why no settled pose came.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Unsettled {
-    /// No valid pose at all: the detection failed.
+    /// No valid pose for [`NO_POSE_MS`] (`seen` poses, all invalid): the
+    /// detection failed.
     NoValidPose { seen: usize },
     /// Valid poses, but still moving more than the threshold.
     StillMoving { spread_mm: f64 },
     /// The spheres of the mean pose give no orientation.
     Degenerate,
+    /// No valid pose at all, again after what a person would try (the
+    /// LEDs at full brightness, the next frames, the index measured once
+    /// more from zero): the cameras do not see the beacon in this pose.
+    Unseen { seen: usize },
 }
 
 impl std::fmt::Display for Unsettled {
@@ -57,6 +62,10 @@ impl std::fmt::Display for Unsettled {
                 write!(f, "still moving {spread_mm:.2} mm at the timeout")
             }
             Self::Degenerate => write!(f, "the beacon spheres are collinear"),
+            Self::Unseen { seen } => write!(
+                f,
+                "the cameras do not see the beacon: no valid pose among {seen}, with the LEDs at full brightness, in the next frames, nor measured again from zero"
+            ),
         }
     }
 }
@@ -78,6 +87,12 @@ pub fn default_params() -> SettleParams {
     }
 }
 
+/// Rig time without a single valid pose (from the start, or since the last
+/// one) after which the detection has failed, ms: the arm settles within a
+/// swing (0.7 s) and every pose of it is measured, so two seconds of
+/// invalid poses are a beacon not seen.
+pub const NO_POSE_MS: f64 = 2000.0;
+
 /// A settling decision in progress.
 #[derive(Debug, Clone)]
 pub struct Settler {
@@ -86,6 +101,9 @@ pub struct Settler {
     window: VecDeque<Obs>,
     seen: usize,
     valid: usize,
+    /// Rig time of the newest valid pose, ms, and the poses since it.
+    last_valid_ms: Option<f64>,
+    since_valid: usize,
     last_spread: f64,
 }
 
@@ -112,6 +130,8 @@ impl Settler {
             window: VecDeque::new(),
             seen: 0,
             valid: 0,
+            last_valid_ms: None,
+            since_valid: 0,
             last_spread: f64::INFINITY,
         }
     }
@@ -124,7 +144,11 @@ impl Settler {
         let now = obs.rig_ms;
         if obs.valid {
             self.valid += 1;
+            self.last_valid_ms = Some(now);
+            self.since_valid = 0;
             self.window.push_back(obs);
+        } else {
+            self.since_valid += 1;
         }
         while self
             .window
@@ -146,6 +170,14 @@ impl Settler {
             if spread <= self.params.threshold_mm {
                 return Some(self.settled(now - start));
             }
+        }
+        // Not one valid pose in this long (from the start, or since the
+        // last): the cameras do not see the beacon, and waiting out the
+        // timeout would not change that.
+        if now - self.last_valid_ms.unwrap_or(start) >= NO_POSE_MS {
+            return Some(Err(Unsettled::NoValidPose {
+                seen: self.since_valid,
+            }));
         }
         if now - start >= self.params.timeout_ms {
             return Some(Err(if self.valid == 0 {
@@ -252,12 +284,24 @@ mod tests {
     }
 
     #[test]
-    fn no_valid_pose_is_a_failed_detection_at_the_timeout() {
+    fn no_valid_pose_is_a_failed_detection_known_within_two_seconds() {
+        // Not at the 10 s timeout: 2 s of rig time without a valid pose.
         let mut s = Settler::new(default_params());
         let poses = (0..2000).map(|i| obs(i as f64 * 10.0, 0.0, false));
         assert_eq!(
             run(&mut s, poses).unwrap().unwrap_err(),
-            Unsettled::NoValidPose { seen: 1001 }
+            Unsettled::NoValidPose { seen: 201 }
+        );
+        // Lost for less than two seconds: the arm may still settle.
+        let mut s = Settler::new(default_params());
+        let poses = (0..2000).map(|i| obs(i as f64 * 10.0, 0.0, i == 150 || i > 300));
+        assert!(run(&mut s, poses).unwrap().is_ok());
+        // Seen, then lost for two seconds: known then, not at the timeout.
+        let mut s = Settler::new(default_params());
+        let poses = (0..2000).map(|i| obs(i as f64 * 10.0, 10.0 * i as f64, i < 50));
+        assert_eq!(
+            run(&mut s, poses).unwrap().unwrap_err(),
+            Unsettled::NoValidPose { seen: 200 }
         );
     }
 

@@ -73,6 +73,9 @@ pub struct RigConfig {
     pub valves: ValvesSection,
     #[serde(default)]
     pub cameras: Vec<CameraSection>,
+    /// The beacon's LEDs.
+    #[serde(default)]
+    pub beacon: BeaconSection,
     #[serde(default)]
     pub calibration: CalibrationSection,
     #[serde(default)]
@@ -371,6 +374,29 @@ impl Default for RecorderSection {
 pub struct SolverSection {
     /// Dataset MCAP files loaded at start, relative to the rig file.
     pub datasets: Vec<PathBuf>,
+}
+
+/// `[beacon]`: the beacon's LED spheres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeaconSection {
+    /// Brightness of the red, green and blue spheres (0-255) the valve
+    /// gateway lights them at whenever the bench link comes up, and moves
+    /// and campaigns measure with (default full: 255, 255, 255).
+    #[serde(default = "default_led_rgb")]
+    pub led_rgb: [u8; 3],
+}
+
+fn default_led_rgb() -> [u8; 3] {
+    [255; 3]
+}
+
+impl Default for BeaconSection {
+    fn default() -> Self {
+        Self {
+            led_rgb: default_led_rgb(),
+        }
+    }
 }
 
 /// `[viz]`: where `paul-viz` serves Foxglove's WebSocket protocol.

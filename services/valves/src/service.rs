@@ -7,6 +7,9 @@
 //! and answered when the bench has finished it; every failure is a
 //! `reply_err` with `{"error","detail"}`. A request never stops the service.
 //!
+//! Whenever the bench link comes up the beacon is lit at the rig file's
+//! `beacon.led_rgb` (the bench starts dark).
+//!
 //! The hold on the valves ([`crate::hold`]) lives here: `hold` and `release`
 //! are answered without the bench, a request from anyone but the holder that
 //! would actuate is refused with `busy`, and the state carries the hold (and
@@ -144,6 +147,10 @@ pub async fn run(
     let slots = Arc::new(Semaphore::new(MAX_PENDING_REQUESTS));
     let mut pending = JoinSet::new();
     let gate = Arc::new(Gate::default());
+    // The beacon lit at the rig file's brightness whenever the link comes
+    // up (the bench starts dark, and after a reset is dark again).
+    let led = config.rig.beacon.led_rgb;
+    let mut linked = false;
     tokio::pin!(shutdown);
     loop {
         let lapses = gate.hold().expires_at();
@@ -191,6 +198,11 @@ pub async fn run(
                 // (real-time) waits for that lock to publish.
                 let snap = state.borrow_and_update().clone();
                 let now = gate.state(&snap);
+                if now.connected && !linked {
+                    let driver = driver.clone();
+                    pending.spawn(async move { light(&driver, led).await });
+                }
+                linked = now.connected;
                 if now.phase_differs(&published) || holder_differs(&now, &published) {
                     publish_state(&publisher, &now).await;
                     published = now;
@@ -211,6 +223,17 @@ pub async fn run(
         let _ = tokio::task::spawn_blocking(move || d.shutdown()).await;
     }
     Ok(())
+}
+
+/// Lights the beacon at `rgb`, saying so in the log, or why not.
+async fn light(driver: &Driver, rgb: [u8; 3]) {
+    match driver.command(ValveCommand::Led { rgb }).await {
+        Some(Ok(_)) => tracing::info!(?rgb, "bench link up: beacon lit (beacon.led_rgb)"),
+        Some(Err(e)) => tracing::warn!("bench link up, but the beacon cannot be lit: {}", e.detail),
+        None => {
+            tracing::warn!("bench link up, but the beacon cannot be lit: the gateway is stopping")
+        }
+    }
 }
 
 async fn publish_state(publisher: &zenoh::pubsub::Publisher<'_>, state: &ValveState) {

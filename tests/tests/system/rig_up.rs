@@ -1,6 +1,7 @@
 //! `paulctl up` with the simulated rig's config: every service comes alive,
-//! `paulctl status --json` lists them, a service SIGKILLed is started again,
-//! and SIGTERM stops them all cleanly.
+//! the beacon is lit at the rig file's brightness and seen (a valid pose,
+//! with no move asked), `paulctl status --json` lists the services, a
+//! service SIGKILLed is started again, and SIGTERM stops them all cleanly.
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use std::process::{Command, Stdio};
@@ -12,6 +13,14 @@ use paul_integration::*;
 fn paulctl_up_brings_the_rig_up_and_down() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = sim_config(dir.path());
+    // A brightness of the rig file's own, not the default.
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    assert!(text.contains("led_rgb = [255, 255, 255]"), "{text}");
+    std::fs::write(
+        &cfg,
+        text.replace("led_rgb = [255, 255, 255]", "led_rgb = [230, 210, 190]"),
+    )
+    .unwrap();
     let expected = paul_ctl::up::launch_list(&paul_common::RigConfig::load(&cfg).unwrap()).unwrap();
     assert_eq!(
         expected,
@@ -73,6 +82,52 @@ fn paulctl_up_brings_the_rig_up_and_down() {
     for e in status["services"].as_array().unwrap() {
         assert!(e["instance"].is_string(), "instance listed: {e}");
     }
+
+    // Nobody asked for a move: the beacon is lit at the rig file's
+    // brightness and the cameras see it (a valid pose, as Foxglove shows).
+    let lit = wait_until(Duration::from_secs(20), || {
+        let out = run_with_timeout(
+            Command::new(bin("paulctl"))
+                .args(["sim", "truth", "--config"])
+                .arg(&cfg),
+            Duration::from_secs(10),
+        );
+        let truth: Option<paul_common::msg::SimTruth> = serde_json::from_slice(&out.stdout).ok();
+        truth.is_some_and(|t| t.led_rgb == [230, 210, 190])
+    });
+    assert!(lit, "the beacon not lit at beacon.led_rgb within 20 s");
+    let loaded = paul_common::RigConfig::load(&cfg).unwrap();
+    let keys = paul_common::Keys::new(loaded.rig.rig.namespace.clone());
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let seen = rt.block_on(async {
+        let session = paul_common::session::open(
+            &loaded,
+            paul_common::session::Participant::Tool,
+            &paul_common::session::ZenohArgs::default(),
+        )
+        .await
+        .unwrap();
+        let sub = session
+            .declare_subscriber(keys.beacon_pose())
+            .await
+            .unwrap();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+        let mut last = None;
+        while let Ok(Ok(s)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
+            let pose: paul_common::msg::BeaconPose =
+                serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+            if pose.valid {
+                return Ok(pose);
+            }
+            last = Some(pose);
+        }
+        Err(last)
+    });
+    assert!(
+        seen.is_ok(),
+        "no valid pose within 30 s of the rig up; last {seen:?}"
+    );
+    println!("the beacon lit at beacon.led_rgb and seen: a valid pose with no move asked");
 
     let children = children_of(pid);
     assert!(

@@ -44,16 +44,7 @@ fn calibrate_intrinsics_and_extrinsics_from_the_cameras_images() {
         .join("\n");
     std::fs::write(&cfg, text).unwrap();
     let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
-    let _cam0 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam0"],
-        &d.join("cam0.log"),
-    );
-    let _cam1 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam1"],
-        &d.join("cam1.log"),
-    );
+    let _cameras = spawn_cameras(&cfg, d);
     let _tri = spawn_service(&cfg, &["paul-triangulator"], &d.join("tri.log"));
 
     // Extrinsics need the lenses first: said, with the command to run.

@@ -14,6 +14,7 @@ mod camera;
 mod main_job;
 mod pose;
 mod python_client;
+mod unseen;
 mod viz;
 
 /// The machine to this test alone among the vision tests, until dropped.

@@ -77,16 +77,7 @@ fn two_cameras_and_the_triangulator_track_the_moving_arm() {
     let cfg = sim_config(d);
     let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
     let _valves = spawn_service(&cfg, &["paul-valves"], &d.join("valves.log"));
-    let cam0 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam0"],
-        &d.join("cam0.log"),
-    );
-    let cam1 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam1"],
-        &d.join("cam1.log"),
-    );
+    let [cam0, cam1] = spawn_cameras(&cfg, d);
     let tri = spawn_service(&cfg, &["paul-triangulator"], &d.join("triangulator.log"));
     let pids = [cam0.0.id(), cam1.0.id(), tri.0.id()];
     let loaded = RigConfig::load(&cfg).unwrap();

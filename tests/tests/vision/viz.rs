@@ -108,16 +108,7 @@ fn foxglove_sees_the_simulated_rig_live_and_recorded() {
 
     let _sim = spawn_service(&cfg, &["paul-sim"], &d.join("sim.log"));
     let _valves = spawn_service(&cfg, &["paul-valves"], &d.join("valves.log"));
-    let _cam0 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam0"],
-        &d.join("cam0.log"),
-    );
-    let _cam1 = spawn_service(
-        &cfg,
-        &["paul-camera", "--camera", "cam1"],
-        &d.join("cam1.log"),
-    );
+    let _cameras = spawn_cameras(&cfg, d);
     let _tri = spawn_service(&cfg, &["paul-triangulator"], &d.join("triangulator.log"));
     let _recorder = spawn_service(&cfg, &["paul-recorder"], &d.join("recorder.log"));
     let viz = spawn_service(&cfg, &["paul-viz"], &d.join("viz.log"));

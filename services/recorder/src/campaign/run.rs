@@ -173,7 +173,12 @@ async fn campaign(
     hold_valves(rig, hold, plan).await?;
     back_to_zero(rig).await?;
     let after = paul_common::now_ns();
-    let _ = settle(rig, plan, after).await?;
+    if let Err(Unsettled::NoValidPose { seen }) = settle(rig, plan, after).await? {
+        // Nothing to measure with: refused before the first index.
+        return Err(Abort::Refused(format!(
+            "the cameras see no beacon with the arm at rest ({seen} poses, none valid): check that the LEDs are lit, the cameras run and the calibration fits (`paulctl calibrate`)"
+        )));
+    }
 
     let mut suggested = VecDeque::new();
     for index in 0..plan.request.samples {
@@ -342,8 +347,11 @@ async fn measure_one(
             set(rig, plan, times).await?;
             let mut result = settle(rig, plan, paul_common::now_ns()).await?;
             let retried = result.is_err();
-            if retried {
+            if matches!(result, Err(ref e) if !matches!(e, Unsettled::NoValidPose { .. })) {
                 result = settle(rig, plan, paul_common::now_ns()).await?;
+            }
+            if matches!(result, Err(Unsettled::NoValidPose { .. })) {
+                result = unseen(rig, plan, times).await?;
             }
             // Back to zero, and on to the next sample without waiting for the
             // arm to stop swinging at rest: its swing dies out during the next
@@ -368,6 +376,29 @@ async fn measure_one(
             Ok((result, retried))
         }
     }
+}
+
+/// What a person would try when the cameras see no beacon (each known
+/// within [`paul_rig::settle::NO_POSE_MS`] of rig time): the LEDs at full
+/// brightness and the next frames, then the index measured once more from
+/// zero. [`Unsettled::Unseen`] when none of it helps.
+async fn unseen(
+    rig: &mut Rig,
+    plan: &Plan,
+    times: &[f64],
+) -> Result<Result<Settled, Unsettled>, Abort> {
+    tracing::warn!("no valid pose: the LEDs at full brightness, and the next frames");
+    rig.command(&ValveCommand::Led { rgb: [255; 3] }).await?;
+    if let Ok(settled) = settle(rig, plan, paul_common::now_ns()).await? {
+        return Ok(Ok(settled));
+    }
+    tracing::warn!("still no valid pose: measured once more from zero");
+    back_to_zero(rig).await?;
+    set(rig, plan, times).await?;
+    Ok(match settle(rig, plan, paul_common::now_ns()).await? {
+        Err(Unsettled::NoValidPose { seen }) => Err(Unsettled::Unseen { seen }),
+        other => other,
+    })
 }
 
 fn build_sample(plan: &Plan, index: u64, times: &[f64], s: &Settled) -> DatasetSample {
