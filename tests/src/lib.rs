@@ -176,6 +176,40 @@ pub fn spawn_service(cfg: &Path, args: &[&str], log: &Path) -> Guard {
     )
 }
 
+/// The beacon poses of the rig `cfg` (`<ns>/beacon/pose`) in their order of
+/// arrival, until `done` holds for those so far or `within` passes.
+pub fn beacon_poses(
+    cfg: &Path,
+    within: Duration,
+    mut done: impl FnMut(&[paul_common::msg::BeaconPose]) -> bool,
+) -> Vec<paul_common::msg::BeaconPose> {
+    let loaded = paul_common::RigConfig::load(cfg).unwrap();
+    let keys = paul_common::Keys::new(loaded.rig.rig.namespace.clone());
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let session = paul_common::session::open(
+            &loaded,
+            paul_common::session::Participant::Tool,
+            &paul_common::session::ZenohArgs::default(),
+        )
+        .await
+        .unwrap();
+        let sub = session
+            .declare_subscriber(keys.beacon_pose())
+            .await
+            .unwrap();
+        let deadline = tokio::time::Instant::now() + within;
+        let mut out = Vec::new();
+        while !done(&out) {
+            let Ok(Ok(s)) = tokio::time::timeout_at(deadline, sub.recv_async()).await else {
+                break;
+            };
+            out.push(serde_json::from_slice(&s.payload().to_bytes()).unwrap());
+        }
+        out
+    })
+}
+
 /// Starts `paul-camera` for `cam0` and for `cam1` (the simulated rig's two
 /// cameras) on the rig file `cfg`, logging to `<dir>/cam0.log` and
 /// `<dir>/cam1.log`.

@@ -96,36 +96,13 @@ fn paulctl_up_brings_the_rig_up_and_down() {
         truth.is_some_and(|t| t.led_rgb == [230, 210, 190])
     });
     assert!(lit, "the beacon not lit at beacon.led_rgb within 20 s");
-    let loaded = paul_common::RigConfig::load(&cfg).unwrap();
-    let keys = paul_common::Keys::new(loaded.rig.rig.namespace.clone());
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let seen = rt.block_on(async {
-        let session = paul_common::session::open(
-            &loaded,
-            paul_common::session::Participant::Tool,
-            &paul_common::session::ZenohArgs::default(),
-        )
-        .await
-        .unwrap();
-        let sub = session
-            .declare_subscriber(keys.beacon_pose())
-            .await
-            .unwrap();
-        let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
-        let mut last = None;
-        while let Ok(Ok(s)) = tokio::time::timeout_at(deadline, sub.recv_async()).await {
-            let pose: paul_common::msg::BeaconPose =
-                serde_json::from_slice(&s.payload().to_bytes()).unwrap();
-            if pose.valid {
-                return Ok(pose);
-            }
-            last = Some(pose);
-        }
-        Err(last)
+    let poses = beacon_poses(&cfg, Duration::from_secs(30), |p| {
+        p.last().is_some_and(|p| p.valid)
     });
     assert!(
-        seen.is_ok(),
-        "no valid pose within 30 s of the rig up; last {seen:?}"
+        poses.last().is_some_and(|p| p.valid),
+        "no valid pose within 30 s of the rig up; last {:?}",
+        poses.last()
     );
     println!("the beacon lit at beacon.led_rgb and seen: a valid pose with no move asked");
 

@@ -12,6 +12,7 @@ use std::sync::{Mutex, MutexGuard};
 mod calibrate;
 mod camera;
 mod main_job;
+mod moved;
 mod pose;
 mod python_client;
 mod unseen;
