@@ -381,8 +381,8 @@ pub struct SolverSection {
 #[serde(deny_unknown_fields)]
 pub struct BeaconSection {
     /// Brightness of the red, green and blue spheres (0-255) the valve
-    /// gateway lights them at whenever the bench link comes up, and moves
-    /// and campaigns measure with (default full: 255, 255, 255).
+    /// gateway lights them at whenever the bench link comes up (default
+    /// full: 255, 255, 255). Moves and camera campaigns light them fully.
     #[serde(default = "default_led_rgb")]
     pub led_rgb: [u8; 3],
 }

@@ -105,25 +105,56 @@ fn discs(
     })
 }
 
-/// What each sphere shows in one camera: the centroid of its part in view
-/// and its share of the disc, `None` when behind the camera.
-fn shown(discs: &[Option<(Disc, f64)>; 3]) -> [Option<([f64; 2], f64, Disc)>; 3] {
-    std::array::from_fn(|s| {
-        let (disc, d) = discs[s]?;
-        let nearer: Vec<Disc> = discs
-            .iter()
-            .flatten()
-            .filter(|(_, e)| *e < d)
-            .map(|(o, _)| *o)
-            .collect();
-        let m = visible(disc, &nearer);
-        let full = std::f64::consts::PI * disc.r * disc.r;
-        Some((m.centroid, m.area / full, disc))
-    })
+/// What sphere `s` shows in one camera: the centroid of its part in view,
+/// its share of the disc, and the disc; `None` when behind the camera.
+fn in_view(discs: &[Option<(Disc, f64)>; 3], s: usize) -> Option<([f64; 2], f64, Disc)> {
+    let (disc, d) = discs[s]?;
+    let nearer: Vec<Disc> = discs
+        .iter()
+        .flatten()
+        .filter(|(_, e)| *e < d)
+        .map(|(o, _)| *o)
+        .collect();
+    let m = visible(disc, &nearer);
+    let full = std::f64::consts::PI * disc.r * disc.r;
+    Some((m.centroid, m.area / full, disc))
 }
 
-/// Residuals (2 per sighting), in camera order, in pixels and in standard
-/// errors; `None` when a seen sphere lands behind its camera.
+/// [`in_view`] of every sphere.
+fn shown(discs: &[Option<(Disc, f64)>; 3]) -> [Option<([f64; 2], f64, Disc)>; 3] {
+    std::array::from_fn(|s| in_view(discs, s))
+}
+
+/// One camera's residuals (2 per sighting), in pixels and in standard
+/// errors, from its `discs`; `None` when a seen sphere lands behind it. A
+/// placed centre needs only its disc; what is left in view of a disc is
+/// worked out for the parts alone.
+fn camera_residuals(discs: &[Option<(Disc, f64)>; 3], seen: &Seen) -> Option<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    for (s, sighting) in seen.iter().enumerate() {
+        let Some(sighting) = sighting else {
+            continue;
+        };
+        let (at, px, sigma) = match *sighting {
+            Sighting::Centre { px, sigma_px } => (discs[s]?.0.c, px, sigma_px),
+            Sighting::Part { px, area_px } => {
+                let (centroid, share, disc) = in_view(discs, s)?;
+                // A hidden sphere that was seen: pulled toward showing.
+                let at = if share > 0.0 { centroid } else { disc.c };
+                let full = std::f64::consts::PI * disc.r * disc.r;
+                let sigma = PART_SIGMA_PX / (area_px / full).clamp(LEAST_SHARE, 1.0).sqrt();
+                (at, px, sigma)
+            }
+        };
+        for k in 0..2 {
+            let e = at[k] - px[k];
+            out.push((e, e / sigma));
+        }
+    }
+    Some(out)
+}
+
+/// Every camera's residuals, in camera order (see [`camera_residuals`]).
 fn residuals(
     model: &[Vector3<f64>; 3],
     radius_mm: f64,
@@ -134,27 +165,7 @@ fn residuals(
 ) -> Option<Vec<(f64, f64)>> {
     let mut out = Vec::new();
     for (cam, seen) in cams.iter().zip(seen) {
-        let shows = shown(&discs(model, radius_mm, cam, q, t));
-        for s in 0..3 {
-            let Some(sighting) = seen[s] else {
-                continue;
-            };
-            let (centroid, share, disc) = shows[s]?;
-            let (at, px, sigma) = match sighting {
-                Sighting::Centre { px, sigma_px } => (disc.c, px, sigma_px),
-                Sighting::Part { px, area_px } => {
-                    // A hidden sphere that was seen: pulled toward showing.
-                    let at = if share > 0.0 { centroid } else { disc.c };
-                    let full = std::f64::consts::PI * disc.r * disc.r;
-                    let sigma = PART_SIGMA_PX / (area_px / full).clamp(LEAST_SHARE, 1.0).sqrt();
-                    (at, px, sigma)
-                }
-            };
-            for k in 0..2 {
-                let e = at[k] - px[k];
-                out.push((e, e / sigma));
-            }
-        }
+        out.extend(camera_residuals(&discs(model, radius_mm, cam, q, t), seen)?);
     }
     Some(out)
 }
@@ -247,9 +258,8 @@ fn summary(
     let mut shows = Vec::new();
     let (mut sum, mut count) = (0.0, 0usize);
     for (cam, seen) in cams.iter().zip(seen) {
-        let one = [*cam];
-        let r = residuals(model, radius_mm, &one, std::slice::from_ref(seen), &q, &t)
-            .unwrap_or_default();
+        let discs = discs(model, radius_mm, cam, &q, &t);
+        let r = camera_residuals(&discs, seen).unwrap_or_default();
         let rms = |f: &dyn Fn(&(f64, f64)) -> f64| {
             if r.is_empty() {
                 0.0
@@ -261,8 +271,7 @@ fn summary(
         camera_rms_sigmas.push(rms(&|e| e.1) / std::f64::consts::SQRT_2);
         sum += r.iter().map(|e| e.0 * e.0).sum::<f64>();
         count += r.len() / 2;
-        let shown = shown(&discs(model, radius_mm, cam, &q, &t));
-        shows.push(shown.map(|s| s.map_or(0.0, |(_, share, _)| share)));
+        shows.push(shown(&discs).map(|s| s.map_or(0.0, |(_, share, _)| share)));
     }
     let (sigma_deg, sigma_mm) = match jtj.try_inverse() {
         Some(cov) => {

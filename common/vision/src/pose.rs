@@ -13,7 +13,7 @@ use paul_common::msg::{BeaconPose, Blob, Spheres};
 
 use crate::kabsch;
 use crate::matcher::FrameSet;
-use crate::rigid::{self, Observation, RigidPose};
+use crate::rigid::{self, Observation};
 use crate::triangulate::{triangulate, Triangulated, View};
 use crate::undistort::undistort_pixels;
 use paul_common::calibration::{CalibError, Calibration, CameraCalibration};
@@ -200,7 +200,7 @@ impl PoseSolver {
                 set,
                 seq,
                 &reasons,
-                refit::placed(&self.beacon.model(), &fit),
+                placed(&self.beacon.model(), &fit.rotation, &fit.translation),
                 &fit.rotation,
                 fit.rms_px,
             ),
@@ -303,7 +303,7 @@ impl PoseSolver {
                 set,
                 seq,
                 &[],
-                placed(&self.beacon.model(), &fit),
+                placed(&self.beacon.model(), &fit.rotation, &fit.translation),
                 &orientation,
                 fit.rms_px,
             );
@@ -336,7 +336,7 @@ impl PoseSolver {
                         .filter(|p| p.rms_px <= self.gates.reprojection_px)
                     {
                         orientation = rigid.rotation;
-                        spheres = placed(&model, &rigid);
+                        spheres = placed(&model, &rigid.rotation, &rigid.translation);
                         reprojection_px = rigid.rms_px;
                     }
                 }
@@ -476,9 +476,14 @@ fn centre_sigma_px(score: f64) -> f64 {
     (CENTRE_SIGMA_SLOPE_PX * (CLEAN_SCORE - score)).clamp(MIN_CENTRE_SIGMA_PX, MAX_CENTRE_SIGMA_PX)
 }
 
-/// The spheres of the beacon `model` placed by a rigid pose.
-fn placed(model: &[Vector3<f64>; 3], fit: &RigidPose) -> Spheres {
-    let place = |m: &Vector3<f64>| (fit.rotation * m + fit.translation).into();
+/// The spheres of the beacon `model` placed by the rigid pose `rotation`,
+/// `translation`.
+fn placed(
+    model: &[Vector3<f64>; 3],
+    rotation: &UnitQuaternion<f64>,
+    translation: &Vector3<f64>,
+) -> Spheres {
+    let place = |m: &Vector3<f64>| (rotation * m + translation).into();
     Spheres {
         green: place(&model[0]),
         red: place(&model[1]),

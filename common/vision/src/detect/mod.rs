@@ -24,6 +24,7 @@ mod search;
 mod tests;
 
 pub use colour::{default_bands, HsvBand};
+pub use search::InView;
 
 use opencv::core::{Mat, Rect, Size, ToInputArray, Vec3b};
 use opencv::prelude::*;
@@ -153,9 +154,8 @@ pub struct ColourResult {
     /// The sphere, when one candidate was circular enough and its centre
     /// could be placed.
     pub detection: Option<Detection>,
-    /// What showed of that candidate, placed or not: the centroid `u`,
-    /// `v` and the area of its core, pixels.
-    pub seen: Option<[f64; 3]>,
+    /// What showed of that candidate, placed or not.
+    pub seen: Option<InView>,
     /// Components of plausible size seen in the search that decided (0: none,
     /// more than 1: a reflection or clutter beside the sphere).
     pub candidates: u32,
@@ -180,11 +180,11 @@ impl FrameResult {
         self.colours
             .iter()
             .filter_map(|c| {
-                c.seen.map(|[u, v, area_px]| BlobPart {
+                c.seen.map(|s| BlobPart {
                     color: c.colour.key().to_string(),
-                    u,
-                    v,
-                    area_px,
+                    u: s.u,
+                    v: s.v,
+                    area_px: s.area_px,
                 })
             })
             .collect()
@@ -374,7 +374,8 @@ impl Detector {
         }
         for (i, colour) in Sphere::ALL.into_iter().enumerate() {
             out[i].seen = found[i].map(|b| b.seen);
-            let found = found.map(|f| f.filter(|b| b.placed));
+            // What shows of a sphere not placed is no detection.
+            found[i] = found[i].filter(|b| b.placed);
             out[i].detection = found[i].map(|b| Detection {
                 colour,
                 u: b.u,

@@ -64,9 +64,17 @@ pub struct Found {
     /// too little of its outline shows (`u`, `v` are then the centroid of
     /// what shows).
     pub placed: bool,
-    /// The brightness-weighted centroid of its core as it shows, and the
-    /// core's area, pixels: what the pose's model fit explains.
-    pub seen: [f64; 3],
+    /// What shows of it: what the pose's model fit explains.
+    pub seen: InView,
+}
+
+/// What shows of a sphere: the brightness-weighted centroid of its core
+/// as it shows, and the core's area, pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InView {
+    pub u: f64,
+    pub v: f64,
+    pub area_px: f64,
 }
 
 /// What one search found.
@@ -148,7 +156,8 @@ pub fn search<M: MatTraitConst + ToInputArray>(
     )?;
     let mut candidates = 0u32;
     let mut best: Option<(i32, f64, [i32; 4])> = None;
-    let mut sliver: Option<(i32, i32, [i32; 4])> = None;
+    // (label, area, circularity, bbox)
+    let mut sliver: Option<(i32, i32, f64, [i32; 4])> = None;
     for label in 1..n {
         let stat = |k: i32| s.stats.at_2d::<i32>(label, k).copied();
         let area = stat(imgproc::CC_STAT_AREA)?;
@@ -166,8 +175,8 @@ pub fn search<M: MatTraitConst + ToInputArray>(
         if score < p.min_score {
             // Too ragged to place (a sliver beside a nearer sphere): only
             // what shows of it, when nothing rounder is found.
-            if p.outline_fit && sliver.is_none_or(|(_, a, _)| area > a) {
-                sliver = Some((label, area, bbox));
+            if p.outline_fit && sliver.is_none_or(|(_, a, _, _)| area > a) {
+                sliver = Some((label, area, score, bbox));
             }
             continue;
         }
@@ -176,7 +185,7 @@ pub fn search<M: MatTraitConst + ToInputArray>(
         }
     }
     let only_shows = best.is_none() && sliver.is_some();
-    let best = best.or(sliver.map(|(label, area, b)| (label, circularity(area, b[2], b[3]), b)));
+    let best = best.or(sliver.map(|(label, _, circ, b)| (label, circ, b)));
     let Some((label, circ, [x, y, w, h])) = best else {
         return Ok(Search {
             best: None,
@@ -249,11 +258,11 @@ pub fn search<M: MatTraitConst + ToInputArray>(
         sy = f64::from(y) + f64::from(h - 1) / 2.0;
     }
     let (mut u, mut v) = (sx / sw, sy / sw);
-    let seen = [
-        f64::from(at.x) + u,
-        f64::from(at.y) + v,
-        f64::from(core_area.max(1)),
-    ];
+    let seen = InView {
+        u: f64::from(at.x) + u,
+        v: f64::from(at.y) + v,
+        area_px: f64::from(core_area.max(1)),
+    };
     let mut placed = !only_shows;
     let mut score = circ;
     let bbox = [x, y, w, h];

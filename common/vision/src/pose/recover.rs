@@ -217,7 +217,7 @@ fn others(h: usize) -> [usize; 2] {
 }
 
 /// A rotation carrying direction `from` onto `to`.
-fn align(from: &Vector3<f64>, to: &Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
+pub(super) fn align(from: &Vector3<f64>, to: &Unit<Vector3<f64>>) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(from, to).unwrap_or_else(|| {
         // Opposite: half a turn about any axis at right angles to them.
         let any = if from.x.abs() < 0.9 {

@@ -8,8 +8,9 @@
 //! and no other fit as good turns the beacon differently.
 
 use nalgebra::{Unit, UnitQuaternion, Vector3};
-use paul_common::msg::{BeaconPose, Spheres};
+use paul_common::msg::BeaconPose;
 
+use super::recover::align;
 use super::{centre_sigma_px, PoseSolver, SPHERES};
 use crate::kabsch;
 use crate::matcher::FrameSet;
@@ -54,6 +55,10 @@ impl PoseSolver {
             let frame = set.frame(name);
             let mut parts: Seen = [None; 3];
             if let Some(frame) = frame {
+                // Per sphere, its placed centre (with its standard error)
+                // or else what shows of it: the raw pixels, undistorted
+                // below in one call.
+                let mut chosen: Vec<(usize, [f64; 2], Result<f64, f64>)> = Vec::new();
                 for (s, key) in SPHERES.iter().enumerate() {
                     let blob = frame
                         .blobs
@@ -65,25 +70,21 @@ impl PoseSolver {
                     // A blob placed twice is the blob path's ambiguity: only
                     // what shows of the colour then.
                     let once = frame.blobs.iter().filter(|b| b.color == *key).count() == 1;
-                    let sighting = match (blob.filter(|_| once), part) {
-                        (Some(b), _) => undistort_pixels(&cam.cal, &[[b.u, b.v]]).ok().map(|px| {
-                            Sighting::Centre {
-                                px: px[0],
-                                sigma_px: centre_sigma_px(b.score),
-                            }
-                        }),
-                        (None, Some(p)) => {
-                            undistort_pixels(&cam.cal, &[[p.u, p.v]]).ok().map(|px| {
-                                Sighting::Part {
-                                    px: px[0],
-                                    area_px: p.area_px,
-                                }
-                            })
-                        }
-                        (None, None) => None,
-                    };
+                    match (blob.filter(|_| once), part) {
+                        (Some(b), _) => chosen.push((s, [b.u, b.v], Ok(centre_sigma_px(b.score)))),
+                        (None, Some(p)) => chosen.push((s, [p.u, p.v], Err(p.area_px))),
+                        (None, None) => {}
+                    }
                     any |= part.is_some();
-                    parts[s] = sighting;
+                }
+                let raw: Vec<[f64; 2]> = chosen.iter().map(|c| c.1).collect();
+                if let Ok(px) = undistort_pixels(&cam.cal, &raw) {
+                    for ((s, _, kind), px) in chosen.into_iter().zip(px) {
+                        parts[s] = Some(match kind {
+                            Ok(sigma_px) => Sighting::Centre { px, sigma_px },
+                            Err(area_px) => Sighting::Part { px, area_px },
+                        });
+                    }
                 }
             }
             cams.push(FitCamera {
@@ -107,25 +108,24 @@ impl PoseSolver {
         };
         let mut fits = run(first);
         fits.sort_by(|a, b| a.rms_px.total_cmp(&b.rms_px));
+        let mut reasons = fits.first().map(|f| self.gate(f, &seen));
         // Every sphere placed by every camera and the fit standing: the
         // pose is fixed, no turn needs trying.
         let placed_everywhere = seen
             .iter()
             .flatten()
             .all(|s| matches!(s, Some(Sighting::Centre { .. })));
-        let settled =
-            placed_everywhere && fits.first().is_some_and(|f| self.gate(f, &seen).is_empty());
-        if !settled {
+        if !(placed_everywhere && reasons.as_ref().is_some_and(Vec::is_empty)) {
             fits.extend(run(turns));
             fits.sort_by(|a, b| a.rms_px.total_cmp(&b.rms_px));
+            reasons = fits.first().map(|f| self.gate(f, &seen));
         }
-        let Some(best) = fits.first().cloned() else {
+        let (Some(best), Some(mut reasons)) = (fits.first().cloned(), reasons) else {
             return Refit::NoFit(format!(
                 "beacon: too little of it seen to fit ({} parts of spheres in all cameras)",
                 seen.iter().flatten().flatten().count()
             ));
         };
-        let mut reasons = self.gate(&best, &seen);
         if reasons.is_empty() {
             let rival = fits[1..].iter().find(|f| {
                 f.rms_px <= RIVAL_FACTOR * best.rms_px.max(RIVAL_FLOOR_PX)
@@ -226,43 +226,18 @@ impl PoseSolver {
             let (Some(a), Some(b)) = (centres[i], centres[j]) else {
                 continue;
             };
-            let Some(base) = align_pair(&model, i, j, a, b) else {
-                continue;
-            };
             let axis = Unit::new_normalize(b - a);
+            let base = align(&(model[j] - model[i]), &axis);
             let steps = (360.0 / TURN_STEP_DEG) as usize;
             for k in 0..steps {
                 let turn =
                     UnitQuaternion::from_axis_angle(&axis, (k as f64 * TURN_STEP_DEG).to_radians());
-                let q = turn * base.0;
+                let q = turn * base;
                 // Keep sphere i where it was placed.
                 let t = a - q * model[i];
                 turns.push((q, t));
             }
         }
         (out, turns)
-    }
-}
-
-/// A rotation and translation taking model spheres `i` and `j` onto `a`
-/// and `b` (the turn about their line left arbitrary).
-fn align_pair(
-    model: &[Vector3<f64>; 3],
-    i: usize,
-    j: usize,
-    a: Vector3<f64>,
-    b: Vector3<f64>,
-) -> Option<(UnitQuaternion<f64>, Vector3<f64>)> {
-    let q = UnitQuaternion::rotation_between(&(model[j] - model[i]), &(b - a))?;
-    Some((q, a - q * model[i]))
-}
-
-/// The spheres of the beacon `model` placed by a fitted pose.
-pub(super) fn placed(model: &[Vector3<f64>; 3], fit: &Fitted) -> Spheres {
-    let place = |m: &Vector3<f64>| (fit.rotation * m + fit.translation).into();
-    Spheres {
-        green: place(&model[0]),
-        red: place(&model[1]),
-        blue: place(&model[2]),
     }
 }

@@ -347,10 +347,13 @@ async fn measure_one(
             set(rig, plan, times).await?;
             let mut result = settle(rig, plan, paul_common::now_ns()).await?;
             let retried = result.is_err();
-            if matches!(result, Err(ref e) if !matches!(e, Unsettled::NoValidPose { .. })) {
-                result = settle(rig, plan, paul_common::now_ns()).await?;
+            // Not settled: once more; not seen: what a person would try.
+            if let Err(e) = &result {
+                if !matches!(e, Unsettled::NoValidPose { .. }) {
+                    result = settle(rig, plan, paul_common::now_ns()).await?;
+                }
             }
-            if matches!(result, Err(Unsettled::NoValidPose { .. })) {
+            if let Err(Unsettled::NoValidPose { .. }) = result {
                 result = unseen(rig, plan, times).await?;
             }
             // Back to zero, and on to the next sample without waiting for the
